@@ -1,0 +1,380 @@
+"""Configuration: the TOML schema, its defaults and its validation.
+
+Every model and controller parameter is a named field of one of the section dataclasses
+below. ``configs/defaults.toml`` lists the same defaults (a test keeps the two equal);
+a size file such as ``configs/size-200mw-15min.toml`` only sets what differs.
+
+Values are validated when a file is loaded; an unknown section or key, a value of the wrong
+type or one outside its range raises :class:`~agcctl.errors.ConfigError` with a one-line
+message naming the file, the key and the value.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import tomllib
+
+from agcctl.errors import ConfigError
+
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
+"""The repository's ``configs/`` folder."""
+
+DEFAULT_SIZE = "size-200mw-15min"
+"""Storage size used when no ``--config`` is given (the first row of the paper's table)."""
+
+SIZE_NAMES = (
+    "size-200mw-15min",
+    "size-200mw-20min",
+    "size-200mw-30min",
+    "size-200mw-60min",
+    "size-300mw-15min",
+    "size-400mw-15min",
+)
+"""The six storage sizes of the paper's Table I, as config names under ``configs/``."""
+
+
+def _positive(value: float) -> bool:
+    return value > 0
+
+
+def _non_negative(value: float) -> bool:
+    return value >= 0
+
+
+def _fraction(value: float) -> bool:
+    return 0 <= value <= 1
+
+
+def _efficiency(value: float) -> bool:
+    return 0 < value <= 1
+
+
+def _param(default: Any, unit: str, doc: str, check=None, expected: str = "") -> Any:
+    """Declare a config field with its unit, meaning and range check."""
+    return field(
+        default=default,
+        metadata={"unit": unit, "doc": doc, "check": check, "expected": expected},
+    )
+
+
+POSITIVE = (_positive, "a positive number")
+NON_NEGATIVE = (_non_negative, "a number >= 0")
+FRACTION = (_fraction, "a number in [0, 1]")
+EFFICIENCY = (_efficiency, "a number in (0, 1]")
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """Time base of the discrete model."""
+
+    dt_s: float = _param(2.0, "s", "tick length Δ", *POSITIVE)
+
+
+@dataclass(frozen=True)
+class GeneratorConfig:
+    """Conventional generator fleet that follows RegA (DESIGN.md §2)."""
+
+    capacity_mw: float = _param(400.0, "MW", "RegA capacity C_a", *POSITIVE)
+    deadband_fraction: float = _param(
+        0.005, "1", "command deadband db as a share of C_a", *FRACTION
+    )
+    governor_time_constant_s: float = _param(30.0, "s", "governor lag T_g", *POSITIVE)
+    full_ramp_time_s: float = _param(
+        300.0, "s", "time to ramp through C_a; ramp limit r = C_a / this", *POSITIVE
+    )
+    initial_mw: float = _param(0.0, "MW", "initial output Pg[0] and setpoint s[-1]")
+
+
+@dataclass(frozen=True)
+class BesConfig:
+    """Battery energy storage that follows RegD (DESIGN.md §2)."""
+
+    power_mw: float = _param(200.0, "MW", "power rating C_d", *POSITIVE)
+    duration_min: float = _param(15.0, "min", "energy E = C_d × duration", *POSITIVE)
+    soc_min_fraction: float = _param(0.0, "1", "lower SoC bound S_min / E", *FRACTION)
+    soc_max_fraction: float = _param(1.0, "1", "upper SoC bound S_max / E", *FRACTION)
+    initial_soc_fraction: float = _param(0.5, "1", "initial SoC S[0] / E", *FRACTION)
+    charge_efficiency: float = _param(
+        math.sqrt(0.85), "1", "one-way charge efficiency η_c (85 % round trip)", *EFFICIENCY
+    )
+    discharge_efficiency: float = _param(
+        math.sqrt(0.85), "1", "one-way discharge efficiency η_d", *EFFICIENCY
+    )
+
+    @property
+    def energy_mwh(self) -> float:
+        """Energy capacity E in MWh."""
+        return self.power_mw * self.duration_min / 60.0
+
+
+@dataclass(frozen=True)
+class AgcConfig:
+    """The RegA path shared by every controller and the anti-windup integrator."""
+
+    kp: float = _param(0.0, "1", "proportional gain K_p of the RegA PI law", *NON_NEGATIVE)
+    ki_per_min: float = _param(
+        0.4, "1/min", "integral gain K_i of the RegA PI law (I in MW·min)", *NON_NEGATIVE
+    )
+    integral_time_s: float = _param(60.0, "s", "integrator time unit τ_I", *POSITIVE)
+    rega_time_constant_s: float = _param(
+        150.0, "s", "RegA low-pass time constant T_a", *POSITIVE
+    )
+
+
+@dataclass(frozen=True)
+class PjmConfig:
+    """PJM conditional-neutrality RegD law (paper §II-C)."""
+
+    regd_time_constant_s: float = _param(
+        10.0, "s", "RegD low-pass time constant T_d", *POSITIVE
+    )
+    neutrality_horizon_s: float = _param(
+        1800.0, "s", "time constant of the neutrality feedback on RegD's energy", *POSITIVE
+    )
+    conditional: bool = _param(
+        True, "", "apply neutrality only while RegA is unsaturated (post-2017 rule)"
+    )
+    rega_saturation_fraction: float = _param(
+        0.95, "1", "|RegA| / C_a at or above which RegA counts as saturated", *FRACTION
+    )
+
+
+GAIN_SOURCES = ("preset", "lqr", "dlqr")
+
+
+def _gain_source(value: str) -> bool:
+    return value in GAIN_SOURCES
+
+
+def _four_numbers(value: list) -> bool:
+    return len(value) == 4 and all(isinstance(v, (int, float)) for v in value)
+
+
+@dataclass(frozen=True)
+class LqrConfig:
+    """LQR RegD law (paper §II-D) and the model it is designed on."""
+
+    gain_source: str = _param(
+        "preset", "", "preset (paper's K), lqr (control.lqr) or dlqr (ZOH + control.dlqr)",
+        _gain_source, "one of " + ", ".join(GAIN_SOURCES),
+    )
+    preset_gain: tuple = _param(
+        (0.4309, -0.0339, 0.1210, -8.0), "1, 1, 1, MW/MWh",
+        "K on x = [P_ace, RegA, K_i·I, e] (paper's K; e sign per DESIGN.md)",
+        _four_numbers, "a list of 4 numbers",
+    )
+    inertia_s: float = _param(0.5, "s", "normalized inertia M of the design model", *POSITIVE)
+    design_rega_time_constant_s: float = _param(
+        150.0, "s", "T_a in the design model's A matrix", *POSITIVE
+    )
+    design_ki_per_s: float = _param(
+        0.4, "1/s", "K_I in the design model's A matrix", *NON_NEGATIVE
+    )
+    rega_weight: float = _param(
+        -1.0, "1", "Q(2,2); negative means (C_d / C_a)^2 as in the paper"
+    )
+    soc_weight: float = _param(
+        -1.0, "1/MWh^2", "Q(4,4); negative means (C_a / E)^2, the paper's 1/E^2 in p.u."
+    )
+
+
+@dataclass(frozen=True)
+class LookupConfig:
+    """Proposed lookup RegD law (paper eq. 11)."""
+
+    kp: float = _param(1.0, "1", "RegD proportional gain K^D_p", *NON_NEGATIVE)
+    ki_per_min: float = _param(0.8, "1/min", "RegD integral gain K^D_I", *NON_NEGATIVE)
+    bins: int = _param(500, "", "number N of SoC bins of f_SoC", _positive, "a positive integer")
+    table: str = _param(
+        "", "", "f_SoC table file (.npz or .csv); empty means constant_gain"
+    )
+    constant_gain: float = _param(
+        8.0, "MW/MWh", "f_SoC used for every bin when no table is given", *NON_NEGATIVE
+    )
+
+
+@dataclass(frozen=True)
+class Config:
+    """A complete configuration: one storage size with all model and controller settings."""
+
+    name: str = "default"
+    simulation: SimulationConfig = field(default_factory=SimulationConfig)
+    generator: GeneratorConfig = field(default_factory=GeneratorConfig)
+    bes: BesConfig = field(default_factory=BesConfig)
+    agc: AgcConfig = field(default_factory=AgcConfig)
+    pjm: PjmConfig = field(default_factory=PjmConfig)
+    lqr: LqrConfig = field(default_factory=LqrConfig)
+    lookup: LookupConfig = field(default_factory=LookupConfig)
+
+
+SECTIONS: dict[str, type] = {
+    f.name: f.default_factory  # type: ignore[misc]
+    for f in dataclasses.fields(Config)
+    if f.name != "name"
+}
+
+
+def _type_ok(value: Any, default: Any) -> bool:
+    if isinstance(default, bool):
+        return isinstance(value, bool)
+    if isinstance(default, int):
+        return isinstance(value, int) and not isinstance(value, bool)
+    if isinstance(default, float):
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if isinstance(default, str):
+        return isinstance(value, str)
+    if isinstance(default, tuple):
+        return isinstance(value, list)
+    return False
+
+
+def _type_name(default: Any) -> str:
+    return {bool: "true or false", int: "an integer", float: "a number", str: "a string",
+            tuple: "a list"}[type(default)]
+
+
+def _build_section(source: str, section: str, cls: type, values: Any) -> Any:
+    if not isinstance(values, dict):
+        raise ConfigError(f"{source}: [{section}] must be a table, got {values!r}")
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs: dict[str, Any] = {}
+    for key, value in values.items():
+        where = f"{source}: {section}.{key}"
+        if key not in known:
+            raise ConfigError(
+                f"{where}: unknown key; expected one of {', '.join(sorted(known))}"
+            )
+        meta = known[key].metadata
+        default = known[key].default
+        if not _type_ok(value, default):
+            raise ConfigError(f"{where} = {value!r}: expected {_type_name(default)}")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f"{where} = {value!r}: expected a finite number")
+        check = meta.get("check")
+        if check is not None and not check(value):
+            raise ConfigError(f"{where} = {value!r}: expected {meta['expected']}")
+        kwargs[key] = tuple(value) if isinstance(default, tuple) else (
+            float(value) if isinstance(default, float) else value
+        )
+    return cls(**kwargs)
+
+
+def config_from_dict(data: dict, source: str = "<config>", name: str = "default") -> Config:
+    """Build and validate a :class:`Config` from a parsed TOML mapping.
+
+    Args:
+        data: Mapping of section name to a mapping of key to value.
+        source: Name used in error messages (usually the file path).
+        name: Name of the configuration (usually the file stem).
+
+    Returns:
+        The validated configuration; sections or keys that are absent keep their defaults.
+
+    Raises:
+        ConfigError: On an unknown section or key, a wrong type, or a value out of range.
+
+    """
+    sections = {}
+    for section, values in data.items():
+        if section not in SECTIONS:
+            raise ConfigError(
+                f"{source}: unknown section [{section}]; expected one of "
+                + ", ".join(SECTIONS)
+            )
+        sections[section] = _build_section(source, section, SECTIONS[section], values)
+    config = Config(name=name, **sections)
+    _check_consistency(config, source)
+    return config
+
+
+def _check_consistency(config: Config, source: str) -> None:
+    bes = config.bes
+    if bes.soc_min_fraction >= bes.soc_max_fraction:
+        raise ConfigError(
+            f"{source}: bes.soc_min_fraction = {bes.soc_min_fraction!r}: expected less than "
+            f"bes.soc_max_fraction = {bes.soc_max_fraction!r}"
+        )
+    if not bes.soc_min_fraction <= bes.initial_soc_fraction <= bes.soc_max_fraction:
+        raise ConfigError(
+            f"{source}: bes.initial_soc_fraction = {bes.initial_soc_fraction!r}: expected "
+            f"within [soc_min_fraction, soc_max_fraction]"
+        )
+    if abs(config.generator.initial_mw) > config.generator.capacity_mw:
+        raise ConfigError(
+            f"{source}: generator.initial_mw = {config.generator.initial_mw!r}: expected "
+            f"within ±capacity_mw"
+        )
+
+
+def resolve_config_path(name_or_path: str | Path | None) -> Path:
+    """Find a config file by path, or by name under ``configs/`` (``.toml`` optional).
+
+    Args:
+        name_or_path: A file path, a size name such as ``size-300mw-15min``, or None for
+            the default size.
+
+    Returns:
+        Path of an existing config file.
+
+    Raises:
+        ConfigError: If no such file exists.
+
+    """
+    if name_or_path is None:
+        name_or_path = DEFAULT_SIZE
+    path = Path(name_or_path)
+    candidates = [path, CONFIG_DIR / path, CONFIG_DIR / f"{path}.toml"]
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    raise ConfigError(
+        f"{name_or_path}: config file not found (give a path or one of: "
+        + ", ".join(SIZE_NAMES) + ")"
+    )
+
+
+def load_config(name_or_path: str | Path | None = None) -> Config:
+    """Load and validate a configuration file.
+
+    Args:
+        name_or_path: A path, a size name under ``configs/``, or None for the default size.
+
+    Returns:
+        The validated configuration.
+
+    Raises:
+        ConfigError: If the file is missing, is not valid TOML, or fails validation.
+
+    """
+    path = resolve_config_path(name_or_path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read: {exc}") from None
+    return config_from_dict(data, source=str(path), name=path.stem)
+
+
+def config_to_dict(config: Config) -> dict[str, dict[str, Any]]:
+    """Return the configuration as a TOML-ready nested mapping (sections only)."""
+    out: dict[str, dict[str, Any]] = {}
+    for section in SECTIONS:
+        values = dataclasses.asdict(getattr(config, section))
+        out[section] = {k: list(v) if isinstance(v, tuple) else v for k, v in values.items()}
+    return out
+
+
+def describe_fields() -> list[tuple[str, str, Any, str, str]]:
+    """List every config key as (key, unit, default, meaning, allowed range)."""
+    rows = []
+    for section, cls in SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            rows.append((f"{section}.{f.name}", f.metadata["unit"], f.default,
+                         f.metadata["doc"], f.metadata["expected"]))
+    return rows

@@ -1,0 +1,115 @@
+"""Proposed lookup RegD law: PI plus a SoC-dependent recharge gain (paper eq. 11)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from agcctl.agc import AgcParams, integral_gain
+from agcctl.config import Config
+from agcctl.controllers.base import AgcController
+from agcctl.errors import ConfigError
+from agcctl.plant import JIT, clip
+
+
+class LookupParams(NamedTuple):
+    """Per-tick parameters of the lookup law (the table itself is a separate array)."""
+
+    kp: float
+    ki: float
+    energy_mwh: float
+    soc_mid_mwh: float
+    bins: int
+    regd_cap_mw: float
+
+
+def lookup_params(cfg: Config) -> LookupParams:
+    """Derive the lookup law's parameters; K^D_I is scaled to the integrator's unit."""
+    lk = cfg.lookup
+    energy = cfg.bes.energy_mwh
+    ki = integral_gain(lk.ki_per_min, cfg.agc.integral_time_s)
+    return LookupParams(lk.kp, ki, energy, energy / 2.0, lk.bins, cfg.bes.power_mw)
+
+
+def load_table(path: str | Path, bins: int) -> np.ndarray:
+    """Load an f_SoC table: ``.npz`` with array ``f_soc``, or ``.csv`` with one gain per row.
+
+    Args:
+        path: Table file.
+        bins: Expected number of SoC bins N.
+
+    Returns:
+        Float64 array of length N, gains in MW/MWh over SoC fraction bins [n/N, (n+1)/N).
+
+    Raises:
+        ConfigError: If the file is missing or unreadable, has the wrong length, or holds
+            non-finite or negative gains.
+
+    """
+    path = Path(path)
+    try:
+        if path.suffix == ".npz":
+            with np.load(path) as data:
+                table = np.asarray(data["f_soc"], dtype=float)
+        else:
+            table = np.loadtxt(path, delimiter=",", comments="#", ndmin=1, dtype=float)
+    except (OSError, KeyError, ValueError) as exc:
+        raise ConfigError(f"{path}: cannot read f_SoC table: {exc}") from None
+    if table.ndim != 1 or table.size != bins:
+        raise ConfigError(f"{path}: f_SoC table has shape {table.shape}, expected ({bins},)")
+    if not np.all(np.isfinite(table)) or np.any(table < 0):
+        raise ConfigError(f"{path}: f_SoC table must hold finite gains >= 0")
+    return table
+
+
+@numba.njit(**JIT)
+def soc_bin(soc: float, p: LookupParams) -> int:
+    """Index n of the SoC bin [n/N, (n+1)/N) of S/E, clamped to [0, N−1]."""
+    n = int(soc / p.energy_mwh * p.bins)
+    return min(max(n, 0), p.bins - 1)
+
+
+@numba.njit(**JIT)
+def lookup_law(p_ace: float, integral: float, soc: float, rega: float, p_agc: float,
+               s0: float, s1: float, p: LookupParams, table: np.ndarray
+               ) -> tuple[float, float, float]:
+    """RegD[k] = clip(−K^D_p·P_ace − K^D_I·I − f_SoC(S)·e, ±C_d) with e = S − E/2.
+
+    The law has no state: ``s0``, ``s1`` pass through; ``rega`` and ``p_agc`` are unused.
+    """
+    gain = table[soc_bin(soc, p)]
+    regd = clip(-p.kp * p_ace - p.ki * integral - gain * (soc - p.soc_mid_mwh), p.regd_cap_mw)
+    return regd, s0, s1
+
+
+class LookupController(AgcController):
+    """The proposed controller: PI RegD plus the nonlinear recharge gain f_SoC(S).
+
+    Args:
+        agc: Shared RegA-path parameters.
+        params: Law parameters (see :func:`lookup_params`).
+        table: f_SoC gains (MW/MWh), one per SoC bin.
+
+    """
+
+    name = "lookup"
+    law_id = 2
+    law = lookup_law
+
+    def __init__(self, agc: AgcParams, params: LookupParams, table: np.ndarray) -> None:
+        if np.shape(table) != (params.bins,):
+            raise ValueError(f"table has shape {np.shape(table)}, expected ({params.bins},)")
+        super().__init__(agc, params, table)
+
+    @classmethod
+    def from_config(cls, cfg: Config, agc: AgcParams,
+                    table: np.ndarray | None = None) -> LookupController:
+        """Build the controller; the table is ``table``, else ``lookup.table``, else constant."""
+        lk = cfg.lookup
+        if table is None:
+            table = (load_table(lk.table, lk.bins) if lk.table
+                     else np.full(lk.bins, lk.constant_gain))
+        return cls(agc, lookup_params(cfg), table)

@@ -1,0 +1,61 @@
+"""LQR RegD law: a linear state feedback u = −K x (paper §II-D)."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from agcctl.agc import AgcParams
+from agcctl.config import Config
+from agcctl.controllers.base import AgcController
+from agcctl.lqr_design import controller_gain
+from agcctl.plant import JIT, clip
+
+
+class LqrParams(NamedTuple):
+    """Gain of the LQR law on x = [P_ace, RegA, K_i·I, e] and the quantities it needs."""
+
+    k_ace: float
+    k_rega: float
+    k_integral: float
+    k_soc: float
+    ki: float
+    soc_mid_mwh: float
+    regd_cap_mw: float
+
+
+def lqr_params(gain, agc: AgcParams, energy_mwh: float, power_mw: float) -> LqrParams:
+    """Pack a length-4 gain with the RegA integral gain, E/2 and the RegD clip C_d."""
+    k = [float(v) for v in gain]
+    if len(k) != 4:
+        raise ValueError(f"LQR gain must have 4 entries, got {len(k)}")
+    return LqrParams(k[0], k[1], k[2], k[3], agc.ki, energy_mwh / 2.0, power_mw)
+
+
+@numba.njit(**JIT)
+def lqr_law(p_ace: float, integral: float, soc: float, rega: float, p_agc: float,
+            s0: float, s1: float, p: LqrParams, table: np.ndarray
+            ) -> tuple[float, float, float]:
+    """RegD[k] = clip(−(K1·P_ace + K2·RegA + K3·K_i·I + K4·e), ±C_d), e = S − E/2.
+
+    The law has no state: ``s0``, ``s1`` pass through; ``p_agc`` and ``table`` are unused.
+    """
+    u = -(p.k_ace * p_ace + p.k_rega * rega + p.k_integral * (p.ki * integral)
+          + p.k_soc * (soc - p.soc_mid_mwh))
+    return clip(u, p.regd_cap_mw), s0, s1
+
+
+class LqrController(AgcController):
+    """RegD from a linear state feedback on x = [P_ace, RegA, K_i·I, e]."""
+
+    name = "lqr"
+    law_id = 1
+    law = lqr_law
+
+    @classmethod
+    def from_config(cls, cfg: Config, agc: AgcParams) -> LqrController:
+        """Build the controller with the gain chosen by ``lqr.gain_source``."""
+        return cls(agc, lqr_params(controller_gain(cfg), agc, cfg.bes.energy_mwh,
+                                   cfg.bes.power_mw))

@@ -1,0 +1,137 @@
+"""Plant models: the generator fleet that follows RegA and the BES that follows RegD.
+
+Each model is a compiled scalar step function (numba) over a small parameter tuple, so the
+reference simulator, the fast simulator, the training, the MPC's true plant and the
+runtime's emulator all execute the very same equations (DESIGN.md §2).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+
+from agcctl.config import BesConfig, GeneratorConfig
+
+JIT = {"cache": True, "nogil": True}
+"""Options for every compiled function: cached on disk, releases the GIL."""
+
+
+class GeneratorParams(NamedTuple):
+    """Derived generator-fleet parameters for one tick (see :func:`generator_params`)."""
+
+    capacity_mw: float
+    deadband_mw: float
+    lag_alpha: float
+    ramp_mw_per_tick: float
+
+
+class BesParams(NamedTuple):
+    """Derived BES parameters for one tick (see :func:`bes_params`)."""
+
+    power_mw: float
+    energy_mwh: float
+    soc_min_mwh: float
+    soc_max_mwh: float
+    eta_c: float
+    eta_d: float
+    tick_h: float
+
+
+def generator_params(cfg: GeneratorConfig, dt_s: float) -> GeneratorParams:
+    """Derive per-tick generator parameters from the configuration.
+
+    Args:
+        cfg: Generator section of the configuration.
+        dt_s: Tick length Δ in seconds.
+
+    Returns:
+        Deadband db = share × C_a, exact lag discretization α = 1 − exp(−Δ/T_g), and the
+        ramp limit per tick r·Δ with r = C_a / full_ramp_time_s.
+
+    """
+    cap = cfg.capacity_mw
+    return GeneratorParams(
+        capacity_mw=cap,
+        deadband_mw=cfg.deadband_fraction * cap,
+        lag_alpha=1.0 - math.exp(-dt_s / cfg.governor_time_constant_s),
+        ramp_mw_per_tick=cap / cfg.full_ramp_time_s * dt_s,
+    )
+
+
+def bes_params(cfg: BesConfig, dt_s: float) -> BesParams:
+    """Derive per-tick BES parameters from the configuration.
+
+    Args:
+        cfg: BES section of the configuration.
+        dt_s: Tick length Δ in seconds.
+
+    Returns:
+        Power and energy ratings, SoC bounds in MWh, efficiencies and Δ in hours.
+
+    """
+    energy = cfg.energy_mwh
+    return BesParams(
+        power_mw=cfg.power_mw,
+        energy_mwh=energy,
+        soc_min_mwh=cfg.soc_min_fraction * energy,
+        soc_max_mwh=cfg.soc_max_fraction * energy,
+        eta_c=cfg.charge_efficiency,
+        eta_d=cfg.discharge_efficiency,
+        tick_h=dt_s / 3600.0,
+    )
+
+
+@numba.njit(**JIT)
+def clip(x: float, bound: float) -> float:
+    """Clip ``x`` to ``[-bound, bound]``."""
+    return min(max(x, -bound), bound)
+
+
+@numba.njit(**JIT)
+def generator_step(
+    pg: float, setpoint_prev: float, rega: float, p: GeneratorParams
+) -> tuple[float, float]:
+    """Advance the generator fleet one tick.
+
+    Args:
+        pg: Output Pg[k] (MW).
+        setpoint_prev: Deadband setpoint s[k−1] (MW).
+        rega: Command RegA[k] (MW).
+        p: Generator parameters.
+
+    Returns:
+        ``(Pg[k+1], s[k])``: s[k] = RegA[k] if |RegA[k] − s[k−1]| ≥ db else s[k−1];
+        Pg[k+1] = clip(Pg[k] + clip(α(s[k] − Pg[k]), ±rΔ), ±C_a).
+
+    """
+    setpoint = rega if abs(rega - setpoint_prev) >= p.deadband_mw else setpoint_prev
+    move = clip(p.lag_alpha * (setpoint - pg), p.ramp_mw_per_tick)
+    return clip(pg + move, p.capacity_mw), setpoint
+
+
+@numba.njit(**JIT)
+def bes_step(soc: float, regd: float, p: BesParams) -> tuple[float, float]:
+    """Advance the BES one tick.
+
+    Args:
+        soc: State of charge S[k] (MWh).
+        regd: Command RegD[k] (MW, positive = discharge).
+        p: BES parameters.
+
+    Returns:
+        ``(Pe[k+1], S[k+1])``. Delivered power P = clip(RegD, ±C_d), limited so that SoC
+        stays within [S_min, S_max] during the tick; S[k+1] = S[k] − Δ_h (max(P, 0)/η_d −
+        η_c max(−P, 0)). S[k+1] is clamped to its bounds to absorb floating-point rounding
+        of the limited case (the clamp moves it by at most a few ulp).
+
+    """
+    power = clip(regd, p.power_mw)
+    if power > 0.0:
+        power = min(power, p.eta_d * (soc - p.soc_min_mwh) / p.tick_h)
+        soc_next = soc - p.tick_h * power / p.eta_d
+    else:
+        power = max(power, -(p.soc_max_mwh - soc) / (p.eta_c * p.tick_h))
+        soc_next = soc + p.tick_h * p.eta_c * (-power)
+    return power, min(max(soc_next, p.soc_min_mwh), p.soc_max_mwh)

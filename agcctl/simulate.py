@@ -1,0 +1,173 @@
+"""Closed-loop simulation: a reference path over controller objects and a compiled fast path.
+
+Both run the tick order of DESIGN.md §2:
+
+1. observe P_ace[k] = w[k] + Pg[k] + Pe[k], I[k], S[k];
+2. the controller computes RegA[k], RegD[k];
+3. the plant gives Pg[k+1] from RegA[k] and Pe[k+1], S[k+1] from RegD[k], S[k];
+4. the anti-windup integrator gives I[k+1].
+"""
+
+from __future__ import annotations
+
+import typing
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from agcctl.agc import integrator_step
+from agcctl.controllers import Controller, Observation
+from agcctl.controllers.base import AgcController
+from agcctl.controllers.lookup import LookupController, LookupParams
+from agcctl.controllers.lqr import LqrController, LqrParams
+from agcctl.controllers.pjm import PjmController, PjmParams
+from agcctl.kernel import COLUMNS, closed_loop
+from agcctl.plant import bes_step, generator_step
+from agcctl.system import Plant, PlantState
+
+
+@dataclass
+class SimResult:
+    """Tick series of one run and the state after its last tick.
+
+    Attributes:
+        data: Float64 array of shape (8, n); rows are :data:`agcctl.kernel.COLUMNS`.
+        final: Loop state after the last tick.
+        controller_state: The controller's internal states after the last tick.
+        dt_s: Tick length (s).
+
+    """
+
+    data: np.ndarray
+    final: PlantState
+    controller_state: dict[str, float]
+    dt_s: float
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """Return one series by column name (a view, not a copy)."""
+        return self.data[COLUMNS.index(name)]
+
+    def __len__(self) -> int:
+        return self.data.shape[1]
+
+    def frame(self, start: pd.Timestamp | None = None) -> pd.DataFrame:
+        """Return the series as a DataFrame, indexed by tick or by timestamp from ``start``."""
+        n = len(self)
+        index = (pd.RangeIndex(n, name="tick") if start is None else
+                 pd.date_range(start, periods=n, freq=pd.Timedelta(seconds=self.dt_s),
+                               name="timestamp"))
+        return pd.DataFrame({c: self.data[i] for i, c in enumerate(COLUMNS)}, index=index)
+
+
+def _as_ace(w: np.ndarray) -> np.ndarray:
+    w = np.ascontiguousarray(w, dtype=np.float64)
+    if w.ndim != 1:
+        raise ValueError(f"uncorrected ACE must be one-dimensional, got shape {w.shape}")
+    if not np.all(np.isfinite(w)):
+        raise ValueError(f"uncorrected ACE has a non-finite value at tick "
+                         f"{int(np.flatnonzero(~np.isfinite(w))[0])}")
+    return w
+
+
+def simulate_reference(controller: Controller, w: np.ndarray, plant: Plant,
+                       state: PlantState) -> SimResult:
+    """Run the loop in Python, calling ``controller.step`` once per tick.
+
+    Works with any object that follows the :class:`~agcctl.controllers.Controller`
+    protocol. The controller is used from its current internal state (call ``reset``
+    first for a fresh run).
+
+    Args:
+        controller: The controller.
+        w: Uncorrected ACE per tick (MW).
+        plant: Plant parameters.
+        state: Initial loop state.
+
+    Returns:
+        The tick series and final states.
+
+    """
+    w = _as_ace(w)
+    out = np.empty((len(COLUMNS), w.shape[0]))
+    pg, setpoint, pe, soc, integral = (state.pg, state.setpoint, state.pe, state.soc,
+                                       state.integral)
+    for k in range(w.shape[0]):
+        p_ace = w[k] + pg + pe
+        rega, regd = controller.step(Observation(p_ace, integral, soc, pg, pe))
+        out[:, k] = (w[k], p_ace, rega, regd, pg, pe, soc, integral)
+        pg_next, setpoint = generator_step(pg, setpoint, rega, plant.gen)
+        pe_next, soc = bes_step(soc, regd, plant.bes)
+        integral = integrator_step(integral, p_ace, rega, regd, pg_next, pe_next, plant.agc)
+        pg, pe = pg_next, pe_next
+    return SimResult(out, PlantState(pg, setpoint, pe, soc, integral), controller.state(),
+                     plant.dt_s)
+
+
+_PLACEHOLDERS: dict[type, tuple] = {}
+
+
+def _placeholder(cls: type) -> tuple:
+    """Return an all-zero parameter tuple of ``cls`` for the kernel's unused law arguments."""
+    if cls not in _PLACEHOLDERS:
+        _PLACEHOLDERS[cls] = cls(*(t(0) for t in typing.get_type_hints(cls).values()))
+    return _PLACEHOLDERS[cls]
+
+
+def simulate_fast(controller: AgcController, w: np.ndarray, plant: Plant,
+                  state: PlantState) -> SimResult:
+    """Run the loop in the compiled kernel for a built-in controller.
+
+    Gives the same series as :func:`simulate_reference` for the same controller and
+    inputs. The controller's internal states are read at the start and updated at the
+    end, as if it had been stepped tick by tick.
+
+    Args:
+        controller: A :class:`PjmController`, :class:`LqrController` or
+            :class:`LookupController`.
+        w: Uncorrected ACE per tick (MW).
+        plant: Plant parameters.
+        state: Initial loop state.
+
+    Returns:
+        The tick series and final states.
+
+    Raises:
+        TypeError: For a controller the kernel does not implement.
+
+    """
+    if not isinstance(controller, (PjmController, LqrController, LookupController)):
+        raise TypeError(f"no compiled path for {type(controller).__name__}; "
+                        "use simulate_reference")
+    w = _as_ace(w)
+    out = np.empty((len(COLUMNS), w.shape[0]))
+    cs = controller.state()
+    s = [cs.get(n, 0.0) for n in type(controller).state_names] + [0.0, 0.0]
+    loop_state = np.array([*state.as_array(), cs["rega"], s[0], s[1]])
+    pjm, lqr, lookup = (controller.params if isinstance(controller.params, cls)
+                        else _placeholder(cls) for cls in (PjmParams, LqrParams, LookupParams))
+    closed_loop(w, plant.gen, plant.bes, plant.agc, controller.law_id, pjm, lqr, lookup,
+                controller.table, loop_state, out)
+    controller.reset({"rega": loop_state[5],
+                      **dict(zip(type(controller).state_names, loop_state[6:8]))})
+    return SimResult(out, PlantState(*loop_state[:5]), controller.state(), plant.dt_s)
+
+
+def simulate(controller: Controller, w: np.ndarray, plant: Plant,
+             state: PlantState, *, fast: bool = True) -> SimResult:
+    """Simulate a closed loop, on the compiled path where one exists.
+
+    Args:
+        controller: Any controller; built-in ones run compiled when ``fast``.
+        w: Uncorrected ACE per tick (MW).
+        plant: Plant parameters.
+        state: Initial loop state.
+        fast: Use the compiled path for built-in controllers.
+
+    Returns:
+        The tick series and final states.
+
+    """
+    if fast and isinstance(controller, (PjmController, LqrController, LookupController)):
+        return simulate_fast(controller, w, plant, state)
+    return simulate_reference(controller, w, plant, state)
