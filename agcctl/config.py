@@ -264,6 +264,10 @@ def _build_section(source: str, section: str, cls: type, values: Any) -> Any:
     return cls(**kwargs)
 
 
+REQUIRED_KEYS = ("bes.power_mw", "bes.duration_min")
+"""Keys every config file must set: the storage size is never implied."""
+
+
 def config_from_dict(data: dict, source: str = "<config>", name: str = "default") -> Config:
     """Build and validate a :class:`Config` from a parsed TOML mapping.
 
@@ -276,8 +280,8 @@ def config_from_dict(data: dict, source: str = "<config>", name: str = "default"
         The validated configuration; sections or keys that are absent keep their defaults.
 
     Raises:
-        ConfigError: On an unknown section or key, a wrong type, or a value out of range.
-
+        ConfigError: On an unknown section or key, a wrong type, a value out of range, or
+            a missing required key (:data:`REQUIRED_KEYS`).
     """
     sections = {}
     for section, values in data.items():
@@ -287,6 +291,12 @@ def config_from_dict(data: dict, source: str = "<config>", name: str = "default"
                 + ", ".join(SECTIONS)
             )
         sections[section] = _build_section(source, section, SECTIONS[section], values)
+    for key in REQUIRED_KEYS:
+        section, field_name = key.split(".")
+        if field_name not in data.get(section, {}):
+            raise ConfigError(
+                f"{source}: {key}: missing required key (the storage size must be given)"
+            )
     config = Config(name=name, **sections)
     _check_consistency(config, source)
     return config
