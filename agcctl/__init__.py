@@ -1,3 +1,7 @@
 """agcctl: controller suite for battery energy storage in AGC frequency regulation."""
 
+from agcctl._jit_cache import configure_jit_cache
+
 __version__ = "0.1.0"
+
+configure_jit_cache()

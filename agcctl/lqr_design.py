@@ -17,9 +17,7 @@ K(4) = +8 appears here as −8 on e = S − E/2.
 
 from __future__ import annotations
 
-import control
 import numpy as np
-import scipy.signal
 
 from agcctl.config import Config
 
@@ -72,6 +70,9 @@ def design_gain(cfg: Config, method: str = "lqr") -> np.ndarray:
         ValueError: If ``method`` is unknown.
 
     """
+    import control  # imported here: it is slow to import and only design needs it
+    import scipy.signal
+
     a, b, q, r = design_matrices(cfg)
     if method == "lqr":
         k, _, _ = control.lqr(a, b, q, r)

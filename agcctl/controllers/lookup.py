@@ -76,12 +76,15 @@ def soc_bin(soc: float, p: LookupParams) -> int:
 def lookup_law(p_ace: float, integral: float, soc: float, rega: float, p_agc: float,
                s0: float, s1: float, p: LookupParams, table: np.ndarray
                ) -> tuple[float, float, float]:
-    """RegD[k] = clip(−K^D_p·P_ace − K^D_I·I − f_SoC(S)·e, ±C_d) with e = S − E/2.
+    """RegD[k] = clip(−K^D_p·P_ace − K^D_I·I + f_SoC(S)·e, ±C_d) with e = S − E/2.
 
-    The law has no state: ``s0``, ``s1`` pass through; ``rega`` and ``p_agc`` are unused.
+    The paper writes −f_SoC·e with e the energy drawn from the BES (its B matrix has
+    de/dt = +RegD); on e = S − E/2 the restoring feedback is +f_SoC·e: a full battery
+    (e > 0) discharges, an empty one recharges. ``s0``, ``s1`` pass through; ``rega`` and
+    ``p_agc`` are unused.
     """
     gain = table[soc_bin(soc, p)]
-    regd = clip(-p.kp * p_ace - p.ki * integral - gain * (soc - p.soc_mid_mwh), p.regd_cap_mw)
+    regd = clip(-p.kp * p_ace - p.ki * integral + gain * (soc - p.soc_mid_mwh), p.regd_cap_mw)
     return regd, s0, s1
 
 

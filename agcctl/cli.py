@@ -1,0 +1,150 @@
+"""The ``agcctl`` command line.
+
+Every user error (bad config, bad data, unknown name) ends in one line on stderr and exit
+code 2, with no traceback and no partial output file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from agcctl import __version__
+from agcctl.atomic import atomic_path, write_text_atomic
+from agcctl.config import SIZE_NAMES, Config, describe_fields, load_config
+from agcctl.errors import AgcctlError
+from agcctl.inputs import SPLITS, load_ace
+from agcctl.lqr_design import STATE_NAMES, controller_gain, design_gain
+from agcctl.metrics import compute_metrics
+from agcctl.simulate import simulate
+from agcctl.system import CONTROLLERS, Plant, PlantState, build_controller
+
+EXIT_USAGE = 2
+
+
+def _add_config(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--config", metavar="FILE|SIZE", default=None,
+        help="TOML config file or size name (" + ", ".join(SIZE_NAMES)
+        + "); default size-200mw-15min",
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of the ``agcctl`` command."""
+    parser = argparse.ArgumentParser(
+        prog="agcctl",
+        description="Battery-storage AGC controllers: simulate PJM, LQR and the data-driven "
+        "lookup controller on uncorrected-ACE data.",
+    )
+    parser.add_argument("--version", action="version", version=f"agcctl {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    sim = sub.add_parser(
+        "simulate", help="run one controller in closed loop and write its tick series",
+        description="Run one controller in closed loop on uncorrected ACE; write the tick "
+        "series (parquet) and a metrics summary (JSON), and print the metrics.",
+    )
+    _add_config(sim)
+    sim.add_argument("--controller", default="lookup",
+                     help="one of: " + ", ".join(CONTROLLERS) + " (default lookup)")
+    sim.add_argument("--data", metavar="FILE", default=None,
+                     help="ACE data (CSV/parquet with timestamp, ace_mw); default: the "
+                     "embedded synthetic dataset")
+    sim.add_argument("--split", choices=SPLITS, default=None,
+                     help="part of the data to run on (default: test, the last 15 days, "
+                     "for the default data; all for a user file)")
+    sim.add_argument("--out", metavar="DIR", type=Path, default=None,
+                     help="output folder (default out/simulate-<config>-<controller>)")
+    sim.add_argument("--reference", action="store_true",
+                     help="use the tick-by-tick reference path instead of the compiled one")
+    sim.set_defaults(func=cmd_simulate)
+
+    lqr = sub.add_parser(
+        "lqr", help="print the LQR gain (preset, control.lqr and control.dlqr designs)",
+        description="Print the LQR RegD gain K on x = [P_ace, RegA, K_i*I, e]: the paper's "
+        "preset, the control.lqr design and the control.dlqr design of the config's model.",
+    )
+    _add_config(lqr)
+    lqr.set_defaults(func=cmd_lqr)
+
+    keys = sub.add_parser("config-keys", help="list every config key, unit and default")
+    keys.set_defaults(func=cmd_config_keys)
+    return parser
+
+
+def _metrics(cfg: Config, result) -> dict[str, float]:
+    bes = cfg.bes
+    return compute_metrics(
+        result.frame(), energy_mwh=bes.energy_mwh, power_mw=bes.power_mw,
+        soc_min_mwh=bes.soc_min_fraction * bes.energy_mwh,
+        soc_max_mwh=bes.soc_max_fraction * bes.energy_mwh, dt_s=cfg.simulation.dt_s,
+    )
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Run ``agcctl simulate``."""
+    cfg = load_config(args.config)
+    controller = build_controller(cfg, args.controller)
+    ace = load_ace(args.data, args.split)
+    plant = Plant.from_config(cfg)
+    result = simulate(controller, ace.values, plant, PlantState.from_config(cfg),
+                      fast=not args.reference)
+    metrics = _metrics(cfg, result)
+    out = args.out or Path("out") / f"simulate-{cfg.name}-{args.controller}"
+    with atomic_path(out / "series.parquet") as tmp:
+        result.frame(start=ace.start).to_parquet(tmp)
+    summary = {"config": cfg.name, "controller": args.controller, "data": ace.source,
+               "split": ace.split, "ticks": len(result), "metrics": metrics}
+    write_text_atomic(out / "metrics.json", json.dumps(summary, indent=2) + "\n")
+    print(f"{cfg.name} · {args.controller} · {ace.source} [{ace.split}] · "
+          f"{len(result):,} ticks")
+    for key, value in metrics.items():
+        print(f"  {key:24s} {value:14.6g}")
+    print(f"wrote {out / 'series.parquet'} and {out / 'metrics.json'}")
+    return 0
+
+
+def cmd_lqr(args: argparse.Namespace) -> int:
+    """Run ``agcctl lqr``."""
+    cfg = load_config(args.config)
+    rows = {"preset (paper)": np.asarray(cfg.lqr.preset_gain, dtype=float),
+            "control.lqr": design_gain(cfg, "lqr"),
+            "control.dlqr (ZOH)": design_gain(cfg, "dlqr")}
+    print(f"{cfg.name}: RegD = -K x, x = [{', '.join(STATE_NAMES)}]")
+    for label, k in rows.items():
+        print(f"  {label:20s} " + "  ".join(f"{v:10.4f}" for v in k))
+    print(f"in use (lqr.gain_source = {cfg.lqr.gain_source}): "
+          + "  ".join(f"{v:.4f}" for v in controller_gain(cfg)))
+    return 0
+
+
+def cmd_config_keys(args: argparse.Namespace) -> int:
+    """Run ``agcctl config-keys``."""
+    for key, unit, default, doc, expected in describe_fields():
+        print(f"{key:38s} {str(default):28s} {unit:10s} {doc}"
+              + (f" ({expected})" if expected else ""))
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``agcctl`` command; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except AgcctlError as exc:
+        print(f"agcctl: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except BrokenPipeError:  # output piped into a reader that stopped early (e.g. head)
+        sys.stderr.close()
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,95 @@
+"""Uncorrected-ACE input for a run: the embedded synthetic dataset or a user file."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from agcctl.data.readers import read_signals
+from agcctl.data.synthetic import default_dataset, train_test_split
+from agcctl.errors import DataError
+
+SPLITS = ("train", "test", "all")
+"""Parts of a dataset a run can use: the first ``train_days`` days, the rest, or all."""
+
+TRAIN_DAYS = 30.0
+"""Default training length (days): the paper trains on 30 days and tests on 15."""
+
+
+@dataclass(frozen=True)
+class AceSeries:
+    """A contiguous uncorrected-ACE series at the 2-s tick.
+
+    Attributes:
+        values: ACE per tick (MW), float64.
+        start: Timestamp of the first tick.
+        source: Human-readable origin (file name or "synthetic default").
+        split: The part of the data it is (``train``, ``test`` or ``all``).
+    """
+
+    values: np.ndarray
+    start: pd.Timestamp
+    source: str
+    split: str
+
+
+def load_ace_frame(data: str | Path | None) -> tuple[pd.DataFrame, str]:
+    """Load an ACE frame: the synthetic default dataset, or a validated file with ``ace_mw``.
+
+    Args:
+        data: Path of a canonical long file (CSV or parquet with ``timestamp`` and
+            ``ace_mw``), or None for the embedded synthetic dataset.
+
+    Returns:
+        ``(frame, source)``: a frame with a 2-s DatetimeIndex and column ``ace_mw``.
+
+    Raises:
+        DataError: If the file is unreadable, fails validation, has no ``ace_mw`` column or
+            is not one contiguous series.
+    """
+    if data is None:
+        return default_dataset(), "synthetic default"
+    signals = read_signals(data)
+    if "ace_mw" not in signals.frame.columns:
+        raise DataError(
+            f"{data}: no ace_mw column (found {', '.join(signals.frame.columns)}); "
+            "simulation needs uncorrected ACE in MW"
+        )
+    segments = signals.segments()
+    if len(segments) > 1:
+        raise DataError(f"{data}: ACE has {len(segments)} separate segments; a run needs "
+                        "one contiguous series")
+    return signals.frame[["ace_mw"]], Path(data).name
+
+
+def load_ace(data: str | Path | None, split: str | None = None,
+             train_days: float = TRAIN_DAYS) -> AceSeries:
+    """Load the ACE series of a run.
+
+    Args:
+        data: File path, or None for the embedded synthetic dataset.
+        split: ``train``, ``test`` or ``all``; None means ``test`` for the default data and
+            ``all`` for a user file.
+        train_days: Length of the training part (days).
+
+    Returns:
+        The selected contiguous series.
+
+    Raises:
+        DataError: On bad data, or if the selected part is empty.
+    """
+    frame, source = load_ace_frame(data)
+    split = split or ("test" if data is None else "all")
+    if split not in SPLITS:
+        raise DataError(f"unknown split {split!r}; expected one of {', '.join(SPLITS)}")
+    if split != "all":
+        try:
+            train, test = train_test_split(frame, train_days)
+        except ValueError as exc:
+            raise DataError(f"{source}: cannot split {train_days:g} training days: {exc}; "
+                            "use --split all") from None
+        frame = train if split == "train" else test
+    return AceSeries(frame["ace_mw"].to_numpy(dtype=np.float64), frame.index[0], source, split)

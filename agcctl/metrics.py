@@ -1,0 +1,172 @@
+"""Performance metrics of one closed-loop simulation result.
+
+A result is a set of equal-length float arrays per tick ``k`` (see ``docs/metrics.md``):
+``p_ace`` (corrected ACE, MW), ``regd`` (RegD command, MW), ``pe`` (BES response at the
+start of tick ``k``, MW, positive = discharge) and ``soc`` (state of charge at the start
+of tick ``k``, MWh). Other columns (``w``, ``rega``, ``pg``, ``integral``) may be present
+and are ignored. Each metric is a small function of plain arrays; :func:`compute_metrics`
+validates the inputs once and composes them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from agcctl.pjm_score import performance_score
+
+REQUIRED_SERIES = ("p_ace", "regd", "pe", "soc")
+"""Columns that :func:`compute_metrics` needs."""
+
+SOC_LIMIT_TOL = 1e-9
+"""A tick is 'at a SoC limit' when soc is within ``SOC_LIMIT_TOL · E`` of a bound."""
+
+SECONDS_PER_HOUR = 3600.0
+
+
+def ace2_mean(p_ace: np.ndarray) -> float:
+    """Mean squared corrected ACE (MW²), the paper's first index."""
+    return float(np.mean(np.square(p_ace)))
+
+
+def ace_rms(p_ace: np.ndarray) -> float:
+    """Root-mean-square corrected ACE (MW)."""
+    return float(np.sqrt(ace2_mean(p_ace)))
+
+
+def ace_p99_abs(p_ace: np.ndarray) -> float:
+    """99th percentile of ``|P_ace|`` (MW), linear interpolation between order statistics."""
+    return float(np.percentile(np.abs(p_ace), 99.0))
+
+
+def soc_deviation(soc: np.ndarray, energy_mwh: float) -> np.ndarray:
+    """SoC deviation ``e = soc − E/2`` (MWh)."""
+    return soc - 0.5 * energy_mwh
+
+
+def e2_mean(soc: np.ndarray, energy_mwh: float) -> float:
+    """Mean squared SoC deviation ``mean(e²)`` (MWh²), the paper's second index."""
+    return float(np.mean(np.square(soc_deviation(soc, energy_mwh))))
+
+
+def throughput_mwh(pe: np.ndarray, dt_s: float = 2.0) -> float:
+    """Energy moved at the BES terminals, discharged plus charged: ``Σ|pe|·Δ/3600`` (MWh)."""
+    return float(np.sum(np.abs(pe)) * dt_s / SECONDS_PER_HOUR)
+
+
+def equivalent_full_cycles(pe: np.ndarray, energy_mwh: float, dt_s: float = 2.0) -> float:
+    """Equivalent full cycles ``throughput / (2·E)`` (one cycle = E out and E in)."""
+    return throughput_mwh(pe, dt_s) / (2.0 * energy_mwh)
+
+
+def share_at_soc_limits(
+    soc: np.ndarray, energy_mwh: float, soc_min_mwh: float, soc_max_mwh: float
+) -> float:
+    """Share of ticks (0–1) with soc within ``SOC_LIMIT_TOL · E`` of ``S_min`` or ``S_max``."""
+    tol = SOC_LIMIT_TOL * energy_mwh
+    at_limit = (np.abs(soc - soc_min_mwh) <= tol) | (np.abs(soc - soc_max_mwh) <= tol)
+    return float(np.mean(at_limit))
+
+
+def pjm_metrics(regd: np.ndarray, pe: np.ndarray, power_mw: float, dt_s: float) -> dict[str, float]:
+    """Return the PJM score fields: pjm_score, pjm_accuracy, pjm_delay, pjm_precision."""
+    score = performance_score(regd, pe, power_mw, dt_s=dt_s)
+    return {
+        "pjm_score": score.score,
+        "pjm_accuracy": score.accuracy,
+        "pjm_delay": score.delay,
+        "pjm_precision": score.precision,
+    }
+
+
+def compute_metrics(
+    series: Mapping[str, Any] | pd.DataFrame,
+    *,
+    energy_mwh: float,
+    power_mw: float,
+    soc_min_mwh: float,
+    soc_max_mwh: float,
+    dt_s: float = 2.0,
+) -> dict[str, float]:
+    """Compute every metric of one simulation result.
+
+    Args:
+        series: Mapping or DataFrame with at least the columns ``p_ace``, ``regd``,
+            ``pe`` and ``soc`` (equal length, finite, one value per tick).
+        energy_mwh: BES energy rating ``E`` (MWh).
+        power_mw: BES power rating ``C_d`` (MW).
+        soc_min_mwh: Lower SoC bound ``S_min`` (MWh).
+        soc_max_mwh: Upper SoC bound ``S_max`` (MWh).
+        dt_s: Tick length ``Δ`` (s).
+
+    Returns:
+        ``ace2_mean`` (MW²), ``e2_mean`` (MWh²), ``ace_rms`` (MW), ``ace_p99_abs`` (MW),
+        ``throughput_mwh`` (MWh), ``equivalent_full_cycles`` (-),
+        ``share_at_soc_limits`` (-), and ``pjm_score``, ``pjm_accuracy``,
+        ``pjm_delay``, ``pjm_precision`` (-, NaN if the run is shorter than one
+        scoring window plus the maximum shift).
+
+    Raises:
+        ValueError: If a column is missing, not one-dimensional, empty, of a different
+            length than the others or not finite, if a rating or bound is invalid, or
+            if ``dt_s`` does not divide the PJM scoring sample of 10 s.
+
+    """
+    _check_ratings(energy_mwh, power_mw, soc_min_mwh, soc_max_mwh, dt_s)
+    arrays = _required_arrays(series)
+    p_ace, regd, pe, soc = (arrays[name] for name in REQUIRED_SERIES)
+    metrics = {
+        "ace2_mean": ace2_mean(p_ace),
+        "e2_mean": e2_mean(soc, energy_mwh),
+        "ace_rms": ace_rms(p_ace),
+        "ace_p99_abs": ace_p99_abs(p_ace),
+        "throughput_mwh": throughput_mwh(pe, dt_s),
+        "equivalent_full_cycles": equivalent_full_cycles(pe, energy_mwh, dt_s),
+        "share_at_soc_limits": share_at_soc_limits(soc, energy_mwh, soc_min_mwh, soc_max_mwh),
+    }
+    metrics.update(pjm_metrics(regd, pe, power_mw, dt_s))
+    return metrics
+
+
+def _check_positive(name: str, value: float) -> None:
+    """Raise ValueError unless ``value`` is a finite positive number."""
+    if not (np.isfinite(value) and value > 0):
+        raise ValueError(f"{name} = {value!r}: expected a finite positive number")
+
+
+def _check_ratings(
+    energy_mwh: float, power_mw: float, soc_min_mwh: float, soc_max_mwh: float, dt_s: float
+) -> None:
+    """Validate the BES ratings, SoC bounds and tick length."""
+    _check_positive("energy_mwh", energy_mwh)
+    _check_positive("power_mw", power_mw)
+    _check_positive("dt_s", dt_s)
+    if not (np.isfinite(soc_min_mwh) and np.isfinite(soc_max_mwh) and soc_min_mwh < soc_max_mwh):
+        raise ValueError(
+            f"soc bounds [{soc_min_mwh!r}, {soc_max_mwh!r}]: "
+            "expected finite soc_min_mwh < soc_max_mwh"
+        )
+
+
+def _required_arrays(series: Mapping[str, Any] | pd.DataFrame) -> dict[str, np.ndarray]:
+    """Extract the required columns as float arrays and check shape and finiteness."""
+    missing = [name for name in REQUIRED_SERIES if name not in series]
+    if missing:
+        raise ValueError(f"missing series: {', '.join(missing)}")
+    arrays = {name: np.asarray(series[name], dtype=float) for name in REQUIRED_SERIES}
+    lengths = {name: values.shape for name, values in arrays.items()}
+    for name, values in arrays.items():
+        if values.ndim != 1:
+            raise ValueError(f"series {name!r} must be one-dimensional, got shape {values.shape}")
+        if values.size == 0:
+            raise ValueError(f"series {name!r} is empty")
+        if not np.all(np.isfinite(values)):
+            bad = int(np.flatnonzero(~np.isfinite(values))[0])
+            raise ValueError(f"series {name!r} has a non-finite value at tick {bad}")
+    if len(set(lengths.values())) > 1:
+        detail = ", ".join(f"{name}={shape[0]}" for name, shape in lengths.items())
+        raise ValueError(f"series differ in length: {detail}")
+    return arrays

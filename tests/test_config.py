@@ -1,0 +1,95 @@
+"""Configuration files: defaults, the six sizes, and validation messages."""
+
+import pytest
+import tomllib
+
+from agcctl.config import (
+    CONFIG_DIR,
+    SIZE_NAMES,
+    Config,
+    config_from_dict,
+    config_to_dict,
+    load_config,
+)
+from agcctl.errors import ConfigError
+
+
+def test_defaults_file_equals_builtin_defaults():
+    data = tomllib.loads((CONFIG_DIR / "defaults.toml").read_text())
+    assert data == config_to_dict(Config())
+
+
+@pytest.mark.parametrize("name", SIZE_NAMES)
+def test_size_files_load(name):
+    cfg = load_config(name)
+    mw, minutes = name.removeprefix("size-").removesuffix("min").split("mw-")
+    assert cfg.bes.power_mw == float(mw)
+    assert cfg.bes.energy_mwh == pytest.approx(float(mw) * float(minutes) / 60)
+    assert cfg.generator.capacity_mw == 400.0
+
+
+def test_load_by_path_and_default(tmp_path):
+    assert load_config().name == "size-200mw-15min"
+    p = tmp_path / "mine.toml"
+    p.write_text("[bes]\npower_mw = 50\nduration_min = 30\n")
+    assert load_config(p).bes.energy_mwh == 25.0
+
+
+def write(tmp_path, text):
+    p = tmp_path / "bad.toml"
+    p.write_text("[bes]\npower_mw = 200.0\nduration_min = 15.0\n" + text)
+    return p
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("[generator]\ncapacity = 400\n", r"generator\.capacity: unknown key"),
+    ("[nonsense]\nx = 1\n", r"unknown section \[nonsense\]"),
+    ("[generator]\ncapacity_mw = -400.0\n", r"generator\.capacity_mw = -400\.0: expected a "
+     r"positive number"),
+    ("[bes.x]\n", r"bes\.x: unknown key"),
+    ("[agc]\nki_per_min = \"fast\"\n", r"agc\.ki_per_min = 'fast': expected a number"),
+    ("[lqr]\ngain_source = \"magic\"\n", r"lqr\.gain_source = 'magic': expected one of"),
+    ("[lqr]\npreset_gain = [1, 2]\n", r"lqr\.preset_gain = \[1, 2\]: expected a list of 4"),
+    ("[lookup]\nbins = 0\n", r"lookup\.bins = 0: expected a positive integer"),
+    ("[pjm]\nconditional = 1\n", r"pjm\.conditional = 1: expected true or false"),
+    ("[simulation]\ndt_s = nan\n", r"simulation\.dt_s = nan: expected a finite number"),
+])
+def test_validation_names_file_key_and_value(tmp_path, text, expected):
+    p = write(tmp_path, text)
+    with pytest.raises(ConfigError, match=expected) as info:
+        load_config(p)
+    assert str(p) in str(info.value)
+    assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("key, value", [
+    ("charge_efficiency", 0.0), ("charge_efficiency", 1.2), ("discharge_efficiency", -0.5),
+    ("power_mw", -10.0), ("duration_min", 0.0), ("soc_min_fraction", 1.5),
+])
+def test_bes_ranges(tmp_path, key, value):
+    data = {"bes": {"power_mw": 200.0, "duration_min": 15.0, key: value}}
+    with pytest.raises(ConfigError, match=rf"bes\.{key} = {value!r}"):
+        config_from_dict(data, source="x.toml")
+
+
+def test_missing_required_key(tmp_path):
+    p = tmp_path / "m.toml"
+    p.write_text("[bes]\npower_mw = 200.0\n")
+    with pytest.raises(ConfigError, match=r"bes\.duration_min: missing required key"):
+        load_config(p)
+
+
+def test_inconsistent_soc_bounds():
+    data = {"bes": {"power_mw": 1.0, "duration_min": 1.0, "soc_min_fraction": 0.8,
+                    "soc_max_fraction": 0.2}}
+    with pytest.raises(ConfigError, match="soc_min_fraction"):
+        config_from_dict(data)
+
+
+def test_not_found_and_not_toml(tmp_path):
+    with pytest.raises(ConfigError, match="config file not found"):
+        load_config(tmp_path / "nope.toml")
+    p = tmp_path / "x.toml"
+    p.write_text("[bes\n")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(p)
