@@ -77,9 +77,9 @@ def test_lookup_tick_by_hand_and_bins():
     c = build_controller(cfg, "lookup", table=table)
     soc = 37.6  # S/E = 0.752 → bin 376
     _, regd = c.step(Observation(p_ace=20.0, integral=3.0, soc=soc))
-    assert regd == pytest.approx(-1.0 * 20.0 - 0.8 * 3.0 - 3.76 * (soc - 25.0))
+    assert regd == pytest.approx(-1.0 * 20.0 - 0.8 * 3.0 + 3.76 * (soc - 25.0))
     _, regd_full = c.step(Observation(p_ace=0.0, integral=0.0, soc=50.0))  # S = E → last bin
-    assert regd_full == pytest.approx(-4.99 * 25.0)
+    assert regd_full == pytest.approx(4.99 * 25.0)  # full: discharge toward E/2
 
 
 def test_regd_is_clipped_to_power_rating(cfg):
