@@ -37,6 +37,8 @@ class BesParams(NamedTuple):
     eta_c: float
     eta_d: float
     tick_h: float
+    ticks_per_h: float
+    inv_eta_d: float
 
 
 def generator_params(cfg: GeneratorConfig, dt_s: float) -> GeneratorParams:
@@ -68,7 +70,8 @@ def bes_params(cfg: BesConfig, dt_s: float) -> BesParams:
         dt_s: Tick length Δ in seconds.
 
     Returns:
-        Power and energy ratings, SoC bounds in MWh, efficiencies and Δ in hours.
+        Power and energy ratings, SoC bounds in MWh, efficiencies, Δ in hours and the
+        reciprocals the step multiplies by (ticks per hour, 1/η_d).
 
     """
     energy = cfg.energy_mwh
@@ -80,6 +83,8 @@ def bes_params(cfg: BesConfig, dt_s: float) -> BesParams:
         eta_c=cfg.charge_efficiency,
         eta_d=cfg.discharge_efficiency,
         tick_h=dt_s / 3600.0,
+        ticks_per_h=3600.0 / dt_s,
+        inv_eta_d=1.0 / cfg.discharge_efficiency,
     )
 
 
@@ -129,9 +134,9 @@ def bes_step(soc: float, regd: float, p: BesParams) -> tuple[float, float]:
     """
     power = clip(regd, p.power_mw)
     if power > 0.0:
-        power = min(power, p.eta_d * (soc - p.soc_min_mwh) / p.tick_h)
-        soc_next = soc - p.tick_h * power / p.eta_d
+        power = min(power, p.eta_d * (soc - p.soc_min_mwh) * p.ticks_per_h)
+        soc_next = soc - p.tick_h * power * p.inv_eta_d
     else:
-        power = max(power, -(p.soc_max_mwh - soc) / (p.eta_c * p.tick_h))
+        power = max(power, -(p.soc_max_mwh - soc) * p.ticks_per_h / p.eta_c)
         soc_next = soc + p.tick_h * p.eta_c * (-power)
     return power, min(max(soc_next, p.soc_min_mwh), p.soc_max_mwh)

@@ -20,7 +20,7 @@ class LookupParams(NamedTuple):
 
     kp: float
     ki: float
-    energy_mwh: float
+    bins_per_mwh: float
     soc_mid_mwh: float
     bins: int
     regd_cap_mw: float
@@ -31,7 +31,7 @@ def lookup_params(cfg: Config) -> LookupParams:
     lk = cfg.lookup
     energy = cfg.bes.energy_mwh
     ki = integral_gain(lk.ki_per_min, cfg.agc.integral_time_s)
-    return LookupParams(lk.kp, ki, energy, energy / 2.0, lk.bins, cfg.bes.power_mw)
+    return LookupParams(lk.kp, ki, lk.bins / energy, energy / 2.0, lk.bins, cfg.bes.power_mw)
 
 
 def load_table(path: str | Path, bins: int) -> np.ndarray:
@@ -68,7 +68,7 @@ def load_table(path: str | Path, bins: int) -> np.ndarray:
 @numba.njit(**JIT)
 def soc_bin(soc: float, p: LookupParams) -> int:
     """Index n of the SoC bin [n/N, (n+1)/N) of S/E, clamped to [0, N−1]."""
-    n = int(soc / p.energy_mwh * p.bins)
+    n = int(soc * p.bins_per_mwh)
     return min(max(n, 0), p.bins - 1)
 
 
