@@ -26,6 +26,9 @@ from agcctl.system import CONTROLLERS, Plant, PlantState, build_controller
 
 EXIT_USAGE = 2
 
+COMMAND_MODULES: tuple = ()
+"""``add_commands(subparsers)`` functions of the command modules (``agcctl/cli_*.py``)."""
+
 
 def _add_config(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
@@ -75,6 +78,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     keys = sub.add_parser("config-keys", help="list every config key, unit and default")
     keys.set_defaults(func=cmd_config_keys)
+
+    # commands defined in their own modules: each adds its subparsers
+    for add_commands in COMMAND_MODULES:
+        add_commands(sub)
     return parser
 
 
