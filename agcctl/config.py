@@ -199,6 +199,30 @@ class LookupConfig:
 
 
 @dataclass(frozen=True)
+class TrainingConfig:
+    """Best-hindsight training of the lookup table (paper §III, DESIGN.md §3)."""
+
+    window_ticks: int = _param(
+        450, "ticks", "window length T (450 = 15 min at 2 s)", _positive, "a positive integer"
+    )
+    soc_weight: float = _param(
+        60.0, "1/MWh^2·MW^2", "w_e of J = Σ P_ace² + w_e·e² when not tuned", *NON_NEGATIVE
+    )
+
+
+@dataclass(frozen=True)
+class MpcConfig:
+    """Hindsight MPC reference (DESIGN.md §2)."""
+
+    horizon_ticks: int = _param(
+        450, "ticks", "prediction horizon N (450 = 15 min)", _positive, "a positive integer"
+    )
+    replan_ticks: int = _param(
+        1, "ticks", "replan every m ticks", _positive, "a positive integer"
+    )
+
+
+@dataclass(frozen=True)
 class Config:
     """A complete configuration: one storage size with all model and controller settings."""
 
@@ -210,6 +234,8 @@ class Config:
     pjm: PjmConfig = field(default_factory=PjmConfig)
     lqr: LqrConfig = field(default_factory=LqrConfig)
     lookup: LookupConfig = field(default_factory=LookupConfig)
+    training: TrainingConfig = field(default_factory=TrainingConfig)
+    mpc: MpcConfig = field(default_factory=MpcConfig)
 
 
 SECTIONS: dict[str, type] = {
