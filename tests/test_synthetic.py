@@ -33,7 +33,8 @@ def ace_45_days() -> np.ndarray:
 
 def only(**kwargs) -> SyntheticAceParams:
     """Default parameters with every part switched off except those given."""
-    off = {"slow_std_mw": 0.0, "fast_std_mw": 0.0, "event_rate_per_day": 0.0}
+    off = {"slow_std_mw": 0.0, "fast_std_mw": 0.0, "event_rate_per_day": 0.0,
+           "fast_volatility_std": 0.0}
     off["daily_amplitude_mw"] = 0.0
     return dataclasses.replace(PARAMS, **{**off, **kwargs})
 
@@ -79,7 +80,7 @@ def test_heavy_tails(ace_45_days):
 
 def test_std_matches_configured_target(ace_45_days):
     target = nominal_std_mw(PARAMS)
-    assert 250.0 <= target <= 300.0
+    assert 200.0 <= target <= 300.0  # calibrated: ≈ 250 MW (docs/synthetic-data.md)
     assert abs(np.std(ace_45_days) / target - 1.0) < 0.3
     assert abs(np.mean(ace_45_days)) < 0.3 * target
 
@@ -89,17 +90,45 @@ def test_std_matches_configured_target(ace_45_days):
     [
         {"slow_std_mw": 180.0},
         {"fast_std_mw": 170.0},
+        {"fast_std_mw": 170.0, "fast_volatility_std": 0.4},
     ],
 )
 def test_ar_parts_are_stationary_with_the_configured_std(part):
     x = generate_ace(only(**part), 45, seed=2)
-    (std,) = part.values()
+    std = next(iter(part.values()))
     assert np.std(x) == pytest.approx(std, rel=0.1)
     assert np.std(x[:TICKS_PER_DAY]) == pytest.approx(std, rel=0.35)  # no start-up transient
 
 
+def test_volatility_raises_kurtosis_of_the_fast_part():
+    calm = generate_ace(only(fast_std_mw=100.0, fast_volatility_std=0.0), 10, seed=4)
+    busy = generate_ace(only(fast_std_mw=100.0, fast_volatility_std=0.4), 10, seed=4)
+    assert scipy.stats.kurtosis(busy) > scipy.stats.kurtosis(calm) + 0.5
+    hourly = busy.reshape(-1, 1800).std(axis=1)
+    assert hourly.max() / hourly.min() > 2.0  # calm and busy hours alternate
+
+
+def test_default_dataset_is_cached(tmp_path, monkeypatch):
+    monkeypatch.setenv("AGCCTL_CACHE", str(tmp_path))
+    first = default_dataset(n_days=1, seed=5)
+    (entry,) = (tmp_path / "data").glob("*.parquet")
+
+    def not_again(*args, **kwargs):
+        raise AssertionError("generated although cached")
+
+    monkeypatch.setattr("agcctl.data.synthetic.generate_ace", not_again)
+    pd.testing.assert_frame_equal(default_dataset(n_days=1, seed=5), first, check_freq=False)
+    with pytest.raises(AssertionError, match="generated although cached"):
+        default_dataset(n_days=1, seed=6)  # another seed is another entry
+    entry.write_bytes(b"truncated")
+    monkeypatch.undo()
+    monkeypatch.setenv("AGCCTL_CACHE", str(tmp_path))
+    pd.testing.assert_frame_equal(default_dataset(n_days=1, seed=5), first, check_freq=False)
+    assert pd.read_parquet(entry).equals(first)  # the broken entry was rebuilt
+
+
 def test_fast_part_autocorrelation_matches_time_constant():
-    x = generate_ace(only(fast_std_mw=100.0), 10, seed=1)
+    x = generate_ace(only(fast_std_mw=100.0, fast_volatility_std=0.0), 10, seed=1)
     lag = int(PARAMS.fast_tau_s / PARAMS.dt_s)
     rho = np.corrcoef(x[:-lag], x[lag:])[0, 1]
     assert rho == pytest.approx(np.exp(-lag * PARAMS.dt_s / PARAMS.fast_tau_s), abs=0.05)
@@ -181,7 +210,7 @@ def write(tmp_path, text: str):
         ("[daily]\npeak_hour = 24\n", "daily.peak_hour = 24: expected a number in \\[0, 24\\)"),
         (
             "[events]\namplitude_min_mw = 600\n",
-            "events.amplitude_min_mw = 600: expected at most events.amplitude_max_mw = 500",
+            "events.amplitude_min_mw = 600: expected at most events.amplitude_max_mw = 311.5",
         ),
         (
             "[events]\nramp_s = 400\n",

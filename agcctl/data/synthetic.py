@@ -6,7 +6,9 @@ the sum of four independent parts (see ``docs/synthetic-data.md``):
 - **slow**: a stationary Ornstein–Uhlenbeck process sampled exactly at Δ, i.e. an AR(1)
   ``x[k+1] = a·x[k] + σ·√(1−a²)·ε[k]`` with ``a = exp(−Δ/τ)`` and Gaussian ``ε``;
 - **fast**: the same AR(1) with a short time constant and Student-t innovations
-  (scaled to unit variance), the heavy-tailed "noise" that RegD is meant to absorb;
+  (scaled to unit variance), the heavy-tailed "noise" that RegD is meant to absorb,
+  multiplied by a slowly varying volatility ``exp(s·z − s²)`` (``z`` a unit OU process),
+  so that calm and busy hours alternate as in PJM's hourly RegD mileage;
 - **events**: sustained imbalances (e.g. a lost unit, a schedule error) arriving as a
   Poisson process, each a trapezoid of random sign, plateau amplitude, total duration
   and linear ramps in and out — these are what drain (or fill) the storage;
@@ -33,6 +35,7 @@ import pandas as pd
 import tomllib
 from scipy.signal import lfilter
 
+from agcctl.data.cache import cache_key, cached_frame
 from agcctl.errors import ConfigError
 
 DEFAULT_TOML = Path(__file__).resolve().parents[2] / "data" / "synthetic.toml"
@@ -73,6 +76,10 @@ class SyntheticAceParams:
             TOML ``fast.std_mw``.
         fast_dof: Degrees of freedom of the Student-t innovations of the fast
             component (-, > 2). TOML ``fast.dof``.
+        fast_volatility_std: Standard deviation s of the fast component's log-volatility
+            (-, 0 = constant volatility). TOML ``fast.volatility_std``.
+        fast_volatility_tau_s: Time constant of the log-volatility OU process (s).
+            TOML ``fast.volatility_tau_s``.
         event_rate_per_day: Mean number of sustained events per day (1/day).
             TOML ``events.rate_per_day``.
         event_duration_min_s: Shortest total event duration, ramps included (s).
@@ -93,16 +100,18 @@ class SyntheticAceParams:
     """
 
     dt_s: float = _param(2.0, "sampling.dt_s", _POSITIVE)
-    slow_tau_s: float = _param(1500.0, "slow.tau_s", _POSITIVE)
-    slow_std_mw: float = _param(180.0, "slow.std_mw", _NON_NEGATIVE)
-    fast_tau_s: float = _param(45.0, "fast.tau_s", _POSITIVE)
-    fast_std_mw: float = _param(170.0, "fast.std_mw", _NON_NEGATIVE)
-    fast_dof: float = _param(4.0, "fast.dof", _DOF)
-    event_rate_per_day: float = _param(5.0, "events.rate_per_day", _NON_NEGATIVE)
+    slow_tau_s: float = _param(2540.0, "slow.tau_s", _POSITIVE)
+    slow_std_mw: float = _param(145.7, "slow.std_mw", _NON_NEGATIVE)
+    fast_tau_s: float = _param(26.02, "fast.tau_s", _POSITIVE)
+    fast_std_mw: float = _param(183.7, "fast.std_mw", _NON_NEGATIVE)
+    fast_dof: float = _param(4.053, "fast.dof", _DOF)
+    fast_volatility_std: float = _param(0.2502, "fast.volatility_std", _NON_NEGATIVE)
+    fast_volatility_tau_s: float = _param(3600.0, "fast.volatility_tau_s", _POSITIVE)
+    event_rate_per_day: float = _param(5.461, "events.rate_per_day", _NON_NEGATIVE)
     event_duration_min_s: float = _param(600.0, "events.duration_min_s", _POSITIVE)
     event_duration_max_s: float = _param(3600.0, "events.duration_max_s", _POSITIVE)
     event_amplitude_min_mw: float = _param(200.0, "events.amplitude_min_mw", _NON_NEGATIVE)
-    event_amplitude_max_mw: float = _param(500.0, "events.amplitude_max_mw", _NON_NEGATIVE)
+    event_amplitude_max_mw: float = _param(311.5, "events.amplitude_max_mw", _NON_NEGATIVE)
     event_ramp_s: float = _param(300.0, "events.ramp_s", _NON_NEGATIVE)
     daily_amplitude_mw: float = _param(25.0, "daily.amplitude_mw", _NON_NEGATIVE)
     daily_peak_hour: float = _param(18.0, "daily.peak_hour", _HOUR)
@@ -231,12 +240,12 @@ def generate_ace(params: SyntheticAceParams, n_days: float, seed: int) -> np.nda
 
     """
     n = n_ticks(n_days, params.dt_s)
-    slow_rng, fast_rng, event_rng = (
+    slow_rng, fast_rng, event_rng, volatility_rng = (
         np.random.Generator(np.random.PCG64(child))
-        for child in np.random.SeedSequence(seed).spawn(3)
+        for child in np.random.SeedSequence(seed).spawn(4)
     )
     ace = _slow_component(params, n, slow_rng)
-    ace += _fast_component(params, n, fast_rng)
+    ace += _fast_component(params, n, fast_rng) * _volatility(params, n, volatility_rng)
     ace += render_events(draw_events(params, n, event_rng), n, params.dt_s, params.event_ramp_s)
     ace += _daily_component(params, n)
     return ace
@@ -266,6 +275,19 @@ def _fast_component(params: SyntheticAceParams, n: int, rng: np.random.Generator
     dof = params.fast_dof
     draws = rng.standard_t(dof, n) * math.sqrt((dof - 2.0) / dof)
     return _stationary_ar1(draws, params.fast_tau_s, params.dt_s, params.fast_std_mw)
+
+
+def _volatility(params: SyntheticAceParams, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Volatility ``exp(s·z − s²)`` of the fast part, ``z`` a unit-variance OU process.
+
+    ``E[exp(2(s·z − s²))] = 1``, so the fast part keeps its configured variance while its
+    kurtosis grows (by the factor ``exp(4s²)`` for a Gaussian fast part).
+    """
+    s = params.fast_volatility_std
+    if s == 0:
+        return np.ones(n)
+    z = _stationary_ar1(rng.standard_normal(n), params.fast_volatility_tau_s, params.dt_s, 1.0)
+    return np.exp(s * z - s * s)
 
 
 @dataclass(frozen=True)
@@ -369,25 +391,39 @@ def nominal_std_mw(params: SyntheticAceParams) -> float:
 
 
 def default_dataset(
-    n_days: float = 45, seed: int = DEFAULT_SEED, params: SyntheticAceParams | None = None
+    n_days: float = 45,
+    seed: int = DEFAULT_SEED,
+    params: SyntheticAceParams | None = None,
+    cache: bool = True,
 ) -> pd.DataFrame:
     """Synthetic ACE as a frame indexed by timestamp, starting at :data:`DEFAULT_START`.
+
+    The frame is generated on first use and cached as parquet (:mod:`agcctl.data.cache`)
+    under a hash of the parameters, length, seed and this module's source.
 
     Args:
         n_days: Length of the record (days); 45 = the paper's 30 training + 15 test days.
         seed: Seed of the generator.
         params: Model parameters; default :func:`load_synthetic_params` ().
+        cache: Read and write the on-disk cache (False: always generate).
 
     Returns:
         DataFrame with a DatetimeIndex named ``timestamp`` at Δ and one column ``ace_mw``.
 
     """
     params = load_synthetic_params() if params is None else params
-    ace = generate_ace(params, n_days, seed)
-    index = pd.date_range(
-        DEFAULT_START, periods=ace.size, freq=pd.Timedelta(seconds=params.dt_s), name="timestamp"
-    )
-    return pd.DataFrame({"ace_mw": ace}, index=index)
+
+    def build() -> pd.DataFrame:
+        ace = generate_ace(params, n_days, seed)
+        index = pd.date_range(DEFAULT_START, periods=ace.size,
+                              freq=pd.Timedelta(seconds=params.dt_s), name="timestamp")
+        return pd.DataFrame({"ace_mw": ace}, index=index)
+
+    if not cache:
+        return build()
+    key = cache_key(dataclasses.asdict(params), float(n_days), int(seed), str(DEFAULT_START),
+                    sources=(Path(__file__),))
+    return cached_frame("data", key, build)
 
 
 def train_test_split(

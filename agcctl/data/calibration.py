@@ -1,0 +1,388 @@
+"""Calibration of the surrogate ACE generator against PJM's real regulation signals.
+
+The surrogate ACE drives the PJM controller (pre-2017 rule: unconditional neutrality over
+15 min, the rule in force for the March 2016 RegD days), and the statistics of the RegD
+and RegA it produces are compared with those of the real files
+(``docs/synthetic-data.md``). A few generator parameters are fitted by Nelder–Mead on a
+short simulated record with a fixed seed (common random numbers, so the objective is a
+deterministic function of the parameters).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import scipy.optimize
+
+from agcctl.atomic import atomic_path, write_text_atomic
+from agcctl.config import Config, PjmConfig
+from agcctl.data import pjm_files
+from agcctl.data.signal_stats import (
+    autocorrelation,
+    band_powers,
+    distribution,
+    hourly_mileage,
+    power_spectrum,
+)
+from agcctl.data.synthetic import (
+    SECONDS_PER_DAY,
+    SECONDS_PER_HOUR,
+    SyntheticAceParams,
+    generate_ace,
+)
+from agcctl.errors import ConfigError
+from agcctl.simulate import simulate
+from agcctl.system import Plant, PlantState, build_controller
+
+PRE_2017_PJM = PjmConfig(conditional=False, neutrality_horizon_s=900.0)
+"""PJM RegD law before 9 Jan 2017: neutrality always on, over 15 minutes."""
+
+CALIBRATION_CONFIG = Config(name="calibration-pre-2017", pjm=PRE_2017_PJM)
+"""The loop the surrogate drives: default 400 MW RegA, 200 MW / 15 min BES, pre-2017 PJM."""
+
+WARM_UP_S = 3600.0
+"""Simulated time discarded before the statistics (the loop starts at rest)."""
+
+ACF_LAGS_S = (10.0, 30.0, 60.0, 120.0)
+"""Lags (s) of the RegD autocorrelation statistics."""
+
+WITHIN = 0.15
+"""Relative tolerance of the report's "within" flag (the issue's 15 %)."""
+
+FITTED = ("slow_std_mw", "slow_tau_s", "fast_std_mw", "fast_tau_s", "fast_volatility_std",
+          "fast_dof", "event_rate_per_day", "event_amplitude_max_mw")
+"""Generator parameters the calibration fits (all positive; optimized in log space)."""
+
+
+@dataclass(frozen=True)
+class Statistic:
+    """One compared statistic.
+
+    Attributes:
+        key: Short name.
+        label: What it is and which real record it comes from.
+        weight: Weight of its squared relative error in the objective (0 = report only).
+
+    """
+
+    key: str
+    label: str
+    weight: float
+
+
+_BAND_NAMES = (">10 min", "10-2 min", "2 min-30 s", "30-4 s")
+STATISTICS: tuple[Statistic, ...] = (
+    Statistic("regd_mileage", "RegD hourly mileage, mean (2-s days 2016-03-01..07)", 2.0),
+    Statistic("regd_mileage_march", "RegD hourly mileage, mean (hourly file, March 2016)", 1.0),
+    Statistic("regd_mileage_std", "RegD hourly mileage, std across hours (2-s days)", 0.5),
+    Statistic("regd_std", "RegD/C_d standard deviation (2-s days)", 2.0),
+    Statistic("regd_kurtosis", "RegD/C_d excess kurtosis (2-s days)", 1.0),
+    Statistic("regd_at_limit", "RegD/C_d share of samples at +-1 (2-s days)", 1.0),
+    *(Statistic(f"regd_acf_{lag:g}s", f"RegD autocorrelation at {lag:g} s (2-s days)", 1.0)
+      for lag in ACF_LAGS_S),
+    *(Statistic(f"regd_psd_{i}", f"RegD power in periods {name} (p.u.^2, 2-s days)",
+                0.5 if i < 3 else 0.1)
+      for i, name in enumerate(_BAND_NAMES)),
+    Statistic("rega_mileage_march", "RegA hourly mileage, mean (hourly file, March 2016)", 0.25),
+    Statistic("rega_std", "RegA/C_a standard deviation (2017-08-01/02 16-24 h)", 0.25),
+    Statistic("rega_kurtosis", "RegA/C_a excess kurtosis (2017-08-01/02 16-24 h)", 0.0),
+    Statistic("rega_at_limit", "RegA/C_a share of samples at +-1 (2017-08-01/02 16-24 h)", 0.0),
+)
+"""Every statistic of the report, in report order."""
+
+
+def _days(series: pd.Series) -> list[np.ndarray]:
+    """Contiguous per-day arrays of a 2-s series."""
+    return [g.to_numpy() for _, g in series.groupby(series.index.normalize())]
+
+
+def regd_statistics(regd: Sequence[np.ndarray], dt_s: float) -> dict[str, float]:
+    """The RegD statistics of :data:`STATISTICS` from per-day normalized segments."""
+    mileage = hourly_mileage(regd, int(round(SECONDS_PER_HOUR / dt_s)))
+    dist = distribution(regd)
+    lags = [int(round(lag / dt_s)) for lag in ACF_LAGS_S]
+    acf = autocorrelation(regd, lags)
+    bands = band_powers(*power_spectrum(regd, dt_s))
+    out = {"regd_mileage": float(mileage.mean()), "regd_mileage_std": float(mileage.std()),
+           "regd_std": dist["std"], "regd_kurtosis": dist["kurtosis"],
+           "regd_at_limit": dist["at_limit"]}
+    out.update({f"regd_acf_{lag:g}s": float(a) for lag, a in zip(ACF_LAGS_S, acf)})
+    out.update({f"regd_psd_{i}": float(b) for i, b in enumerate(bands)})
+    return out
+
+
+def rega_statistics(rega: Sequence[np.ndarray]) -> dict[str, float]:
+    """The RegA distribution statistics from normalized segments."""
+    dist = distribution(rega)
+    return {"rega_std": dist["std"], "rega_kurtosis": dist["kurtosis"],
+            "rega_at_limit": dist["at_limit"]}
+
+
+@dataclass(frozen=True)
+class RealRecord:
+    """The real signals and statistics the surrogate is calibrated to."""
+
+    regd: list[np.ndarray]
+    rega: list[np.ndarray]
+    stats: dict[str, float]
+
+
+def real_record(data_dir: str | Path | None = None, dt_s: float = 2.0) -> RealRecord:
+    """Read the real files and compute the target statistics.
+
+    Args:
+        data_dir: Folder of the real PJM files; default :func:`agcctl.data.pjm_files.pjm_dir`.
+        dt_s: Tick length (s).
+
+    Returns:
+        Per-day RegD segments of 2016-03-01 … 07, the RegA segments of 2017-08, and every
+        statistic of :data:`STATISTICS`.
+
+    Raises:
+        DataError: If a real file is missing or invalid.
+
+    """
+    regd = _days(pjm_files.read_regd(pjm_files.REGD_2016, data_dir))
+    rega = _days(pjm_files.read_rega(pjm_files.REGA_2017, data_dir))
+    march = pjm_files.read_hourly_mileage(data_dir).loc["2016-03"].dropna()
+    stats = {**regd_statistics(regd, dt_s), **rega_statistics(rega),
+             "regd_mileage_march": float(march["regd_mileage"].mean()),
+             "rega_mileage_march": float(march["rega_mileage"].mean())}
+    return RealRecord(regd, rega, stats)
+
+
+@dataclass(frozen=True)
+class SurrogateRecord:
+    """Per-day normalized RegD and RegA of the PJM loop driven by the surrogate, and stats."""
+
+    regd: list[np.ndarray]
+    rega: list[np.ndarray]
+    stats: dict[str, float]
+
+
+def surrogate_record(params: SyntheticAceParams, n_days: float, seed: int,
+                     cfg: Config = CALIBRATION_CONFIG) -> SurrogateRecord:
+    """Simulate the PJM loop on surrogate ACE and compute the same statistics.
+
+    Args:
+        params: Generator parameters.
+        n_days: Days kept after the :data:`WARM_UP_S` warm-up (whole days).
+        seed: Generator seed.
+        cfg: Loop configuration (default :data:`CALIBRATION_CONFIG`).
+
+    Returns:
+        Per-day segments and every statistic of :data:`STATISTICS`.
+
+    """
+    dt = params.dt_s
+    warm = int(round(WARM_UP_S / dt))
+    per_day = int(round(SECONDS_PER_DAY / dt))
+    days = int(n_days)
+    w = generate_ace(params, (warm + days * per_day) * dt / SECONDS_PER_DAY, seed)
+    sim = simulate(build_controller(cfg, "pjm"), w, Plant.from_config(cfg),
+                   PlantState.from_config(cfg))
+    regd = (sim["regd"][warm:] / cfg.bes.power_mw).reshape(days, per_day)
+    rega = (sim["rega"][warm:] / cfg.generator.capacity_mw).reshape(days, per_day)
+    stats = {**regd_statistics(list(regd), dt), **rega_statistics(list(rega))}
+    ticks_per_hour = int(round(SECONDS_PER_HOUR / dt))
+    stats["regd_mileage_march"] = stats["regd_mileage"]
+    stats["rega_mileage_march"] = float(hourly_mileage(list(rega), ticks_per_hour).mean())
+    return SurrogateRecord(list(regd), list(rega), stats)
+
+
+def relative_error(surrogate: float, real: float) -> float:
+    """(surrogate − real) / |real|."""
+    return (surrogate - real) / abs(real)
+
+
+def objective(surrogate: dict[str, float], real: dict[str, float]) -> float:
+    """Weighted sum of squared relative errors over :data:`STATISTICS`."""
+    return sum(s.weight * relative_error(surrogate[s.key], real[s.key]) ** 2
+               for s in STATISTICS)
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """Outcome of :func:`calibrate`.
+
+    Attributes:
+        params: Fitted parameters.
+        objective: Objective at the fit (on the fitting record).
+        start_objective: Objective of the starting parameters.
+        evaluations: Number of simulated records.
+
+    """
+
+    params: SyntheticAceParams
+    objective: float
+    start_objective: float
+    evaluations: int
+
+
+def _with(params: SyntheticAceParams, x: np.ndarray) -> SyntheticAceParams:
+    return dataclasses.replace(params, **{n: float(math.exp(v)) for n, v in zip(FITTED, x)})
+
+
+def calibrate(real: dict[str, float], start: SyntheticAceParams, n_days: float = 3,
+              seed: int = 1, max_evaluations: int = 200) -> CalibrationResult:
+    """Fit :data:`FITTED` by Nelder–Mead in log space on one short record.
+
+    Args:
+        real: Target statistics (:func:`real_record`).
+        start: Starting parameters (the others stay as they are).
+        n_days: Length of the fitting record (days).
+        seed: Seed of the fitting record (the same for every evaluation).
+        max_evaluations: Budget of simulated records.
+
+    Returns:
+        The fitted parameters and the objective before and after.
+
+    """
+    count = 0
+
+    def cost(x: np.ndarray) -> float:
+        nonlocal count
+        count += 1
+        try:
+            params = _with(start, x)
+        except ValueError:  # a relation between fields is violated: outside the domain
+            return 1e6
+        return objective(surrogate_record(params, n_days, seed).stats, real)
+
+    for name in FITTED:
+        if getattr(start, name) <= 0:
+            raise ConfigError(f"{name} = {getattr(start, name)!r}: calibration starts from "
+                              "positive values (it fits the logarithm)")
+    x0 = np.log([getattr(start, n) for n in FITTED])
+    first = cost(x0)
+    fit = scipy.optimize.minimize(cost, x0, method="Nelder-Mead",
+                                  options={"maxfev": max_evaluations, "xatol": 1e-3,
+                                           "fatol": 1e-4})
+    best = _with(start, fit.x) if fit.fun < first else start
+    return CalibrationResult(_rounded(best), min(fit.fun, first), first, count)
+
+
+def _rounded(params: SyntheticAceParams) -> SyntheticAceParams:
+    """Fitted values rounded to 4 significant digits (what the TOML stores)."""
+    return dataclasses.replace(params, **{n: float(f"{getattr(params, n):.4g}") for n in FITTED})
+
+
+def format_report(real: dict[str, float], surrogate: dict[str, float]) -> str:
+    """Side-by-side table: statistic, real, surrogate, relative error, within 15 %, weight."""
+    lines = [f"{'statistic':58s} {'real':>10s} {'surrogate':>10s} {'rel.err':>8s}  within "
+             f"{WITHIN:.0%}  weight"]
+    misses = []
+    for s in STATISTICS:
+        err = relative_error(surrogate[s.key], real[s.key])
+        ok = abs(err) <= WITHIN
+        if not ok:
+            misses.append(s.key)
+        lines.append(f"{s.label:58s} {real[s.key]:10.4g} {surrogate[s.key]:10.4g} "
+                     f"{err:+8.1%}  {'yes' if ok else 'NO':>9s}  {s.weight:6g}")
+    lines.append(f"{len(STATISTICS) - len(misses)} of {len(STATISTICS)} within "
+                 f"{WITHIN:.0%}" + (f"; not: {', '.join(misses)}" if misses else ""))
+    return "\n".join(lines)
+
+
+def save_figures(real: RealRecord, surrogate: SurrogateRecord, out_dir: str | Path,
+                 dt_s: float = 2.0) -> list[Path]:
+    """Save ``psd.png``, ``histogram.png`` and ``autocorrelation.png`` (real vs surrogate).
+
+    Args:
+        real: Real record.
+        surrogate: Surrogate record.
+        out_dir: Output folder (created).
+        dt_s: Tick length (s).
+
+    Returns:
+        The paths written.
+
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    written = []
+
+    def save(fig, name: str) -> None:
+        path = out_dir / name
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        written.append(path)
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for label, rec in (("real RegD 2016-03", real), ("surrogate RegD", surrogate)):
+        f, p = power_spectrum(rec.regd, dt_s)
+        ax.loglog(f[1:], p[1:], label=label)
+    ax.set(xlabel="frequency (Hz)", ylabel="PSD (p.u.$^2$/Hz)", title="RegD power spectrum")
+    ax.legend()
+    save(fig, "psd.png")
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    bins = np.linspace(-1.0, 1.0, 81)
+    for ax, name in zip(axes, ("regd", "rega")):
+        for label, rec in (("real", real), ("surrogate", surrogate)):
+            ax.hist(np.concatenate(getattr(rec, name)), bins=bins, density=True,
+                    histtype="step", label=label)
+        ax.set(yscale="log", xlabel=f"{'RegD/C_d' if name == 'regd' else 'RegA/C_a'}",
+               ylabel="density")
+        ax.legend()
+    axes[0].set_title("RegD (real: 2016-03-01..07)")
+    axes[1].set_title("RegA (real: 2017-08-01/02, 16-24 h)")
+    save(fig, "histogram.png")
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    lags = np.arange(0, 451, 5)
+    for label, rec in (("real RegD 2016-03", real), ("surrogate RegD", surrogate)):
+        ax.plot(lags * dt_s, autocorrelation(rec.regd, lags), label=label)
+    ax.set(xlabel="lag (s)", ylabel="autocorrelation", title="RegD autocorrelation")
+    ax.axhline(0.0, color="0.7", lw=0.8)
+    ax.legend()
+    save(fig, "autocorrelation.png")
+    return written
+
+
+_NUMBER_LINE = re.compile(r"^(\s*)([A-Za-z_][A-Za-z0-9_]*)(\s*=\s*)([^#\s]+)(.*)$")
+
+
+def update_params_toml(path: str | Path, params: SyntheticAceParams) -> None:
+    """Rewrite the values of a synthetic-parameter TOML file in place, keeping its comments.
+
+    Every key of :class:`SyntheticAceParams` must already be in the file.
+
+    Raises:
+        ConfigError: If a key is missing from the file.
+
+    """
+    path = Path(path)
+    fields = {f.metadata["toml"]: f.name for f in dataclasses.fields(SyntheticAceParams)}
+    section, seen, out = "", set(), []
+    for line in path.read_text(encoding="utf-8").splitlines():
+        header = re.match(r"^\s*\[([^\]]+)\]", line)
+        if header:
+            section = header.group(1).strip()
+        match = _NUMBER_LINE.match(line)
+        key = f"{section}.{match.group(2)}" if match and not header else None
+        if key in fields:
+            seen.add(key)
+            value = repr(float(getattr(params, fields[key])))
+            rest = match.group(5)
+            comment = rest.lstrip()
+            column = match.end(4) + len(rest) - len(comment)
+            head = f"{match.group(1)}{match.group(2)}{match.group(3)}{value}"
+            line = head + (" " * max(1, column - len(head)) + comment if comment else "")
+        out.append(line)
+    missing = set(fields) - seen
+    if missing:
+        raise ConfigError(f"{path}: missing key(s) {', '.join(sorted(missing))}")
+    write_text_atomic(path, "\n".join(out) + "\n")
