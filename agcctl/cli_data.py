@@ -57,8 +57,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "(docs/reconstruction.md) and write ace_mw in the canonical format.")
     rec.add_argument("file", type=Path, metavar="FILE")
     rec.add_argument("--out", type=Path, required=True)
-    rec.add_argument("--config", default=None, metavar="FILE|SIZE",
-                     help="loop configuration (capacities C_a, C_d; AGC; PJM law)")
+    _add_config(rec)
     rec.set_defaults(func=cmd_reconstruct)
 
     cal = sub.add_parser(
@@ -79,7 +78,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
                      help="folder for psd.png, histogram.png, autocorrelation.png")
     cal.add_argument("--write-params", type=Path, default=None, metavar="TOML",
                      help="write the fitted values into this parameter file (keeps comments)")
-    cal.add_argument("--pjm-dir", type=Path, default=None, help="folder of the real files")
+    _add_pjm_dir(cal)
     cal.set_defaults(func=cmd_calibrate)
 
     real = sub.add_parser(
@@ -89,10 +88,21 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     real.add_argument("--split", choices=SPLIT_CHOICES, default="all")
     real.add_argument("--out", type=Path, default=None,
                       help="output file (default <cache>/real/real-ace-<split>.parquet)")
-    real.add_argument("--config", default=None, metavar="FILE|SIZE")
+    _add_config(real)
     real.add_argument("--seed", type=int, default=None, help="base seed of the surrogate part")
-    real.add_argument("--pjm-dir", type=Path, default=None, help="folder of the real files")
+    _add_pjm_dir(real)
     real.set_defaults(func=cmd_real_ace)
+
+
+def _add_config(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", default=None, metavar="FILE|SIZE",
+                        help="loop configuration: capacities C_a, C_d, AGC, PJM law "
+                        "(default size-200mw-15min)")
+
+
+def _add_pjm_dir(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--pjm-dir", type=Path, default=None,
+                        help="folder of the real PJM files (default ../shared/data/pjm)")
 
 
 def _add_read_options(parser: argparse.ArgumentParser) -> None:

@@ -83,6 +83,17 @@ def test_repeated_dst_hour_is_repaired_on_request_and_reported(tmp_path, capsys)
         Path(f"{out}.report.txt").read_text()
 
 
+def test_spring_forward_gap_is_a_reported_segment_break_on_request(tmp_path, capsys):
+    day = pd.Timestamp("2016-03-13")
+    times = stamps(3600, day) + stamps(1800, day + pd.Timedelta("3h"))  # 02:00 .. skipped
+    path = long_csv(tmp_path / "spring.csv", times, wave(len(times)))
+    fails(capsys, tmp_path, "import", str(path), expect="DST spring-forward")
+    out = tmp_path / "spring.parquet"
+    assert main(["data", "import", str(path), "--dst", "drop-repeat", "--out", str(out)]) == 0
+    report = Path(f"{out}.report.txt").read_text()
+    assert "accepted 1 DST spring-forward gap(s)" in report and "segments  2" in report
+
+
 def test_clip_repair_is_reported(tmp_path, capsys):
     values = wave(100)
     values[10] = 1.03
