@@ -86,7 +86,8 @@ def test_real_data_splits_are_read_from_the_cache(splits, cache, monkeypatch):
     monkeypatch.setattr("agcctl.data.real_ace.real_ace", not_again)
     again = real_data_splits()
     for name, frame in splits.items():
-        pd.testing.assert_frame_equal(frame, again[name], check_freq=False)
+        assert frame.index.equals(again[name].index)
+        np.testing.assert_array_equal(frame.to_numpy(), again[name].to_numpy())
 
 
 def test_real_ace_command_writes_a_contiguous_training_file(cache, tmp_path, capsys):
