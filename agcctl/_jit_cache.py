@@ -23,6 +23,15 @@ def source_fingerprint() -> str:
     return digest.hexdigest()[:16]
 
 
+def cache_root() -> Path:
+    """Return the agcctl cache folder (not created).
+
+    ``$AGCCTL_CACHE``, else ``$XDG_CACHE_HOME/agcctl``, else ``~/.cache/agcctl``.
+    """
+    return Path(os.environ.get("AGCCTL_CACHE")
+                or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "agcctl")
+
+
 def configure_jit_cache() -> None:
     """Point numba's cache at ``$AGCCTL_CACHE/numba-<fingerprint>`` unless NUMBA_CACHE_DIR is set.
 
@@ -32,6 +41,4 @@ def configure_jit_cache() -> None:
         return
     import numba.core.config
 
-    base = Path(os.environ.get("AGCCTL_CACHE")
-                or Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "agcctl")
-    numba.core.config.CACHE_DIR = str(base / f"numba-{source_fingerprint()}")
+    numba.core.config.CACHE_DIR = str(cache_root() / f"numba-{source_fingerprint()}")

@@ -14,9 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from agcctl import __version__
+from agcctl import __version__, cli_table
 from agcctl.atomic import atomic_path, write_text_atomic
 from agcctl.config import SIZE_NAMES, Config, describe_fields, load_config
+from agcctl.controllers.lookup import load_table
 from agcctl.errors import AgcctlError
 from agcctl.inputs import SPLITS, load_ace
 from agcctl.lqr_design import STATE_NAMES, controller_gain, design_gain
@@ -26,7 +27,7 @@ from agcctl.system import CONTROLLERS, Plant, PlantState, build_controller
 
 EXIT_USAGE = 2
 
-COMMAND_MODULES: tuple = ()
+COMMAND_MODULES: tuple = (cli_table.add_commands,)
 """``add_commands(subparsers)`` functions of the command modules (``agcctl/cli_*.py``)."""
 
 
@@ -64,6 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
                      "for the default data; all for a user file)")
     sim.add_argument("--out", metavar="DIR", type=Path, default=None,
                      help="output folder (default out/simulate-<config>-<controller>)")
+    sim.add_argument("--table", metavar="FILE", default=None,
+                     help="f_SoC table of the lookup controller (.npz from agcctl train, or "
+                     ".csv); default: lookup.table of the config")
     sim.add_argument("--reference", action="store_true",
                      help="use the tick-by-tick reference path instead of the compiled one")
     sim.set_defaults(func=cmd_simulate)
@@ -97,7 +101,8 @@ def _metrics(cfg: Config, result) -> dict[str, float]:
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run ``agcctl simulate``."""
     cfg = load_config(args.config)
-    controller = build_controller(cfg, args.controller)
+    table = None if args.table is None else load_table(args.table, cfg.lookup.bins, cfg)
+    controller = build_controller(cfg, args.controller, table)
     ace = load_ace(args.data, args.split)
     plant = Plant.from_config(cfg)
     result = simulate(controller, ace.values, plant, PlantState.from_config(cfg),

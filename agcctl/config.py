@@ -198,6 +198,23 @@ class LookupConfig:
     )
 
 
+INITIAL_SOC_MODES = ("reference", "stratified")
+
+
+def _initial_soc_mode(value: str) -> bool:
+    return value in INITIAL_SOC_MODES
+
+
+def _at_least(low: int):
+    return lambda value: value >= low
+
+
+def _weight_grid(value: list) -> bool:
+    return len(value) > 0 and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0
+        for v in value)
+
+
 @dataclass(frozen=True)
 class TrainingConfig:
     """Best-hindsight training of the lookup table (paper §III, DESIGN.md §3)."""
@@ -207,6 +224,49 @@ class TrainingConfig:
     )
     soc_weight: float = _param(
         60.0, "1/MWh^2·MW^2", "w_e of J = Σ P_ace² + w_e·e² when not tuned", *NON_NEGATIVE
+    )
+    stride: int = _param(
+        1, "ticks", "distance between window starts t0 of the final training",
+        _positive, "a positive integer"
+    )
+    gain_max: float = _param(
+        100.0, "MW/MWh", "upper bound K_max of the K_e search (lower bound 0)", *POSITIVE
+    )
+    coarse_points: int = _param(
+        24, "", "points of the uniform coarse grid over [0, K_max]",
+        _at_least(2), "an integer >= 2"
+    )
+    fine_points: int = _param(
+        16, "", "points of each fine grid around the best point so far",
+        _positive, "a positive integer"
+    )
+    fine_levels: int = _param(
+        2, "", "number of successive fine grids", _at_least(0), "an integer >= 0"
+    )
+    golden_iterations: int = _param(
+        8, "", "golden-section iterations after the fine grids", _at_least(0), "an integer >= 0"
+    )
+    initial_soc: str = _param(
+        "reference", "", "SoC at t0: reference (from the reference run) or stratified "
+        "(bin centre i mod N for the i-th window)",
+        _initial_soc_mode, "one of " + ", ".join(INITIAL_SOC_MODES),
+    )
+    reference_gain: float = _param(
+        8.0, "MW/MWh", "constant recharge gain of the reference run that gives the states "
+        "at t0", *NON_NEGATIVE
+    )
+    min_bin_windows: int = _param(
+        20, "", "bins with fewer windows are interpolated from their neighbours",
+        _positive, "a positive integer"
+    )
+    soc_weight_grid: tuple = _param(
+        (1.0, 3.0, 10.0, 30.0, 60.0, 100.0, 300.0, 1000.0), "1/MWh^2·MW^2",
+        "w_e values of the exhaustive tuning search", _weight_grid,
+        "a non-empty list of numbers >= 0",
+    )
+    tune_stride: int = _param(
+        60, "ticks", "distance between window starts while tuning w_e",
+        _positive, "a positive integer"
     )
 
 

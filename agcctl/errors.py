@@ -11,3 +11,7 @@ class ConfigError(AgcctlError):
 
 class DataError(AgcctlError):
     """A data file is unreadable or fails validation; the message names file, row and problem."""
+
+
+class TrainingError(AgcctlError):
+    """Training cannot run on the given data or settings (e.g. data shorter than a window)."""

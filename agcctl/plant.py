@@ -39,6 +39,7 @@ class BesParams(NamedTuple):
     tick_h: float
     ticks_per_h: float
     inv_eta_d: float
+    inv_eta_c: float
 
 
 def generator_params(cfg: GeneratorConfig, dt_s: float) -> GeneratorParams:
@@ -71,7 +72,7 @@ def bes_params(cfg: BesConfig, dt_s: float) -> BesParams:
 
     Returns:
         Power and energy ratings, SoC bounds in MWh, efficiencies, Δ in hours and the
-        reciprocals the step multiplies by (ticks per hour, 1/η_d).
+        reciprocals the step multiplies by (ticks per hour, 1/η_d, 1/η_c).
 
     """
     energy = cfg.energy_mwh
@@ -85,6 +86,7 @@ def bes_params(cfg: BesConfig, dt_s: float) -> BesParams:
         tick_h=dt_s / 3600.0,
         ticks_per_h=3600.0 / dt_s,
         inv_eta_d=1.0 / cfg.discharge_efficiency,
+        inv_eta_c=1.0 / cfg.charge_efficiency,
     )
 
 
@@ -137,6 +139,6 @@ def bes_step(soc: float, regd: float, p: BesParams) -> tuple[float, float]:
         power = min(power, p.eta_d * (soc - p.soc_min_mwh) * p.ticks_per_h)
         soc_next = soc - p.tick_h * power * p.inv_eta_d
     else:
-        power = max(power, -(p.soc_max_mwh - soc) * p.ticks_per_h / p.eta_c)
+        power = max(power, -(p.soc_max_mwh - soc) * p.ticks_per_h * p.inv_eta_c)
         soc_next = soc + p.tick_h * p.eta_c * (-power)
     return power, min(max(soc_next, p.soc_min_mwh), p.soc_max_mwh)

@@ -49,20 +49,22 @@ def main() -> None:
     assert w.size == TICKS
     rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     results = {}
+    w_ref = w[: args.reference_ticks]
     for name in ("pjm", "lqr", "lookup"):
         ctrl = build_controller(cfg, name)
         simulate_fast(ctrl, w[:100], plant, PlantState.from_config(cfg))  # compile / load
         fast_s = median_seconds(
-            lambda: simulate_fast(build_controller(cfg, name), w, plant,
-                                  PlantState.from_config(cfg)), args.repeats)
-        w_ref = w[: args.reference_ticks]
+            lambda name=name: simulate_fast(build_controller(cfg, name), w, plant,
+                                            PlantState.from_config(cfg)), args.repeats)
         ref_s = median_seconds(
-            lambda: simulate_reference(build_controller(cfg, name), w_ref, plant,
-                                       PlantState.from_config(cfg)), max(1, args.repeats // 3))
+            lambda name=name: simulate_reference(build_controller(cfg, name), w_ref, plant,
+                                                 PlantState.from_config(cfg)),
+            max(1, args.repeats // 3))
         fast_tps, ref_tps = TICKS / fast_s, w_ref.size / ref_s
         results[name] = (fast_tps, ref_tps)
         print(f"{name:7s} fast {fast_tps / 1e6:8.2f} M ticks/s ({fast_s * 1e3:7.1f} ms for "
-              f"{TICKS:,})   reference {ref_tps / 1e3:8.1f} k ticks/s   ratio {fast_tps / ref_tps:7.0f}x")
+              f"{TICKS:,})   reference {ref_tps / 1e3:8.1f} k ticks/s   "
+              f"ratio {fast_tps / ref_tps:7.0f}x")
     out = simulate_fast(build_controller(cfg, "lookup"), w, plant, PlantState.from_config(cfg))
     output_mb = out.data.nbytes / 2**20
     peak_rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

@@ -12,6 +12,7 @@ from agcctl.agc import AgcParams, integral_gain
 from agcctl.config import Config
 from agcctl.controllers.base import AgcController
 from agcctl.errors import ConfigError
+from agcctl.fsoc_file import check_compatible, read_table_file
 from agcctl.plant import JIT, clip
 
 
@@ -34,30 +35,37 @@ def lookup_params(cfg: Config) -> LookupParams:
     return LookupParams(lk.kp, ki, lk.bins / energy, energy / 2.0, lk.bins, cfg.bes.power_mw)
 
 
-def load_table(path: str | Path, bins: int) -> np.ndarray:
+def load_table(path: str | Path, bins: int, cfg: Config | None = None) -> np.ndarray:
     """Load an f_SoC table: ``.npz`` with array ``f_soc``, or ``.csv`` with one gain per row.
+
+    A trained table (``agcctl train``) also carries its provenance; with ``cfg`` given it
+    must have been trained for the same plant and lookup law (see
+    :func:`agcctl.fsoc_file.check_compatible`).
 
     Args:
         path: Table file.
         bins: Expected number of SoC bins N.
+        cfg: Configuration the table is for; None skips the provenance check.
 
     Returns:
         Float64 array of length N, gains in MW/MWh over SoC fraction bins [n/N, (n+1)/N).
 
     Raises:
-        ConfigError: If the file is missing or unreadable, has the wrong length, or holds
-            non-finite or negative gains.
+        ConfigError: If the file is missing, unreadable or corrupted, was trained for
+            another config, has the wrong length, or holds non-finite or negative gains.
 
     """
     path = Path(path)
-    try:
-        if path.suffix == ".npz":
-            with np.load(path) as data:
-                table = np.asarray(data["f_soc"], dtype=float)
-        else:
+    if path.suffix == ".npz":
+        stored = read_table_file(path)
+        if cfg is not None:
+            check_compatible(stored, cfg, path)
+        table = stored.f_soc
+    else:
+        try:
             table = np.loadtxt(path, delimiter=",", comments="#", ndmin=1, dtype=float)
-    except (OSError, KeyError, ValueError) as exc:
-        raise ConfigError(f"{path}: cannot read f_SoC table: {exc}") from None
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"{path}: cannot read f_SoC table: {exc}") from None
     if table.ndim != 1 or table.size != bins:
         raise ConfigError(f"{path}: f_SoC table has shape {table.shape}, expected ({bins},)")
     if not np.all(np.isfinite(table)) or np.any(table < 0):
@@ -73,6 +81,17 @@ def soc_bin(soc: float, p: LookupParams) -> int:
 
 
 @numba.njit(**JIT)
+def lookup_regd(p_ace: float, integral: float, soc: float, gain: float,
+                p: LookupParams) -> float:
+    """RegD = clip(−K^D_p·P_ace − K^D_I·I + gain·(S − E/2), ±C_d) for one recharge gain.
+
+    The lookup law with ``gain`` = f_SoC(S); the training evaluates it with a constant
+    gain K_e per window (paper eq. 12).
+    """
+    return clip(-p.kp * p_ace - p.ki * integral + gain * (soc - p.soc_mid_mwh), p.regd_cap_mw)
+
+
+@numba.njit(**JIT)
 def lookup_law(p_ace: float, integral: float, soc: float, rega: float, p_agc: float,
                s0: float, s1: float, p: LookupParams, table: np.ndarray
                ) -> tuple[float, float, float]:
@@ -83,9 +102,7 @@ def lookup_law(p_ace: float, integral: float, soc: float, rega: float, p_agc: fl
     (e > 0) discharges, an empty one recharges. ``s0``, ``s1`` pass through; ``rega`` and
     ``p_agc`` are unused.
     """
-    gain = table[soc_bin(soc, p)]
-    regd = clip(-p.kp * p_ace - p.ki * integral + gain * (soc - p.soc_mid_mwh), p.regd_cap_mw)
-    return regd, s0, s1
+    return lookup_regd(p_ace, integral, soc, table[soc_bin(soc, p)], p), s0, s1
 
 
 class LookupController(AgcController):
@@ -113,6 +130,6 @@ class LookupController(AgcController):
         """Build the controller; the table is ``table``, else ``lookup.table``, else constant."""
         lk = cfg.lookup
         if table is None:
-            table = (load_table(lk.table, lk.bins) if lk.table
+            table = (load_table(lk.table, lk.bins, cfg) if lk.table
                      else np.full(lk.bins, lk.constant_gain))
         return cls(agc, lookup_params(cfg), table)

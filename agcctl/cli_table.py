@@ -1,0 +1,291 @@
+"""Training, the performance table and its regression: ``agcctl train``, ``table``, ``regress``.
+
+See docs/training.md and docs/regression.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from agcctl.atomic import write_text_atomic
+from agcctl.config import SIZE_NAMES, Config, load_config
+from agcctl.errors import ConfigError
+from agcctl.fsoc_file import save_table
+from agcctl.parallel import Executor, make_executor, progress_enabled
+from agcctl.perftable.profiles import PROFILES, Profile, load_split
+from agcctl.perftable.regress import (
+    DEFAULT_RTOL,
+    baseline_document,
+    baseline_path,
+    compare,
+    load_baseline,
+)
+from agcctl.perftable.report import format_text, run_document, to_json, write_reports
+from agcctl.perftable.run import TableRun, default_cache_dir, run_table
+from agcctl.training.initial import window_starts
+from agcctl.training.train import evaluations_per_window, search_params, train
+from agcctl.training.tuning import check_grid, tune_soc_weight
+
+EXIT_DRIFT = 1
+"""Exit code of ``agcctl regress`` when the run drifted from the baseline."""
+
+
+def parse_weights(text: str) -> list[float]:
+    """Parse ``--soc-weights 1,3,10``: a non-empty comma-separated list of numbers >= 0.
+
+    Raises:
+        ConfigError: On an empty list, a non-number or a negative value.
+
+    """
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    try:
+        values = [float(t) for t in items]
+    except ValueError:
+        raise ConfigError(f"--soc-weights {text!r}: expected comma-separated numbers >= 0, "
+                          "e.g. 10,30,100") from None
+    return check_grid(values, "--soc-weights")
+
+
+def _add_execution(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                        help="run on a Dask cluster, e.g. tcp://10.0.0.5:8786 (default: local "
+                        "threads on all cores); same result bit for bit")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="local threads (default: all cores)")
+    parser.add_argument("--no-progress", action="store_true",
+                        help="no progress bars (they are off anyway when stderr is not a "
+                        "terminal)")
+
+
+def _add_data(parser: argparse.ArgumentParser, default_days: str) -> None:
+    parser.add_argument("--data", metavar="FILE", default=None,
+                        help="ACE data (CSV/parquet with timestamp, ace_mw); default: the "
+                        "embedded synthetic dataset")
+    parser.add_argument("--train-days", type=float, default=None,
+                        help=f"days of the training split, the rest is test ({default_days})")
+
+
+def _add_weights(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--soc-weights", metavar="LIST", type=str, default=None,
+                        help="w_e grid for tuning, e.g. 10,30,100 (default: "
+                        "training.soc_weight_grid)")
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    """Add ``train``, ``table`` and ``regress`` to the ``agcctl`` parser."""
+    tr = sub.add_parser(
+        "train", help="train the lookup controller's f_SoC table for one size",
+        description="Best-hindsight training of f_SoC on the training split (paper §III): "
+        "solve for the best K_e of every window, average per SoC bin, write the versioned "
+        "table file. With --tune, w_e is chosen first by exhaustive search.",
+    )
+    tr.add_argument("--config", metavar="FILE|SIZE", default=None,
+                    help="config file or size name (" + ", ".join(SIZE_NAMES) + ")")
+    _add_data(tr, "default 30")
+    weight = tr.add_mutually_exclusive_group()
+    weight.add_argument("--soc-weight", type=float, default=None,
+                        help="w_e (default training.soc_weight)")
+    weight.add_argument("--tune", action="store_true",
+                        help="choose w_e by exhaustive search on the training split")
+    _add_weights(tr)
+    tr.add_argument("--stride", type=int, default=None,
+                    help="ticks between window starts (default training.stride)")
+    tr.add_argument("--out", metavar="FILE", type=Path, default=None,
+                    help="table file (default out/tables/<config>.npz)")
+    _add_execution(tr)
+    tr.set_defaults(func=cmd_train)
+
+    tb = sub.add_parser(
+        "table", help="the performance table of paper Table I for the six sizes",
+        description="Tune w_e, train f_SoC (or load cached tables) and run PJM, LQR and "
+        "Proposed on the test split for every size; print the table beside the paper's, "
+        "write CSV, Markdown and JSON, and the figures.",
+    )
+    _add_profile(tb)
+    tb.add_argument("--sizes", metavar="LIST", default=None,
+                    help="comma-separated config names or files (default: the six sizes)")
+    _add_data(tb, "default: the profile's")
+    _add_weights(tb)
+    tb.add_argument("--no-tune", action="store_true",
+                    help="use each config's training.soc_weight instead of tuning")
+    tb.add_argument("--cache", metavar="DIR", type=Path, default=None,
+                    help=f"cache of tuning results and tables (default {default_cache_dir()})")
+    tb.add_argument("--no-cache", action="store_true", help="recompute everything")
+    tb.add_argument("--out", metavar="DIR", type=Path, default=None,
+                    help="output folder (default out/table-<profile>)")
+    tb.add_argument("--trace-size", default=None,
+                    help="size of the ACE/SoC trace figure (default: the first size)")
+    tb.add_argument("--trace-day", type=int, default=0,
+                    help="test day of the trace figure (default 0, the first)")
+    _add_execution(tb)
+    tb.set_defaults(func=cmd_table)
+
+    rg = sub.add_parser(
+        "regress", help="recompute the table and compare it with the committed baseline",
+        description="Recompute the performance table (no cache) and compare it with a "
+        "baseline file; print every difference and exit 1 on drift.",
+    )
+    _add_profile(rg, default="quick")
+    rg.add_argument("--baseline", metavar="FILE", type=Path, default=None,
+                    help="baseline file (default data/baseline/table-<profile>.json)")
+    rg.add_argument("--rtol", type=float, default=DEFAULT_RTOL,
+                    help=f"relative tolerance on every number (default {DEFAULT_RTOL:g})")
+    rg.add_argument("--update-baseline", action="store_true",
+                    help="write the recomputed table as the new baseline instead of comparing")
+    _add_execution(rg)
+    rg.set_defaults(func=cmd_regress)
+
+
+def _add_profile(parser: argparse.ArgumentParser, default: str = "full") -> None:
+    parser.add_argument("--profile", choices=PROFILES, default=default,
+                        help="; ".join(f"{p.name}: {p.description}" for p in PROFILES.values())
+                        + f" (default {default})")
+
+
+def _executor(args: argparse.Namespace) -> Executor:
+    return make_executor(args.scheduler, args.workers)
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    """Run ``agcctl train``."""
+    cfg = load_config(args.config)
+    grid = parse_weights(args.soc_weights) if args.soc_weights is not None else None
+    if args.stride is not None and args.stride < 1:
+        raise ConfigError(f"--stride {args.stride}: expected a positive integer")
+    if args.soc_weight is not None and not (np.isfinite(args.soc_weight)
+                                            and args.soc_weight >= 0):
+        raise ConfigError(f"--soc-weight {args.soc_weight}: expected a number >= 0")
+    profile = PROFILES["full"]
+    data = load_split(profile, args.data, args.train_days)
+    w = data.train.values
+    window_starts(w.size, cfg.training.window_ticks, 1)  # fail early on too short data
+    out = args.out or Path("out") / "tables" / f"{cfg.name}.npz"
+    progress = progress_enabled(not args.no_progress)
+    executor = _executor(args)
+    try:
+        soc_weight, tuning = args.soc_weight, None
+        if args.tune:
+            tuning = tune_soc_weight(cfg, w, grid=grid, executor=executor, progress=progress)
+            soc_weight = tuning.chosen
+        started = time.perf_counter()
+        trained = train(cfg, w, soc_weight=soc_weight, stride=args.stride, executor=executor,
+                        progress=progress, data_source=data.train.source)
+        seconds = time.perf_counter() - started
+    finally:
+        executor.close()
+    save_table(out, trained.table_file())
+    meta = trained.metadata
+    search = search_params(cfg, meta["soc_weight"])
+    print(f"{cfg.name} · {data.train.source} [train, {w.size:,} ticks] · "
+          f"w_e = {meta['soc_weight']:g} · T = {cfg.training.window_ticks} ticks")
+    print(f"  {meta['windows']:,} windows (stride {meta['training']['stride']}), "
+          f"{evaluations_per_window(search)} window simulations each, {seconds:.1f} s "
+          f"({meta['windows'] / seconds:,.0f} windows/s on {executor.workers} worker(s))")
+    f = trained.f_soc
+    print(f"  f_SoC (MW/MWh): min {f.min():.2f}  mean {f.mean():.2f}  max {f.max():.2f}; at "
+          "SoC 5/25/50/75/95 %: "
+          + " ".join(f"{f[int(q * f.size)]:.2f}" for q in (0.05, 0.25, 0.5, 0.75, 0.95)))
+    print(f"  thin bins interpolated: {meta['thin_bins']} of {f.size}")
+    if tuning is not None:
+        from agcctl.perftable.figures import plot_pareto  # matplotlib: only when plotting
+
+        pareto = plot_pareto(cfg, tuning, out.with_name(f"{out.stem}-pareto.png"))
+        print("  w_e tuning (training data): w_e, mean ACE², mean e², knee distance")
+        for p in tuning.points:
+            mark = " <- chosen" if p.soc_weight == tuning.chosen else ""
+            print(f"    {p.soc_weight:8g} {p.ace2_mean:12.1f} {p.e2_mean:10.2f} "
+                  f"{p.score:8.3f}{mark}")
+        print(f"  wrote {pareto}")
+    print(f"wrote {out}")
+    return 0
+
+
+def _configs(sizes: str | None) -> list[Config]:
+    names = SIZE_NAMES if sizes is None else [s.strip() for s in sizes.split(",") if s.strip()]
+    if not names:
+        raise ConfigError(f"--sizes {sizes!r}: expected comma-separated config names")
+    return [load_config(name) for name in names]
+
+
+def _table_run(args: argparse.Namespace, profile: Profile, configs: list[Config],
+               cache_dir: Path | None, tune: bool, grid: list[float] | None) -> TableRun:
+    data = load_split(profile, getattr(args, "data", None), getattr(args, "train_days", None))
+    for cfg in configs:  # every size must fit its window before anything is computed
+        window_starts(data.train.values.size, cfg.training.window_ticks, 1)
+    executor = _executor(args)
+    try:
+        return run_table(configs, data, profile, cache_dir=cache_dir, executor=executor,
+                         tune=tune, grid=grid, progress=progress_enabled(not args.no_progress))
+    finally:
+        executor.close()
+
+
+def cmd_table(args: argparse.Namespace) -> int:
+    """Run ``agcctl table``."""
+    from agcctl.perftable.figures import plot_fsoc, plot_pareto, plot_trace  # matplotlib
+
+    profile = PROFILES[args.profile]
+    configs = _configs(args.sizes)
+    grid = parse_weights(args.soc_weights) if args.soc_weights is not None else None
+    trace_cfg = configs[0] if args.trace_size is None else load_config(args.trace_size)
+    if trace_cfg.name not in [c.name for c in configs]:
+        raise ConfigError(f"--trace-size {args.trace_size}: not one of the table's sizes")
+    cache_dir = None if args.no_cache else (args.cache or default_cache_dir())
+    started = time.perf_counter()
+    run = _table_run(args, profile, configs, cache_dir, not args.no_tune, grid)
+    seconds = time.perf_counter() - started
+    out = args.out or Path("out") / f"table-{profile.name}"
+    trace_size = next(s for s in run.sizes if s.cfg.name == trace_cfg.name)
+    figures = [plot_trace(trace_size.cfg, trace_size.table.f_soc, run.data.test.values,
+                          args.trace_day, out / "trace.png"),
+               plot_fsoc(run.sizes, out / "fsoc.png")]
+    figures += [plot_pareto(s.cfg, s.tuning, out / f"pareto-{s.cfg.name}.png")
+                for s in run.sizes if s.tuning is not None]
+    for size in run.sizes:
+        save_table(out / "tables" / f"{size.cfg.name}.npz", size.table)
+    document = run_document(run)
+    paths = write_reports(document, out)
+    train_split, test_split = run.data.train, run.data.test
+    print(f"profile {profile.name} · {train_split.source} · train {train_split.values.size:,}"
+          f" ticks from {train_split.start} · test {test_split.values.size:,} ticks from "
+          f"{test_split.start} · {seconds:.0f} s")
+    print(format_text(document["rows"]), end="")
+    cached = [s.cfg.name for s in run.sizes if s.cached]
+    if cached:
+        print(f"tables from the cache ({cache_dir}): {', '.join(cached)}")
+    print("wrote " + ", ".join(str(p) for p in paths + figures))
+    return 0
+
+
+def cmd_regress(args: argparse.Namespace) -> int:
+    """Run ``agcctl regress``."""
+    profile = PROFILES[args.profile]
+    if not (np.isfinite(args.rtol) and args.rtol >= 0):
+        raise ConfigError(f"--rtol {args.rtol}: expected a number >= 0")
+    path = args.baseline or baseline_path(profile.name)
+    baseline = None if args.update_baseline else load_baseline(path)
+    started = time.perf_counter()
+    run = _table_run(args, profile, _configs(None), None, True, None)
+    current = baseline_document(run_document(run))
+    seconds = time.perf_counter() - started
+    if args.update_baseline:
+        write_text_atomic(path, to_json(current))
+        print(f"wrote baseline {path} (profile {profile.name}, {seconds:.0f} s)")
+        return 0
+    drifts = compare(json.loads(to_json(baseline)), json.loads(to_json(current)), args.rtol)
+    if not drifts:
+        print(f"regress {profile.name}: no drift from {path} (rtol {args.rtol:g}, "
+              f"{len(current['rows'])} sizes, {seconds:.0f} s)")
+        return 0
+    print(f"regress {profile.name}: {len(drifts)} difference(s) from {path} "
+          f"(rtol {args.rtol:g}):")
+    for drift in drifts:
+        print(f"  {drift}")
+    print("if the change is intended, regenerate the baseline with: agcctl regress "
+          f"--profile {profile.name} --update-baseline")
+    return EXIT_DRIFT

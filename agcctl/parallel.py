@@ -1,0 +1,128 @@
+"""Run independent chunks of work on local threads or on a Dask cluster, results in order.
+
+Both executors call the same module-level function on the same chunks and return the
+results in chunk order, so a computation that reduces them in that order gives the same
+numbers bit for bit on any number of workers and on either executor (on the same machine).
+The compiled kernels release the GIL, so local threads run on all cores.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from typing import Any, Protocol
+
+import numpy as np
+from tqdm import tqdm
+
+from agcctl.errors import AgcctlError
+
+SCHEDULER_TIMEOUT_S = 5.0
+"""How long to wait for a Dask scheduler to answer before giving up."""
+
+
+def available_cores() -> int:
+    """Number of CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def progress_enabled(requested: bool) -> bool:
+    """Progress bars are shown when requested and stderr is a terminal."""
+    return requested and sys.stderr.isatty()
+
+
+class Executor(Protocol):
+    """Maps a function over chunks; ``shared`` arguments are the same for every chunk."""
+
+    workers: int
+
+    def map(self, fn: Callable[..., Any], shared: Sequence[Any], chunks: Sequence[tuple],
+            sizes: Sequence[int], desc: str, progress: bool) -> list[Any]:
+        """Return ``[fn(*shared, *chunk) for chunk in chunks]``, in chunk order."""
+
+    def close(self) -> None:
+        """Release the executor's resources."""
+
+
+class LocalExecutor:
+    """Threads in this process (all cores by default).
+
+    Args:
+        workers: Number of threads; None means every available core.
+
+    """
+
+    def __init__(self, workers: int | None = None) -> None:
+        if workers is not None and workers < 1:
+            raise AgcctlError(f"--workers = {workers}: expected a positive integer")
+        self.workers = workers or available_cores()
+
+    def map(self, fn: Callable[..., Any], shared: Sequence[Any], chunks: Sequence[tuple],
+            sizes: Sequence[int], desc: str, progress: bool) -> list[Any]:
+        """Run the chunks on a thread pool; see :class:`Executor`."""
+        with ThreadPoolExecutor(self.workers) as pool, _bar(sizes, desc, progress) as bar:
+            futures = {pool.submit(fn, *shared, *chunk): i for i, chunk in enumerate(chunks)}
+            for future in as_completed(futures):
+                bar.update(sizes[futures[future]])
+            return [future.result() for future in futures]
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+
+class DaskExecutor:
+    """Workers of a ``dask.distributed`` cluster.
+
+    Args:
+        address: Scheduler address, e.g. ``tcp://10.0.0.5:8786``.
+        timeout_s: Seconds to wait for the scheduler.
+
+    Raises:
+        AgcctlError: If the scheduler does not answer within ``timeout_s``.
+
+    """
+
+    def __init__(self, address: str, timeout_s: float = SCHEDULER_TIMEOUT_S) -> None:
+        from dask.distributed import Client
+
+        try:
+            self.client = Client(address, timeout=f"{timeout_s}s", set_as_default=False)
+        except (OSError, TimeoutError, ValueError, TypeError) as exc:
+            raise AgcctlError(f"--scheduler {address}: no Dask scheduler answered within "
+                              f"{timeout_s:g} s ({type(exc).__name__}: {exc})") from None
+        self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+
+    def map(self, fn: Callable[..., Any], shared: Sequence[Any], chunks: Sequence[tuple],
+            sizes: Sequence[int], desc: str, progress: bool) -> list[Any]:
+        """Scatter the shared arrays once, run the chunks on the workers; see :class:`Executor`."""
+        from dask.distributed import as_completed as dask_completed
+
+        shared = [self.client.scatter(a, broadcast=True) if isinstance(a, np.ndarray) else a
+                  for a in shared]
+        futures = [self.client.submit(fn, *shared, *chunk, pure=False) for chunk in chunks]
+        order = {future.key: i for i, future in enumerate(futures)}
+        with _bar(sizes, desc, progress) as bar:
+            for future in dask_completed(futures, loop=self.client.loop):
+                bar.update(sizes[order[future.key]])
+        return self.client.gather(futures)
+
+    def close(self) -> None:
+        """Disconnect from the scheduler (the cluster keeps running)."""
+        self.client.close()
+
+
+def make_executor(scheduler: str | None = None, workers: int | None = None) -> Executor:
+    """A :class:`DaskExecutor` for a scheduler address, else a :class:`LocalExecutor`."""
+    if scheduler:
+        return DaskExecutor(scheduler)
+    return LocalExecutor(workers)
+
+
+def _bar(sizes: Sequence[int], desc: str, progress: bool) -> tqdm:
+    return tqdm(total=int(sum(sizes)), desc=desc, unit="win", unit_scale=True,
+                disable=not progress, leave=False, file=sys.stderr)

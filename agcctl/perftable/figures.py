@@ -1,0 +1,121 @@
+"""Figures of the table run (matplotlib, Agg backend, PNG).
+
+- f_SoC of every size over the SoC fraction (paper Fig. 4);
+- ACE and SoC of the three controllers over one test day (paper Fig. 5);
+- the w_e tuning grid in the (mean P_ace², mean e²) plane with its Pareto front, per size.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from agcctl.atomic import atomic_path  # noqa: E402
+from agcctl.config import Config  # noqa: E402
+from agcctl.errors import AgcctlError  # noqa: E402
+from agcctl.perftable.run import BUILTIN_COLUMNS, SizeResult  # noqa: E402
+from agcctl.simulate import simulate_fast  # noqa: E402
+from agcctl.system import Plant, PlantState, build_controller  # noqa: E402
+from agcctl.training.tuning import TuningResult  # noqa: E402
+
+TICKS_PER_DAY = 43_200
+"""Ticks of one day at Δ = 2 s."""
+
+LABELS = {"proposed": "Proposed", "lqr": "LQR", "pjm": "PJM"}
+
+
+def _save(fig: plt.Figure, path: Path) -> Path:
+    with atomic_path(path) as tmp, tmp.open("wb") as handle:
+        fig.savefig(handle, format="png", dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_fsoc(sizes: list[SizeResult], path: Path) -> Path:
+    """f_SoC of each size over the SoC fraction S/E (bin centres); thin bins dotted."""
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for size in sizes:
+        table = size.table
+        n = table.f_soc.size
+        x = (np.arange(n) + 0.5) / n
+        label = f"{size.cfg.bes.power_mw:g} MW / {size.cfg.bes.duration_min:g} min"
+        (line,) = ax.plot(x, table.f_soc, lw=1.2, label=f"{label} (w_e={size.soc_weight:g})")
+        if table.counts is not None:
+            thin = np.where(table.counts < size.cfg.training.min_bin_windows, table.f_soc,
+                            np.nan)
+            ax.plot(x, thin, ":", color=line.get_color(), lw=2.5)
+    ax.set_xlabel("SoC S/E")
+    ax.set_ylabel("f_SoC (MW/MWh)")
+    ax.set_title("Recharge gain f_SoC per storage size")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def plot_trace(cfg: Config, f_soc: np.ndarray, w_test: np.ndarray, day: int,
+               path: Path) -> Path:
+    """ACE and SoC of PJM, LQR and Proposed over test day ``day`` (0 = first test day).
+
+    The run starts at the start of the test split, as in the table, and the day is cut out
+    of it.
+
+    Raises:
+        AgcctlError: If the test split has no such day.
+
+    """
+    days = w_test.size // TICKS_PER_DAY
+    if not 0 <= day < max(days, 1):
+        raise AgcctlError(f"--trace-day {day}: the test split has {days} whole day(s)")
+    start, stop = day * TICKS_PER_DAY, min((day + 1) * TICKS_PER_DAY, w_test.size)
+    hours = np.arange(stop - start) * cfg.simulation.dt_s / 3600.0
+    fig, (ax_ace, ax_soc) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    ax_ace.plot(hours, w_test[start:stop], color="0.75", lw=0.6, label="uncorrected ACE")
+    plant = Plant.from_config(cfg)
+    for column, controller in BUILTIN_COLUMNS.items():
+        table = f_soc if controller == "lookup" else None
+        result = simulate_fast(build_controller(cfg, controller, table), w_test[:stop], plant,
+                               PlantState.from_config(cfg))
+        ax_ace.plot(hours, result["p_ace"][start:], lw=0.6, label=LABELS[column])
+        ax_soc.plot(hours, result["soc"][start:] / cfg.bes.energy_mwh, lw=0.9,
+                    label=LABELS[column])
+    ax_ace.set_ylabel("ACE (MW)")
+    ax_ace.legend(fontsize=8, ncol=4)
+    ax_soc.set_ylabel("SoC S/E")
+    ax_soc.set_xlabel(f"hour of test day {day}")
+    ax_soc.set_ylim(-0.02, 1.02)
+    ax_soc.legend(fontsize=8, ncol=3)
+    for ax in (ax_ace, ax_soc):
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{cfg.bes.power_mw:g} MW / {cfg.bes.duration_min:g} min")
+    return _save(fig, path)
+
+
+def plot_pareto(cfg: Config, tuning: TuningResult, path: Path) -> Path:
+    """The tuning grid in the (mean P_ace², mean e²) plane, its Pareto front and the choice."""
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    ace2 = np.array([p.ace2_mean for p in tuning.points]) * 1e-3
+    e2 = np.array([p.e2_mean for p in tuning.points])
+    front = np.array([p.pareto for p in tuning.points])
+    order = np.argsort(ace2[front])
+    ax.plot(ace2[front][order], e2[front][order], "-", color="C0", lw=1, label="Pareto front")
+    ax.plot(ace2, e2, "o", color="C0", ms=4, label="w_e grid")
+    for p, x, y in zip(tuning.points, ace2, e2):
+        ax.annotate(f"{p.soc_weight:g}", (x, y), textcoords="offset points", xytext=(4, 3),
+                    fontsize=7)
+    chosen = [p.soc_weight for p in tuning.points].index(tuning.chosen)
+    ax.plot(ace2[chosen], e2[chosen], "*", color="C3", ms=12,
+            label=f"chosen w_e = {tuning.chosen:g}")
+    for i, (name, (a, e)) in enumerate(tuning.references.items()):
+        ax.plot(a * 1e-3, e, "s", color=f"C{i + 1}", ms=6, label=f"{LABELS[name]} (training)")
+    ax.set_xlabel("mean ACE² (10³ MW²), training data")
+    ax.set_ylabel("mean e² (MWh²), training data")
+    ax.set_title(f"w_e tuning, {cfg.bes.power_mw:g} MW / {cfg.bes.duration_min:g} min")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    return _save(fig, path)

@@ -1,0 +1,151 @@
+"""Comparison of a table run with a committed baseline (docs/regression.md).
+
+The baseline holds, per size, the chosen w_e, the tuning grid's indices, every test metric
+of every column and the f_SoC table, and the fingerprints of the data they came from.
+Numbers must agree within a relative tolerance, everything else exactly.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from agcctl.errors import AgcctlError
+
+DEFAULT_RTOL = 1e-6
+"""Default relative tolerance on every number."""
+
+ATOL = 1e-12
+"""Absolute floor of the tolerance, for numbers at or near zero."""
+
+BASELINE_DIR = Path(__file__).resolve().parents[2] / "data" / "baseline"
+"""The repository's ``data/baseline/``."""
+
+ROW_KEYS = ("size", "label", "soc_weight", "window_ticks", "metrics", "f_soc", "thin_bins",
+            "tuning")
+"""Row entries the baseline keeps (the paper's values and derived percentages are not)."""
+
+SUMMARIZED_LIST = 10
+"""Number lists longer than this are reported as one line (count, worst element)."""
+
+
+def baseline_path(profile: str) -> Path:
+    """Default baseline file of a profile: ``data/baseline/table-<profile>.json``."""
+    return BASELINE_DIR / f"table-{profile}.json"
+
+
+def baseline_document(document: dict[str, Any]) -> dict[str, Any]:
+    """The part of a run document (:func:`agcctl.perftable.report.run_document`) to compare."""
+    return {
+        "profile": document["profile"],
+        "data": {split: {k: v for k, v in info.items() if k in ("ticks", "fingerprint", "start")}
+                 for split, info in document["data"].items()},
+        "rows": [{k: row[k] for k in ROW_KEYS} for row in document["rows"]],
+    }
+
+
+def load_baseline(path: str | Path) -> dict[str, Any]:
+    """Read a baseline file.
+
+    Raises:
+        AgcctlError: If it is missing or not valid JSON; the message says how to make one.
+
+    """
+    path = Path(path)
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise AgcctlError(f"{path}: no baseline file; create it with agcctl regress "
+                          "--update-baseline") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise AgcctlError(f"{path}: cannot read baseline: {exc}") from None
+
+
+@dataclass(frozen=True)
+class Drift:
+    """One difference between baseline and current run."""
+
+    where: str
+    baseline: Any
+    current: Any
+    note: str = ""
+
+    def __str__(self) -> str:
+        return f"{self.where}: baseline {self.baseline!r} -> now {self.current!r}" + (
+            f" ({self.note})" if self.note else "")
+
+
+def _relative(a: float, b: float) -> float:
+    return abs(a - b) / max(abs(a), abs(b), ATOL)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _same_number(a: float, b: float, rtol: float) -> bool:
+    return a == b or abs(a - b) <= ATOL or _relative(a, b) <= rtol
+
+
+def compare(baseline: Any, current: Any, rtol: float = DEFAULT_RTOL,
+            where: str = "") -> list[Drift]:
+    """All differences between two documents: numbers beyond ``rtol``, anything else unequal.
+
+    Rows are matched by their ``size``; long number lists give one summary line.
+    """
+    if isinstance(baseline, dict) and isinstance(current, dict):
+        drifts = []
+        for key in list(baseline) + [k for k in current if k not in baseline]:
+            here = f"{where}.{key}" if where else str(key)
+            if key not in current:
+                drifts.append(Drift(here, "present", "missing"))
+            elif key not in baseline:
+                drifts.append(Drift(here, "missing", "present"))
+            elif key == "rows":
+                drifts += _compare_rows(baseline[key], current[key], rtol, here)
+            else:
+                drifts += compare(baseline[key], current[key], rtol, here)
+        return drifts
+    if isinstance(baseline, list) and isinstance(current, list):
+        if len(baseline) != len(current):
+            return [Drift(where, f"{len(baseline)} entries", f"{len(current)} entries")]
+        if len(baseline) > SUMMARIZED_LIST and all(map(_is_number, baseline + current)):
+            return _compare_number_list(baseline, current, rtol, where)
+        drifts = []
+        for i, (a, b) in enumerate(zip(baseline, current)):
+            drifts += compare(a, b, rtol, f"{where}[{i}]")
+        return drifts
+    if _is_number(baseline) and _is_number(current):
+        if _same_number(float(baseline), float(current), rtol):
+            return []
+        return [Drift(where, baseline, current,
+                      f"relative change {_relative(float(baseline), float(current)):.2e}")]
+    if baseline is None and current is None:
+        return []
+    both_nan = all(_is_number(v) and math.isnan(v) for v in (baseline, current))
+    return [] if baseline == current or both_nan else [Drift(where, baseline, current)]
+
+
+def _compare_rows(baseline: list, current: list, rtol: float, where: str) -> list[Drift]:
+    old = {row["size"]: row for row in baseline}
+    new = {row["size"]: row for row in current}
+    drifts = [Drift(f"{where}[{s}]", "present", "missing") for s in old if s not in new]
+    drifts += [Drift(f"{where}[{s}]", "missing", "present") for s in new if s not in old]
+    for size in (s for s in old if s in new):
+        drifts += compare(old[size], new[size], rtol, f"{where}[{size}]")
+    return drifts
+
+
+def _compare_number_list(baseline: list, current: list, rtol: float,
+                         where: str) -> list[Drift]:
+    bad = [i for i, (a, b) in enumerate(zip(baseline, current))
+           if not _same_number(float(a), float(b), rtol)]
+    if not bad:
+        return []
+    worst = max(bad, key=lambda i: _relative(float(baseline[i]), float(current[i])))
+    return [Drift(f"{where}[{worst}]", baseline[worst], current[worst],
+                  f"{len(bad)} of {len(baseline)} entries differ; worst relative change "
+                  f"{_relative(float(baseline[worst]), float(current[worst])):.2e}")]

@@ -1,0 +1,204 @@
+"""The performance table as data, text, CSV, Markdown and JSON (paper Table I layout).
+
+Improvements are ``100·(other − proposed)/other`` %: positive when the proposed controller
+has the smaller index, the paper's "reduces … by x %".
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agcctl.atomic import write_text_atomic
+from agcctl.perftable.paper import paper_values
+from agcctl.perftable.run import BUILTIN_COLUMNS, TableRun
+from agcctl.training.train import code_version
+
+INDICES = {"ace2_mean": ("ACE² ×10³ MW²", 1e-3), "e2_mean": ("e² MWh²", 1.0)}
+"""The two indices of the table: key -> (heading, display scale)."""
+
+BASELINES = ("lqr", "pjm")
+"""Columns the proposed controller's improvement is reported against."""
+
+
+def size_label(power_mw: float, duration_min: float) -> str:
+    """Row label like the paper's: ``200MW/15min``."""
+    return f"{power_mw:g}MW/{duration_min:g}min"
+
+
+def improvement_pct(proposed: float, other: float) -> float:
+    """``100·(other − proposed)/other``: positive when the proposed index is smaller."""
+    return 100.0 * (other - proposed) / other
+
+
+def _improvements(metrics: dict[str, dict[str, float]]) -> dict[str, dict[str, float]]:
+    return {index: {other: improvement_pct(metrics["proposed"][index], metrics[other][index])
+                    for other in BASELINES if other in metrics}
+            for index in INDICES}
+
+
+def table_rows(run: TableRun) -> list[dict[str, Any]]:
+    """One JSON-ready row per size: metrics, improvements, w_e, table summary, paper values."""
+    rows = []
+    for size in run.sizes:
+        cfg = size.cfg
+        paper = paper_values(cfg.name)
+        rows.append({
+            "size": cfg.name,
+            "label": size_label(cfg.bes.power_mw, cfg.bes.duration_min),
+            "soc_weight": size.soc_weight,
+            "window_ticks": cfg.training.window_ticks,
+            "metrics": size.metrics,
+            "improvement_pct": _improvements(size.metrics),
+            "paper": paper,
+            "paper_improvement_pct": None if paper is None else _improvements(paper),
+            "f_soc": [float(v) for v in size.table.f_soc],
+            "thin_bins": int(size.table.metadata.get("thin_bins", 0)),
+            "tuning": None if size.tuning is None else size.tuning.to_dict(),
+        })
+    return rows
+
+
+def columns(rows: list[dict[str, Any]]) -> list[str]:
+    """Table columns: the built-in ones, then any extra ones, in first-seen order."""
+    names = list(BUILTIN_COLUMNS)
+    for row in rows:
+        names += [c for c in row["metrics"] if c not in names]
+    return names
+
+
+def _cell(row: dict[str, Any], column: str, index: str) -> str:
+    scale = INDICES[index][1]
+    value = row["metrics"].get(column, {}).get(index)
+    return "" if value is None else f"{value * scale:.1f}"
+
+
+def _paper_cell(row: dict[str, Any], column: str, index: str) -> str:
+    scale = INDICES[index][1]
+    paper = row["paper"] or {}
+    return f"{paper[column][index] * scale:.1f}" if column in paper else "–"
+
+
+def format_text(rows: list[dict[str, Any]]) -> str:
+    """The table for a terminal: ours with the paper's value in brackets, then improvements."""
+    names = columns(rows)
+    width = 15
+    lines = []
+    for index, (heading, _) in INDICES.items():
+        lines.append(f"mean {heading} — this run [paper]")
+        lines.append(f"{'BES':13s} {'w_e':>7s} " + " ".join(f"{n:>{width}s}" for n in names))
+        for row in rows:
+            cells = [f"{_cell(row, n, index)} [{_paper_cell(row, n, index)}]" for n in names]
+            lines.append(f"{row['label']:13s} {row['soc_weight']:7g} "
+                         + " ".join(f"{c:>{width}s}" for c in cells))
+        lines.append("")
+    lines.append("improvement of Proposed, % (positive = smaller index) — this run [paper]")
+    heads = [f"{i.split('_')[0]} vs {o}" for i in INDICES for o in BASELINES]
+    lines.append(f"{'BES':13s} " + " ".join(f"{h:>{width}s}" for h in heads))
+    for row in rows:
+        cells = []
+        for index in INDICES:
+            for other in BASELINES:
+                ours = row["improvement_pct"][index][other]
+                paper = row["paper_improvement_pct"]
+                theirs = "–" if paper is None else f"{paper[index][other]:+.1f}"
+                cells.append(f"{ours:+.1f} [{theirs}]")
+        lines.append(f"{row['label']:13s} " + " ".join(f"{c:>{width}s}" for c in cells))
+    return "\n".join(lines) + "\n"
+
+
+def _flat_columns(rows: list[dict[str, Any]]) -> list[tuple[str, str, str]]:
+    """(heading, source, key) of every CSV/Markdown column after the size and w_e."""
+    out = []
+    for index in INDICES:
+        out += [(f"{index} {n}", "metrics", n) for n in columns(rows)]
+        out += [(f"{index} {n} paper", "paper", n) for n in BUILTIN_COLUMNS]
+        out += [(f"{index} improvement vs {o} %", "improvement_pct", o) for o in BASELINES]
+    return out
+
+
+def _flat_value(row: dict[str, Any], index: str, source: str, key: str) -> float | None:
+    if source == "improvement_pct":
+        return row["improvement_pct"][index][key]
+    block = row[source] or {}
+    return block.get(key, {}).get(index)
+
+
+def to_csv(rows: list[dict[str, Any]]) -> str:
+    """CSV with one row per size; indices in their own units (MW², MWh²), full precision."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    flat = _flat_columns(rows)
+    writer.writerow(["size", "label", "soc_weight"] + [h for h, _, _ in flat])
+    for row in rows:
+        values = [_flat_value(row, h.split()[0], s, k) for h, s, k in flat]
+        writer.writerow([row["size"], row["label"], repr(row["soc_weight"])]
+                        + ["" if v is None else repr(float(v)) for v in values])
+    return buffer.getvalue()
+
+
+def to_markdown(rows: list[dict[str, Any]]) -> str:
+    """Markdown in the layout of paper Table I, paper values in brackets, then improvements."""
+    names = columns(rows)
+    heads = [f"ACE² {n}" for n in names] + [f"e² {n}" for n in names]
+    lines = ["| BES | w_e | " + " | ".join(heads) + " |",
+             "|---|---:|" + "---:|" * len(heads)]
+    for row in rows:
+        cells = [f"{_cell(row, n, i)} [{_paper_cell(row, n, i)}]" for i in INDICES for n in names]
+        lines.append(f"| {row['label']} | {row['soc_weight']:g} | " + " | ".join(cells) + " |")
+    lines += ["", "ACE² in 10³ MW², e² in MWh²; [paper] = Ma & Xu, Table I.", "",
+              "| BES | " + " | ".join(f"{i.split('_')[0]} vs {o} %" for i in INDICES
+                                     for o in BASELINES) + " |",
+              "|---|" + "---:|" * (len(INDICES) * len(BASELINES))]
+    for row in rows:
+        cells = []
+        for index in INDICES:
+            for other in BASELINES:
+                paper = row["paper_improvement_pct"]
+                theirs = "–" if paper is None else f"{paper[index][other]:+.1f}"
+                cells.append(f"{row['improvement_pct'][index][other]:+.1f} [{theirs}]")
+        lines.append(f"| {row['label']} | " + " | ".join(cells) + " |")
+    lines += ["", "Improvement = 100·(other − Proposed)/other: positive when Proposed is "
+              "smaller."]
+    return "\n".join(lines) + "\n"
+
+
+def run_document(run: TableRun) -> dict[str, Any]:
+    """The whole run as a JSON-ready document (what ``table.json`` holds)."""
+    return {
+        "profile": run.profile.name,
+        "data": run.data_summary(),
+        "code": code_version(),
+        "rows": table_rows(run),
+        "timing_s": {s.cfg.name: round(s.seconds, 3) for s in run.sizes},
+        "cached": {s.cfg.name: s.cached for s in run.sizes},
+    }
+
+
+def to_json(document: dict[str, Any]) -> str:
+    """JSON text with floats in full precision (``repr``), NaN as null."""
+    return json.dumps(_finite(document), indent=1) + "\n"
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return float(value) if np.isfinite(value) else None
+    return value
+
+
+def write_reports(document: dict[str, Any], out: Path) -> list[Path]:
+    """Write ``table.csv``, ``table.md`` and ``table.json`` into ``out`` (each atomically)."""
+    rows = document["rows"]
+    paths = [out / "table.csv", out / "table.md", out / "table.json"]
+    for path, text in zip(paths, (to_csv(rows), to_markdown(rows), to_json(document))):
+        write_text_atomic(path, text)
+    return paths

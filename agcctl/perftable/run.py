@@ -1,0 +1,231 @@
+"""Tune, train and evaluate every storage size: the numbers behind the performance table.
+
+For each size: w_e is tuned on the training split (:mod:`agcctl.training.tuning`), the
+final table is trained at that w_e, and PJM, LQR and the proposed lookup controller run on
+the test split from the config's initial state. Tuning results and tables are cached on
+disk, keyed on the config values they depend on, the training settings, the training
+data's fingerprint and the code version, so a repeated run only evaluates.
+
+Further columns (e.g. a hindsight MPC bound) plug in as :data:`ColumnFn` callables.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from agcctl._jit_cache import cache_root
+from agcctl.atomic import write_text_atomic
+from agcctl.config import Config
+from agcctl.fsoc_file import (
+    TableFile,
+    check_compatible,
+    compatibility_key,
+    fingerprint,
+    read_table_file,
+)
+from agcctl.metrics import compute_metrics
+from agcctl.parallel import Executor, LocalExecutor
+from agcctl.perftable.profiles import Profile, SplitData
+from agcctl.simulate import simulate_fast
+from agcctl.system import Plant, PlantState, build_controller
+from agcctl.training.train import (
+    TrainedTable,
+    code_version,
+    data_fingerprint,
+    train,
+    training_settings,
+)
+from agcctl.training.tuning import TuningResult, check_grid, tune_soc_weight
+
+ColumnFn = Callable[[Config, np.ndarray], Mapping[str, float]]
+"""An extra table column: ``fn(cfg, test_ace) -> metrics`` with at least ``ace2_mean``
+(MW²) and ``e2_mean`` (MWh²), run on the test split from the config's initial state."""
+
+BUILTIN_COLUMNS = {"proposed": "lookup", "lqr": "lqr", "pjm": "pjm"}
+"""Table columns of the built-in controllers: column name -> controller name."""
+
+
+def default_cache_dir() -> Path:
+    """``<cache root>/tables`` (``~/.cache/agcctl/tables`` unless ``AGCCTL_CACHE`` is set)."""
+    return cache_root() / "tables"
+
+
+@dataclass
+class SizeResult:
+    """Everything the table shows for one storage size.
+
+    Attributes:
+        cfg: The size's configuration.
+        soc_weight: w_e of the final table.
+        tuning: The w_e search (None when w_e was not tuned).
+        table: The final f_SoC table with its provenance.
+        metrics: Test-split metrics per column.
+        cached: Whether the table came from the cache.
+        seconds: Wall time spent on this size.
+
+    """
+
+    cfg: Config
+    soc_weight: float
+    tuning: TuningResult | None
+    table: TableFile
+    metrics: dict[str, dict[str, float]]
+    cached: bool
+    seconds: float
+
+
+@dataclass
+class TableRun:
+    """A complete table run: profile, data and one result per size."""
+
+    profile: Profile
+    data: SplitData
+    sizes: list[SizeResult] = field(default_factory=list)
+
+    def data_summary(self) -> dict:
+        """Source, start, ticks and fingerprint of both splits (JSON-ready)."""
+        return {split.split: {"source": split.source, "start": str(split.start),
+                              "ticks": int(split.values.size),
+                              "fingerprint": data_fingerprint(split.values)}
+                for split in (self.data.train, self.data.test)}
+
+
+def test_metrics(cfg: Config, w: np.ndarray, controller: str,
+                 table: np.ndarray | None = None) -> dict[str, float]:
+    """Every metric of :func:`agcctl.metrics.compute_metrics` for one controller over ``w``."""
+    result = simulate_fast(build_controller(cfg, controller, table), w, Plant.from_config(cfg),
+                           PlantState.from_config(cfg))
+    bes = cfg.bes
+    return compute_metrics(
+        {name: result[name] for name in ("p_ace", "regd", "pe", "soc")},
+        energy_mwh=bes.energy_mwh, power_mw=bes.power_mw,
+        soc_min_mwh=bes.soc_min_fraction * bes.energy_mwh,
+        soc_max_mwh=bes.soc_max_fraction * bes.energy_mwh, dt_s=cfg.simulation.dt_s)
+
+
+class TableCache:
+    """Tuning results (JSON) and tables (.npz) on disk; None as folder disables it.
+
+    Args:
+        folder: Cache folder, or None for no caching.
+
+    """
+
+    def __init__(self, folder: str | Path | None) -> None:
+        self.folder = None if folder is None else Path(folder)
+
+    @staticmethod
+    def key(kind: str, cfg: Config, settings: dict, w: np.ndarray) -> str:
+        """Cache key: what the result depends on (config, settings, data, code)."""
+        return fingerprint(kind, compatibility_key(cfg), settings, data_fingerprint(w),
+                           code_version())
+
+    def _path(self, kind: str, cfg: Config, key: str, suffix: str) -> Path | None:
+        return None if self.folder is None else self.folder / f"{kind}-{cfg.name}-{key}{suffix}"
+
+    def tuning(self, cfg: Config, settings: dict, w: np.ndarray,
+               compute: Callable[[], TuningResult]) -> TuningResult:
+        """The cached tuning result, or ``compute()`` (then stored)."""
+        path = self._path("tuning", cfg, self.key("tuning", cfg, settings, w), ".json")
+        if path is not None and path.is_file():
+            return TuningResult.from_dict(json.loads(path.read_text(encoding="utf-8")))
+        result = compute()
+        if path is not None:
+            write_text_atomic(path, json.dumps(result.to_dict(), indent=1) + "\n")
+        return result
+
+    def table(self, cfg: Config, settings: dict, w: np.ndarray,
+              compute: Callable[[], TrainedTable]) -> tuple[TableFile, bool]:
+        """The cached table, or ``compute()`` (then stored); returns (table, was cached)."""
+        path = self._path("table", cfg, self.key("table", cfg, settings, w), ".npz")
+        if path is not None and path.is_file():
+            stored = read_table_file(path)
+            check_compatible(stored, cfg, path)
+            return stored, True
+        trained = compute()
+        if path is not None:
+            trained.save(path)
+        return trained.table_file(), False
+
+
+def run_size(cfg: Config, data: SplitData, profile: Profile, cache: TableCache,
+             executor: Executor, *, tune: bool = True, grid: Sequence[float] | None = None,
+             extra_columns: Mapping[str, ColumnFn] | None = None,
+             progress: bool = False) -> SizeResult:
+    """Tune w_e, train the table and evaluate every column for one storage size.
+
+    Args:
+        cfg: The size's configuration.
+        data: Training and test series.
+        profile: Strides of the run.
+        cache: Where tuning results and tables are cached.
+        executor: Where windows are solved.
+        tune: Tune w_e; otherwise use ``training.soc_weight``.
+        grid: w_e grid; None means ``training.soc_weight_grid``.
+        extra_columns: Further columns by name.
+        progress: Show progress bars.
+
+    Returns:
+        The size's row of the table.
+
+    """
+    started = time.perf_counter()
+    w_train, w_test = data.train.values, data.test.values
+    tuning = None
+    soc_weight = cfg.training.soc_weight
+    if tune:
+        values = check_grid(cfg.training.soc_weight_grid if grid is None else grid)
+        tune_settings = training_settings(cfg, None, profile.tune_stride)
+        tune_settings["soc_weight_grid"] = values
+        tuning = cache.tuning(cfg, tune_settings, w_train, lambda: tune_soc_weight(
+            cfg, w_train, grid=values, stride=profile.tune_stride, executor=executor,
+            progress=progress))
+        soc_weight = tuning.chosen
+    settings = training_settings(cfg, soc_weight, profile.stride)
+    table, cached = cache.table(cfg, settings, w_train, lambda: train(
+        cfg, w_train, soc_weight=soc_weight, stride=profile.stride, executor=executor,
+        progress=progress, data_source=data.train.source))
+    metrics = {column: test_metrics(cfg, w_test, controller,
+                                    table.f_soc if controller == "lookup" else None)
+               for column, controller in BUILTIN_COLUMNS.items()}
+    for column, fn in (extra_columns or {}).items():
+        metrics[column] = {k: float(v) for k, v in fn(cfg, w_test).items()}
+    return SizeResult(cfg, float(soc_weight), tuning, table, metrics, cached,
+                      time.perf_counter() - started)
+
+
+def run_table(configs: Sequence[Config], data: SplitData, profile: Profile, *,
+              cache_dir: str | Path | None = None, executor: Executor | None = None,
+              tune: bool = True, grid: Sequence[float] | None = None,
+              extra_columns: Mapping[str, ColumnFn] | None = None,
+              progress: bool = False) -> TableRun:
+    """Run :func:`run_size` for every configuration, in order.
+
+    Args:
+        configs: One configuration per row.
+        data: Training and test series.
+        profile: Strides of the run.
+        cache_dir: Cache folder; None disables caching.
+        executor: Where windows are solved; None means local threads on all cores.
+        tune: Tune w_e per size.
+        grid: w_e grid for every size; None means each config's.
+        extra_columns: Further columns by name (see :data:`ColumnFn`).
+        progress: Show progress bars.
+
+    Returns:
+        The run with one :class:`SizeResult` per configuration.
+
+    """
+    executor = executor or LocalExecutor()
+    cache = TableCache(cache_dir)
+    run = TableRun(profile, data)
+    for cfg in configs:
+        run.sizes.append(run_size(cfg, data, profile, cache, executor, tune=tune, grid=grid,
+                                  extra_columns=extra_columns, progress=progress))
+    return run

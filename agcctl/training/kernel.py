@@ -1,0 +1,314 @@
+"""Compiled best-hindsight window cost and the bounded search for K_e (paper eq. 12).
+
+A window starting at tick t0 runs the closed loop of DESIGN.md §2 for T ticks with the lookup
+RegD law at a constant recharge gain K_e and costs
+
+    J(K_e) = Σ_{k=t0}^{t0+T} (P_ace[k]² + w_e·e[k]²),   e = S − E/2,
+
+the paper's sum over T + 1 states (the first is fixed by the initial state, the last is the
+one the T-th command produces). The kernel evaluates :data:`LANES` windows side by side, each
+with its own gain, in an inner loop over lanes that LLVM vectorizes; every lane is
+independent, so a window's result does not depend on which windows share its block.
+
+The search per window (:func:`solve_windows`) is deterministic and uses a fixed number of
+evaluations: a uniform coarse grid over [0, K_max], a uniform fine grid inside the bracket
+around the best coarse point, then golden-section iterations inside the bracket around the
+best fine point. The best gain seen anywhere is the answer, so the search never does worse
+than its own grids; on the kinked, discontinuous objective (deadband, SoC and power limits)
+it is compared with a dense grid by :func:`dense_grid_minimum`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from agcctl.agc import AgcParams, integrator_step, pi_command, rega_step
+from agcctl.controllers.lookup import LookupParams, lookup_regd
+from agcctl.plant import JIT, BesParams, GeneratorParams, bes_step, generator_step
+
+LANES = 32
+"""Windows evaluated side by side in one pass of :func:`window_costs`."""
+
+WINDOW_STATE = ("pg", "setpoint", "pe", "soc", "integral", "rega")
+"""Rows of a window's initial-state array: loop state at the start of tick t0."""
+
+GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+"""Golden-section ratio 0.618…: the bracket shrinks by this factor per iteration."""
+
+
+class SearchParams(NamedTuple):
+    """Settings of the K_e search and the window objective.
+
+    Attributes:
+        soc_weight: w_e of J (MW²/MWh²).
+        gain_max: Upper bound K_max of the search (MW/MWh); the lower bound is 0.
+        coarse_points: Points of the uniform coarse grid over [0, K_max] (≥ 3).
+        fine_points: Points of each uniform fine grid inside the bracket around the best
+            point so far.
+        fine_levels: Number of successive fine grids.
+        golden_iterations: Golden-section iterations inside the best fine bracket.
+
+    """
+
+    soc_weight: float
+    gain_max: float
+    coarse_points: int
+    fine_points: int
+    fine_levels: int
+    golden_iterations: int
+
+
+@numba.njit(**JIT)
+def lookup_tick(w_k: float, pg: float, setpoint: float, pe: float, soc: float,
+                integral: float, rega: float, gain: float, gen: GeneratorParams,
+                bes: BesParams, agc: AgcParams, law: LookupParams
+                ) -> tuple[float, float, float, float, float, float, float]:
+    """One tick of the closed loop with the lookup law at a constant recharge gain.
+
+    The tick order of DESIGN.md §2 on the shared plant and AGC functions; the same numbers
+    as :func:`agcctl.kernel.closed_loop` with a constant f_SoC table.
+
+    Returns:
+        ``(P_ace[k], Pg[k+1], s[k], Pe[k+1], S[k+1], I[k+1], RegA[k])``.
+
+    """
+    p_ace = w_k + pg + pe
+    rega = rega_step(rega, pi_command(p_ace, integral, agc), agc)
+    regd = lookup_regd(p_ace, integral, soc, gain, law)
+    pg_next, setpoint = generator_step(pg, setpoint, rega, gen)
+    pe_next, soc_next = bes_step(soc, regd, bes)
+    integral = integrator_step(integral, p_ace, rega, regd, pg_next, pe_next, agc)
+    return p_ace, pg_next, setpoint, pe_next, soc_next, integral, rega
+
+
+@numba.njit(**JIT)
+def window_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray, cost: np.ndarray,
+                 soc_weight: float, gen: GeneratorParams, bes: BesParams, agc: AgcParams,
+                 law: LookupParams) -> None:
+    """Cost J of each lane's window for that lane's gain.
+
+    Args:
+        windows: Uncorrected ACE of shape (T + 1, L): column j holds w[t0_j … t0_j + T].
+        state: Initial states of shape (6, L), rows :data:`WINDOW_STATE`.
+        gains: K_e per lane (MW/MWh), length L.
+        cost: Output, J per lane, length L.
+        soc_weight: w_e.
+        gen: Generator parameters.
+        bes: BES parameters.
+        agc: RegA-path and integrator parameters.
+        law: Lookup law parameters (K^D_p, K^D_I, E/2, C_d).
+
+    """
+    n_ticks, lanes = windows.shape
+    pg = state[0].copy()
+    setpoint = state[1].copy()
+    pe = state[2].copy()
+    soc = state[3].copy()
+    integral = state[4].copy()
+    rega = state[5].copy()
+    mid = law.soc_mid_mwh
+    for j in range(lanes):
+        cost[j] = 0.0
+    for k in range(n_ticks - 1):
+        for j in range(lanes):
+            e = soc[j] - mid
+            p_ace, pg[j], setpoint[j], pe[j], soc[j], integral[j], rega[j] = lookup_tick(
+                windows[k, j], pg[j], setpoint[j], pe[j], soc[j], integral[j], rega[j],
+                gains[j], gen, bes, agc, law)
+            cost[j] += p_ace * p_ace + soc_weight * e * e
+    for j in range(lanes):
+        p_ace = windows[n_ticks - 1, j] + pg[j] + pe[j]
+        e = soc[j] - mid
+        cost[j] += p_ace * p_ace + soc_weight * e * e
+
+
+@numba.njit(**JIT)
+def _evaluate(windows: np.ndarray, state: np.ndarray, gains: np.ndarray, cost: np.ndarray,
+              best_gain: np.ndarray, best_cost: np.ndarray, search: SearchParams,
+              gen: GeneratorParams, bes: BesParams, agc: AgcParams, law: LookupParams) -> None:
+    """Evaluate one pass and keep, per lane, the lowest cost seen (the earlier on a tie)."""
+    window_costs(windows, state, gains, cost, search.soc_weight, gen, bes, agc, law)
+    for j in range(gains.shape[0]):
+        if cost[j] < best_cost[j]:
+            best_cost[j] = cost[j]
+            best_gain[j] = gains[j]
+
+
+@numba.njit(**JIT)
+def _bracket(centre: float, half_width: float, upper: float) -> tuple[float, float]:
+    """The interval [centre − h, centre + h] shifted to lie within [0, upper]."""
+    lo = centre - half_width
+    hi = centre + half_width
+    if lo < 0.0:
+        lo, hi = 0.0, min(hi - lo, upper)
+    elif hi > upper:
+        lo, hi = max(lo - (hi - upper), 0.0), upper
+    return lo, hi
+
+
+@numba.njit(**JIT)
+def _refine(windows: np.ndarray, state: np.ndarray, step: float, search: SearchParams,
+            gen: GeneratorParams, bes: BesParams, agc: AgcParams, law: LookupParams,
+            best_gain: np.ndarray, best_cost: np.ndarray) -> None:
+    """Fine grids, then golden section, around the best point so far.
+
+    Each fine grid has ``fine_points`` points inside the bracket of ± one spacing of the
+    previous grid around the best point (``step`` is the coarse spacing); the golden
+    section runs in the bracket of ± one spacing of the last fine grid. ``best_gain`` and
+    ``best_cost`` hold the best point on entry and are updated.
+    """
+    lanes = windows.shape[1]
+    k_max = search.gain_max
+    gains = np.empty(lanes)
+    cost = np.empty(lanes)
+    lo = np.empty(lanes)
+    width = np.full(lanes, step)
+    for _ in range(search.fine_levels):
+        for j in range(lanes):
+            lo[j], hi = _bracket(best_gain[j], width[j], k_max)
+            width[j] = (hi - lo[j]) / (search.fine_points + 1)
+        for f in range(search.fine_points):
+            for j in range(lanes):
+                gains[j] = lo[j] + (f + 1) * width[j]
+            _evaluate(windows, state, gains, cost, best_gain, best_cost, search, gen, bes, agc,
+                      law)
+    a = np.empty(lanes)
+    b = np.empty(lanes)
+    x1 = np.empty(lanes)
+    x2 = np.empty(lanes)
+    for j in range(lanes):
+        a[j], b[j] = _bracket(best_gain[j], width[j], k_max)
+        x1[j] = b[j] - GOLDEN * (b[j] - a[j])
+        x2[j] = a[j] + GOLDEN * (b[j] - a[j])
+    f1 = np.empty(lanes)
+    f2 = np.empty(lanes)
+    _evaluate(windows, state, x1, f1, best_gain, best_cost, search, gen, bes, agc, law)
+    _evaluate(windows, state, x2, f2, best_gain, best_cost, search, gen, bes, agc, law)
+    left = np.empty(lanes, dtype=np.bool_)
+    for _ in range(search.golden_iterations):
+        for j in range(lanes):
+            left[j] = f1[j] < f2[j]
+            if left[j]:
+                b[j], x2[j], f2[j] = x2[j], x1[j], f1[j]
+                x1[j] = b[j] - GOLDEN * (b[j] - a[j])
+                gains[j] = x1[j]
+            else:
+                a[j], x1[j], f1[j] = x1[j], x2[j], f2[j]
+                x2[j] = a[j] + GOLDEN * (b[j] - a[j])
+                gains[j] = x2[j]
+        _evaluate(windows, state, gains, cost, best_gain, best_cost, search, gen, bes, agc, law)
+        for j in range(lanes):
+            if left[j]:
+                f1[j] = cost[j]
+            else:
+                f2[j] = cost[j]
+
+
+@numba.njit(**JIT)
+def search_block(windows: np.ndarray, state: np.ndarray, search: SearchParams,
+                 gen: GeneratorParams, bes: BesParams, agc: AgcParams, law: LookupParams,
+                 best_gain: np.ndarray, best_cost: np.ndarray) -> None:
+    """Minimize J over K_e ∈ [0, K_max] for each lane's window: coarse grid, then refine.
+
+    Args:
+        windows: ACE windows of shape (T + 1, L).
+        state: Initial states of shape (6, L).
+        search: Search settings and w_e.
+        gen: Generator parameters.
+        bes: BES parameters.
+        agc: RegA-path and integrator parameters.
+        law: Lookup law parameters.
+        best_gain: Output, the minimizing K_e per lane.
+        best_cost: Output, J at that K_e per lane.
+
+    """
+    gains = np.empty(windows.shape[1])
+    cost = np.empty(windows.shape[1])
+    best_cost[:] = np.inf
+    step = search.gain_max / (search.coarse_points - 1)
+    for g in range(search.coarse_points):
+        gains[:] = g * step
+        _evaluate(windows, state, gains, cost, best_gain, best_cost, search, gen, bes, agc, law)
+    _refine(windows, state, step, search, gen, bes, agc, law, best_gain, best_cost)
+
+
+@numba.njit(**JIT)
+def _load_block(w: np.ndarray, t0: np.ndarray, state: np.ndarray, first: int,
+                windows: np.ndarray, block_state: np.ndarray) -> int:
+    """Copy windows ``first …`` into a block; pad a short last block with its last window.
+
+    Returns:
+        The number of real (unpadded) windows in the block.
+
+    """
+    n_ticks, lanes = windows.shape
+    count = min(lanes, t0.shape[0] - first)
+    for j in range(lanes):
+        i = first + min(j, count - 1)
+        for k in range(n_ticks):
+            windows[k, j] = w[t0[i] + k]
+        for r in range(block_state.shape[0]):
+            block_state[r, j] = state[r, i]
+    return count
+
+
+@numba.njit(**JIT)
+def solve_windows(w: np.ndarray, t0: np.ndarray, state: np.ndarray, window_ticks: int,
+                  search: SearchParams, gen: GeneratorParams, bes: BesParams, agc: AgcParams,
+                  law: LookupParams, gains: np.ndarray, costs: np.ndarray) -> None:
+    """Solve paper eq. 12 for each window start in ``t0``.
+
+    Args:
+        w: Uncorrected ACE (MW); window i uses w[t0[i] … t0[i] + T].
+        t0: Window starts, int64.
+        state: Initial states of shape (6, len(t0)), rows :data:`WINDOW_STATE`.
+        window_ticks: T.
+        search: Search settings and w_e.
+        gen: Generator parameters.
+        bes: BES parameters.
+        agc: RegA-path and integrator parameters.
+        law: Lookup law parameters.
+        gains: Output, K_e per window (MW/MWh).
+        costs: Output, J per window.
+
+    """
+    windows = np.empty((window_ticks + 1, LANES))
+    block_state = np.empty((len(WINDOW_STATE), LANES))
+    block_gain = np.empty(LANES)
+    block_cost = np.empty(LANES)
+    for first in range(0, t0.shape[0], LANES):
+        count = _load_block(w, t0, state, first, windows, block_state)
+        search_block(windows, block_state, search, gen, bes, agc, law, block_gain, block_cost)
+        gains[first:first + count] = block_gain[:count]
+        costs[first:first + count] = block_cost[:count]
+
+
+@numba.njit(**JIT)
+def dense_grid_minimum(w: np.ndarray, t0: np.ndarray, state: np.ndarray, window_ticks: int,
+                       search: SearchParams, points: int, gen: GeneratorParams,
+                       bes: BesParams, agc: AgcParams, law: LookupParams,
+                       gains: np.ndarray, costs: np.ndarray) -> None:
+    """Minimize J per window over a uniform grid of ``points`` gains on [0, K_max].
+
+    The check of :func:`solve_windows` (same arguments, plus the grid size).
+    """
+    windows = np.empty((window_ticks + 1, LANES))
+    block_state = np.empty((len(WINDOW_STATE), LANES))
+    lane_gains = np.empty(LANES)
+    cost = np.empty(LANES)
+    block_gain = np.empty(LANES)
+    block_cost = np.empty(LANES)
+    step = search.gain_max / (points - 1)
+    for first in range(0, t0.shape[0], LANES):
+        count = _load_block(w, t0, state, first, windows, block_state)
+        block_cost[:] = np.inf
+        for g in range(points):
+            lane_gains[:] = g * step
+            _evaluate(windows, block_state, lane_gains, cost, block_gain, block_cost, search,
+                      gen, bes, agc, law)
+        gains[first:first + count] = block_gain[:count]
+        costs[first:first + count] = block_cost[:count]

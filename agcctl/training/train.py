@@ -1,0 +1,196 @@
+"""Best-hindsight training of f_SoC for one configuration (paper §III, docs/training.md)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agcctl import __version__
+from agcctl._jit_cache import source_fingerprint
+from agcctl.agc import AgcParams
+from agcctl.config import Config
+from agcctl.controllers.lookup import LookupParams, lookup_params
+from agcctl.fsoc_file import (
+    TableFile,
+    compatibility_key,
+    fingerprint,
+    make_table_file,
+    save_table,
+)
+from agcctl.parallel import Executor, LocalExecutor
+from agcctl.plant import BesParams, GeneratorParams
+from agcctl.system import Plant
+from agcctl.training.fit import FittedTable, fit_table
+from agcctl.training.initial import initial_states, window_starts
+from agcctl.training.kernel import WINDOW_STATE, SearchParams, solve_windows
+
+CHUNK_WINDOWS = 4096
+"""Windows per unit of parallel work (fixed, so results never depend on the worker count)."""
+
+
+def search_params(cfg: Config, soc_weight: float | None = None) -> SearchParams:
+    """The K_e search settings of ``cfg.training``, with w_e overridden when given."""
+    tr = cfg.training
+    return SearchParams(
+        soc_weight=float(tr.soc_weight if soc_weight is None else soc_weight),
+        gain_max=tr.gain_max, coarse_points=tr.coarse_points, fine_points=tr.fine_points,
+        fine_levels=tr.fine_levels, golden_iterations=tr.golden_iterations)
+
+
+def evaluations_per_window(search: SearchParams) -> int:
+    """Closed-loop window simulations the search runs per window."""
+    return (search.coarse_points + search.fine_levels * search.fine_points + 2
+            + search.golden_iterations)
+
+
+def solve_chunk(w: np.ndarray, window_ticks: int, search: SearchParams, gen: GeneratorParams,
+                bes: BesParams, agc: AgcParams, law: LookupParams, t0: np.ndarray,
+                states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Solve one chunk of windows; returns ``(K_e, J)`` per window (runs on any worker)."""
+    gains = np.empty(t0.shape[0])
+    costs = np.empty(t0.shape[0])
+    solve_windows(w, t0, states, window_ticks, search, gen, bes, agc, law, gains, costs)
+    return gains, costs
+
+
+def solve(w: np.ndarray, t0: np.ndarray, states: np.ndarray, cfg: Config, search: SearchParams,
+          executor: Executor, progress: bool = False, desc: str = "windows"
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """Solve paper eq. 12 for every window start, in parallel chunks.
+
+    Args:
+        w: Training ACE (MW).
+        t0: Window starts.
+        states: Initial states of shape (6, len(t0)).
+        cfg: Configuration (plant, law, window length).
+        search: Search settings and w_e.
+        executor: Where the chunks run.
+        progress: Show a progress bar.
+        desc: Label of the progress bar.
+
+    Returns:
+        ``(K_e, J)`` per window, in window order.
+
+    """
+    plant = Plant.from_config(cfg)
+    law = lookup_params(cfg)
+    bounds = range(0, t0.size, CHUNK_WINDOWS)
+    chunks = [(np.ascontiguousarray(t0[i:i + CHUNK_WINDOWS]),
+               np.ascontiguousarray(states[:, i:i + CHUNK_WINDOWS])) for i in bounds]
+    shared = (np.ascontiguousarray(w, dtype=float), cfg.training.window_ticks, search,
+              plant.gen, plant.bes, plant.agc, law)
+    results = executor.map(solve_chunk, shared, chunks, [c[0].size for c in chunks], desc,
+                           progress)
+    if not results:
+        return np.empty(0), np.empty(0)
+    return (np.concatenate([r[0] for r in results]), np.concatenate([r[1] for r in results]))
+
+
+@dataclass(frozen=True)
+class TrainedTable:
+    """A trained f_SoC and everything it came from.
+
+    Attributes:
+        fitted: The table and its per-bin statistics.
+        t0: Window starts.
+        soc0: SoC at each window start (MWh).
+        gains: Optimal K_e per window (MW/MWh).
+        costs: J at that K_e per window.
+        metadata: Provenance written into the table file.
+
+    """
+
+    fitted: FittedTable
+    t0: np.ndarray
+    soc0: np.ndarray
+    gains: np.ndarray
+    costs: np.ndarray
+    metadata: dict[str, Any]
+
+    @property
+    def f_soc(self) -> np.ndarray:
+        """Gain per SoC bin (MW/MWh)."""
+        return self.fitted.f_soc
+
+    def table_file(self) -> TableFile:
+        """The table with its provenance, as a table file holds it."""
+        return make_table_file(self.fitted.f_soc, self.fitted.counts, self.fitted.raw_mean,
+                               self.metadata)
+
+    def save(self, path: str | Path) -> None:
+        """Write the versioned table file (atomically)."""
+        save_table(path, self.table_file())
+
+
+def code_version() -> dict[str, str]:
+    """Package version and a hash of its source (any code change changes it)."""
+    return {"agcctl": __version__, "source": source_fingerprint()}
+
+
+def data_fingerprint(w: np.ndarray) -> str:
+    """Fingerprint of an ACE series (its float64 values)."""
+    return fingerprint(np.ascontiguousarray(w, dtype=np.float64))
+
+
+def training_settings(cfg: Config, soc_weight: float | None, stride: int | None
+                      ) -> dict[str, Any]:
+    """The effective training section: ``cfg.training`` with w_e and stride overridden."""
+    settings = dataclasses.asdict(cfg.training)
+    settings["soc_weight_grid"] = list(settings["soc_weight_grid"])
+    if soc_weight is not None:
+        settings["soc_weight"] = float(soc_weight)
+    if stride is not None:
+        settings["stride"] = int(stride)
+    return settings
+
+
+def train(cfg: Config, w: np.ndarray, *, soc_weight: float | None = None,
+          stride: int | None = None, executor: Executor | None = None,
+          progress: bool = False, data_source: str = "") -> TrainedTable:
+    """Train f_SoC on an uncorrected-ACE series (the training split only).
+
+    Args:
+        cfg: Configuration of the storage size.
+        w: Training ACE (MW), one contiguous series.
+        soc_weight: w_e; None means ``training.soc_weight``.
+        stride: Window-start stride; None means ``training.stride``.
+        executor: Where the windows are solved; None means local threads on all cores.
+        progress: Show a progress bar.
+        data_source: Name of the data, recorded in the metadata.
+
+    Returns:
+        The trained table with its windows and provenance.
+
+    Raises:
+        TrainingError: If the series is shorter than one window, or no SoC bin gets enough
+            windows.
+
+    """
+    settings = training_settings(cfg, soc_weight, stride)
+    w = np.ascontiguousarray(w, dtype=np.float64)
+    plant = Plant.from_config(cfg)
+    law = lookup_params(cfg)
+    t0 = window_starts(w.size, cfg.training.window_ticks, settings["stride"])
+    states = initial_states(w, t0, cfg, plant, law)
+    search = search_params(cfg, settings["soc_weight"])
+    gains, costs = solve(w, t0, states, cfg, search, executor or LocalExecutor(), progress,
+                         desc=f"{cfg.name} w_e={search.soc_weight:g}")
+    soc0 = states[WINDOW_STATE.index("soc")]
+    fitted = fit_table(soc0, gains, law, cfg.training.min_bin_windows)
+    metadata = {
+        "config_name": cfg.name,
+        "compatibility": compatibility_key(cfg),
+        "training": settings,
+        "soc_weight": search.soc_weight,
+        "window_ticks": cfg.training.window_ticks,
+        "windows": int(t0.size),
+        "thin_bins": int(fitted.thin.sum()),
+        "data": {"fingerprint": data_fingerprint(w), "ticks": int(w.size),
+                 "source": data_source},
+        "code": code_version(),
+    }
+    return TrainedTable(fitted, t0, soc0, gains, costs, metadata)
