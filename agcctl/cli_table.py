@@ -70,6 +70,11 @@ def _add_data(parser: argparse.ArgumentParser, default_days: str) -> None:
                         help=f"days of the training split, the rest is test ({default_days})")
 
 
+def _add_sizes(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--sizes", metavar="LIST", default=None,
+                        help="comma-separated config names or files (default: the six sizes)")
+
+
 def _add_weights(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--soc-weights", metavar="LIST", type=str, default=None,
                         help="w_e grid for tuning, e.g. 10,30,100 (default: "
@@ -107,8 +112,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "write CSV, Markdown and JSON, and the figures.",
     )
     _add_profile(tb)
-    tb.add_argument("--sizes", metavar="LIST", default=None,
-                    help="comma-separated config names or files (default: the six sizes)")
+    _add_sizes(tb)
     _add_data(tb, "default: the profile's")
     _add_weights(tb)
     tb.add_argument("--no-tune", action="store_true",
@@ -131,12 +135,17 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "baseline file; print every difference and exit 1 on drift.",
     )
     _add_profile(rg, default="quick")
+    _add_sizes(rg)
+    _add_data(rg, "default: the profile's")
+    _add_weights(rg)
     rg.add_argument("--baseline", metavar="FILE", type=Path, default=None,
                     help="baseline file (default data/baseline/table-<profile>.json)")
     rg.add_argument("--rtol", type=float, default=DEFAULT_RTOL,
                     help=f"relative tolerance on every number (default {DEFAULT_RTOL:g})")
     rg.add_argument("--update-baseline", action="store_true",
                     help="write the recomputed table as the new baseline instead of comparing")
+    rg.add_argument("--out", metavar="FILE", type=Path, default=None,
+                    help="also write the recomputed document here (for inspection)")
     _add_execution(rg)
     rg.set_defaults(func=cmd_regress)
 
@@ -214,7 +223,7 @@ def _configs(sizes: str | None) -> list[Config]:
 
 def _table_run(args: argparse.Namespace, profile: Profile, configs: list[Config],
                cache_dir: Path | None, tune: bool, grid: list[float] | None) -> TableRun:
-    data = load_split(profile, getattr(args, "data", None), getattr(args, "train_days", None))
+    data = load_split(profile, args.data, args.train_days)
     for cfg in configs:  # every size must fit its window before anything is computed
         window_starts(data.train.values.size, cfg.training.window_ticks, 1)
     executor = _executor(args)
@@ -270,9 +279,12 @@ def cmd_regress(args: argparse.Namespace) -> int:
     path = args.baseline or baseline_path(profile.name)
     baseline = None if args.update_baseline else load_baseline(path)
     started = time.perf_counter()
-    run = _table_run(args, profile, _configs(None), None, True, None)
+    grid = parse_weights(args.soc_weights) if args.soc_weights is not None else None
+    run = _table_run(args, profile, _configs(args.sizes), None, True, grid)
     current = baseline_document(run_document(run))
     seconds = time.perf_counter() - started
+    if args.out is not None:
+        write_text_atomic(args.out, to_json(current))
     if args.update_baseline:
         write_text_atomic(path, to_json(current))
         print(f"wrote baseline {path} (profile {profile.name}, {seconds:.0f} s)")

@@ -233,18 +233,18 @@ class TrainingConfig:
         100.0, "MW/MWh", "upper bound K_max of the K_e search (lower bound 0)", *POSITIVE
     )
     coarse_points: int = _param(
-        24, "", "points of the uniform coarse grid over [0, K_max]",
+        16, "", "points of the uniform coarse grid over [0, K_max]",
         _at_least(2), "an integer >= 2"
     )
     fine_points: int = _param(
-        16, "", "points of each fine grid around the best point so far",
+        8, "", "points of each fine grid around the best point so far",
         _positive, "a positive integer"
     )
     fine_levels: int = _param(
-        2, "", "number of successive fine grids", _at_least(0), "an integer >= 0"
+        3, "", "number of successive fine grids", _at_least(0), "an integer >= 0"
     )
     golden_iterations: int = _param(
-        8, "", "golden-section iterations after the fine grids", _at_least(0), "an integer >= 0"
+        4, "", "golden-section iterations after the fine grids", _at_least(0), "an integer >= 0"
     )
     initial_soc: str = _param(
         "reference", "", "SoC at t0: reference (from the reference run) or stratified "

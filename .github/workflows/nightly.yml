@@ -1,0 +1,30 @@
+# Nightly regression of the full performance table (docs/regression.md).
+# Recomputes paper Table I on the default data (30 training + 15 test days, every window
+# start, w_e tuned per size) and compares it with data/baseline/table-full.json.
+name: nightly-regression
+
+on:
+  schedule:
+    - cron: "17 2 * * *"   # every night at 02:17 UTC
+  workflow_dispatch: {}
+
+jobs:
+  regress-full:
+    runs-on: ubuntu-latest
+    timeout-minutes: 90
+    steps:
+      - uses: actions/checkout@v4
+      - uses: actions/setup-python@v5
+        with:
+          python-version: "3.11"
+      - name: Install
+        run: python3 -m venv .venv && .venv/bin/pip install --quiet -e '.[dev]'
+      - name: Full table regression
+        run: .venv/bin/agcctl regress --profile full --no-progress --out out/regress-full.json
+      - name: Keep the recomputed table
+        if: always()
+        uses: actions/upload-artifact@v4
+        with:
+          name: regress-full
+          path: out/regress-full.json
+          if-no-files-found: ignore

@@ -1,0 +1,173 @@
+"""``agcctl train``, ``table`` and ``regress``: outputs, caching, drift, and bad input."""
+
+import json
+import socket
+
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import synthetic_w
+
+from agcctl.cli import main
+from agcctl.config import load_config
+from agcctl.controllers.lookup import load_table
+
+SIZES = "size-200mw-15min,size-400mw-15min"
+
+
+@pytest.fixture(scope="module")
+def ace_file(tmp_path_factory):
+    """1.5 days of ACE-like data at 2 s from midnight: 1 training day, half a test day."""
+    n = 64_800
+    path = tmp_path_factory.mktemp("data") / "ace.csv"
+    t = pd.date_range("2026-03-01", periods=n, freq=pd.Timedelta(seconds=2))
+    pd.DataFrame({"timestamp": t.strftime("%Y-%m-%d %H:%M:%S"),
+                  "ace_mw": synthetic_w(n, seed=11)}).to_csv(path, index=False)
+    return path
+
+
+def small_run(ace_file, *extra):
+    return ["--profile", "quick", "--data", str(ace_file), "--train-days", "1",
+            "--sizes", SIZES, "--soc-weights", "10,100", "--no-progress", *extra]
+
+
+def one_error_line(capsys):
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("agcctl: error:") and "\n" not in err
+    return err
+
+
+def test_table_writes_reports_figures_and_reuses_the_cache(ace_file, tmp_path, capsys):
+    out, cache = tmp_path / "out", tmp_path / "cache"
+    assert main(["table", *small_run(ace_file, "--out", str(out), "--cache", str(cache))]) == 0
+    printed = capsys.readouterr().out
+    assert "[32.6]" in printed and "[26.6]" in printed  # the paper's values beside ours
+    document = json.loads((out / "table.json").read_text())
+    rows = document["rows"]
+    assert [r["size"] for r in rows] == SIZES.split(",")
+    for row in rows:
+        assert set(row["metrics"]) == {"proposed", "lqr", "pjm"}
+        assert row["soc_weight"] in (10.0, 100.0)
+        assert row["tuning"]["chosen"] == row["soc_weight"]
+        ace = row["metrics"]
+        expected = 100 * (ace["lqr"]["ace2_mean"] - ace["proposed"]["ace2_mean"]) / ace[
+            "lqr"]["ace2_mean"]
+        assert row["improvement_pct"]["ace2_mean"]["lqr"] == pytest.approx(expected)
+    csv = pd.read_csv(out / "table.csv")
+    assert list(csv["size"]) == SIZES.split(",")
+    assert csv["ace2_mean proposed"].tolist() == [r["metrics"]["proposed"]["ace2_mean"]
+                                                  for r in rows]
+    assert (out / "table.md").read_text().startswith("| BES | w_e |")
+    for name in ["fsoc.png", "trace.png", "pareto-size-200mw-15min.png",
+                 "pareto-size-400mw-15min.png"]:
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    cfg = load_config("size-400mw-15min")
+    table = load_table(out / "tables" / "size-400mw-15min.npz", cfg.lookup.bins, cfg)
+    assert table.tolist() == rows[1]["f_soc"]
+
+    again = tmp_path / "again"
+    assert main(["table", *small_run(ace_file, "--out", str(again), "--cache", str(cache))]) == 0
+    assert "tables from the cache" in capsys.readouterr().out
+    assert json.loads((again / "table.json").read_text())["rows"] == rows
+
+
+def test_regress_passes_on_its_own_baseline_and_reports_drift(ace_file, tmp_path, capsys):
+    baseline = tmp_path / "baseline.json"
+    args = small_run(ace_file, "--baseline", str(baseline))
+    assert main(["regress", *args]) == 2  # no baseline yet
+    assert "--update-baseline" in one_error_line(capsys)
+    assert main(["regress", *args, "--update-baseline"]) == 0
+    assert main(["regress", *args]) == 0
+    assert "no drift" in capsys.readouterr().out
+    document = json.loads(baseline.read_text())
+    document["rows"][0]["metrics"]["lqr"]["ace2_mean"] *= 1 + 1e-5
+    document["rows"][1]["f_soc"][7] += 1.0
+    baseline.write_text(json.dumps(document))
+    assert main(["regress", *args]) == 1
+    printed = capsys.readouterr().out
+    assert "2 difference(s)" in printed
+    assert "rows[size-200mw-15min].metrics.lqr.ace2_mean" in printed
+    assert "rows[size-400mw-15min].f_soc[7]" in printed and "1 of 500 entries" in printed
+    assert main(["regress", *args, "--rtol", "1e-4"]) == 1  # the f_soc change stays
+
+
+def test_train_writes_a_table_file(ace_file, tmp_path, capsys):
+    out = tmp_path / "t.npz"
+    assert main(["train", "--data", str(ace_file), "--train-days", "1", "--stride", "10",
+                 "--soc-weight", "30", "--out", str(out), "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "w_e = 30" in printed and "windows/s" in printed
+    cfg = load_config(None)
+    assert load_table(out, cfg.lookup.bins, cfg).shape == (cfg.lookup.bins,)
+    # the lookup controller runs with it from the command line; another size refuses it
+    assert main(["simulate", "--data", str(ace_file), "--table", str(out), "--out",
+                 str(tmp_path / "sim")]) == 0
+    capsys.readouterr()
+    assert main(["simulate", "--config", "size-300mw-15min", "--data", str(ace_file),
+                 "--table", str(out), "--out", str(tmp_path / "sim2")]) == 2
+    assert "bes.power_mw" in one_error_line(capsys)
+    assert not (tmp_path / "sim2").exists()
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--train-days", "0.005"], "shorter than one window"),
+    (["--tune", "--soc-weights", ","], "empty w_e grid"),
+    (["--tune", "--soc-weights", "1,-2"], "w_e = -2.0"),
+    (["--tune", "--soc-weights", "a,b"], "--soc-weights"),
+    (["--soc-weight", "-1"], "--soc-weight"),
+    (["--stride", "0"], "--stride"),
+    (["--scheduler", "tcp://127.0.0.1:{port}"], "no Dask scheduler answered"),
+])
+def test_train_bad_input_is_one_line_exit_2_and_writes_nothing(ace_file, tmp_path, capsys,
+                                                               args, message):
+    args = [a.replace("{port}", str(free_port())) for a in args]
+    out = tmp_path / "t.npz"
+    code = main(["train", "--data", str(ace_file), "--train-days", "1", "--out", str(out),
+                 "--no-progress", *args])
+    assert code == 2
+    assert message in one_error_line(capsys)
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_corrupted_table_file_is_one_line_exit_2(ace_file, tmp_path, capsys):
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"PK\x03\x04 broken")
+    assert main(["simulate", "--data", str(ace_file), "--table", str(bad), "--out",
+                 str(tmp_path / "sim")]) == 2
+    assert "cannot read f_SoC table" in one_error_line(capsys)
+
+
+def test_table_bad_input(ace_file, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["table", *small_run(ace_file, "--out", str(out), "--no-cache",
+                                     "--train-days", "0.005")]) == 2
+    assert "shorter than one window" in one_error_line(capsys)
+    assert main(["table", *small_run(ace_file, "--out", str(out), "--no-cache",
+                                     "--trace-size", "size-300mw-15min")]) == 2
+    assert "--trace-size" in one_error_line(capsys)
+    assert not out.exists()
+
+
+def test_paper_improvements_match_the_papers_text():
+    from agcctl.perftable.paper import PAPER_TABLE, paper_values
+    from agcctl.perftable.report import improvement_pct
+
+    # §IV: "reduce output ACE error by up to 10.74 % compared to LQR, and 10.68 % compared
+    # to PJM ... SoC deviation by up to 48.92 % compared to LQR, and 33.09 % compared to PJM"
+    best = {}
+    for size in PAPER_TABLE:
+        values = paper_values(size)
+        for index in ("ace2_mean", "e2_mean"):
+            for other in ("lqr", "pjm"):
+                pct = improvement_pct(values["proposed"][index], values[other][index])
+                best[index, other] = max(best.get((index, other), -np.inf), pct)
+    assert round(best["ace2_mean", "lqr"], 2) == 10.74
+    assert round(best["ace2_mean", "pjm"], 2) == 10.68
+    assert round(best["e2_mean", "lqr"], 2) == 48.92
+    assert round(best["e2_mean", "pjm"], 2) == 33.09
