@@ -28,7 +28,7 @@ from agcctl.training.fit import FittedTable, fit_table
 from agcctl.training.initial import initial_states, window_starts
 from agcctl.training.kernel import WINDOW_STATE, SearchParams, solve_windows
 
-CHUNK_WINDOWS = 4096
+CHUNK_WINDOWS = 1024
 """Windows per unit of parallel work (fixed, so results never depend on the worker count)."""
 
 
