@@ -210,15 +210,62 @@ class TrainingConfig:
     )
 
 
+SOC_WEIGHT_SOURCES = ("training", "mpc")
+
+
+def _soc_weight_source(value: str) -> bool:
+    return value in SOC_WEIGHT_SOURCES
+
+
 @dataclass(frozen=True)
 class MpcConfig:
-    """Hindsight MPC reference (DESIGN.md §2)."""
+    """Hindsight MPC reference (DESIGN.md §2, docs/mpc.md)."""
 
     horizon_ticks: int = _param(
         450, "ticks", "prediction horizon N (450 = 15 min)", _positive, "a positive integer"
     )
     replan_ticks: int = _param(
         1, "ticks", "replan every m ticks", _positive, "a positive integer"
+    )
+    time_budget_s: float = _param(
+        1.0, "s", "solve-time budget per tick; past it the last good plan is followed",
+        *POSITIVE,
+    )
+    soc_weight_source: str = _param(
+        "training", "", "w_e: training (training.soc_weight, the lookup's) or mpc "
+        "(mpc.soc_weight)", _soc_weight_source, "one of " + ", ".join(SOC_WEIGHT_SOURCES),
+    )
+    soc_weight: float = _param(
+        60.0, "1/MWh^2·MW^2", "w_e of J = Σ P_ace² + w_e·e² when soc_weight_source = mpc",
+        *NON_NEGATIVE,
+    )
+    eps_abs: float = _param(1e-3, "1", "OSQP absolute tolerance (per-unit problem)", *POSITIVE)
+    eps_rel: float = _param(1e-3, "1", "OSQP relative tolerance", *POSITIVE)
+    max_iter: int = _param(
+        4000, "", "OSQP iteration limit per solve", _positive, "a positive integer"
+    )
+    check_termination: int = _param(
+        10, "", "OSQP checks convergence every this many iterations", _positive,
+        "a positive integer",
+    )
+    polishing: bool = _param(
+        True, "", "OSQP polishing: solve the found active set exactly"
+    )
+    polish_retries: int = _param(
+        2, "", "when polishing fails, go on at tolerances / 10, / 100 … and polish again, "
+        "at most this many times", _non_negative, "an integer >= 0",
+    )
+    passes: int = _param(
+        2, "", "solves per replan at most; a pass repeats only if stage 0 changes direction",
+        _positive, "a positive integer",
+    )
+    initial_passes: int = _param(
+        5, "", "solves at most for the first plan, while directions or clips change",
+        _positive, "a positive integer",
+    )
+    oracle_passes: int = _param(
+        10, "", "solves at most for the full-horizon oracle, while directions or clips "
+        "change", _positive, "a positive integer",
     )
 
 

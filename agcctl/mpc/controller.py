@@ -1,0 +1,321 @@
+"""The hindsight MPC behind the common controller protocol.
+
+Driving it::
+
+    forecast = HindsightForecast(w)           # the whole uncorrected-ACE series
+    mpc = MpcController(cfg, forecast)        # tick 0 of the loop is w[0]
+    result = simulate_reference(mpc, w[:n], plant, state)   # n ≤ len(w) − N
+
+Each ``step(obs)`` is one tick: the controller counts ticks itself (from the ``tick`` of
+:meth:`MpcController.reset`, 0 by default) and checks that the observation matches
+``w[tick]`` (``obs.p_ace − obs.pg − obs.pe``), so a forecast that is not aligned with the
+loop is an error, not a silent wrong answer. The observation must carry ``pg`` and ``pe``.
+
+RegA is the shared path (it runs a :class:`~agcctl.controllers.PjmController` alongside,
+whose RegD is the fallback). Every ``replan_ticks`` ticks the controller solves the model
+over the next N ticks (:class:`~agcctl.mpc.model.MpcModel` through
+:class:`~agcctl.mpc.qp.CompiledQp`) and sends the plan's moves; if a solve fails or runs
+past ``time_budget_s``, it sends the next move of the last good plan, or the PJM RegD once
+that plan is used up, and counts the event in :attr:`MpcController.stats`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from agcctl.agc import integrator_step
+from agcctl.config import Config
+from agcctl.controllers import Observation, PjmController
+from agcctl.errors import AgcctlError
+from agcctl.mpc.forecast import HindsightForecast
+from agcctl.mpc.model import MpcModel, Prediction
+from agcctl.mpc.qp import TIME_LIMIT_STATUS, CompiledQp, OsqpSettings, SolveInfo
+from agcctl.mpc.rollout import ClipPattern
+from agcctl.plant import generator_step
+from agcctl.system import Plant
+
+ALIGNMENT_TOL_MW = 1e-6
+"""Largest |w[k] − (P_ace − Pg − Pe)| (MW, plus 1e-12 relative) accepted as the same tick."""
+
+CLIP_CHANGE_TOL_MW = 1e-6
+"""A clip pattern that moves by less than this (MW) counts as settled."""
+
+
+def soc_weight_of(cfg: Config) -> float:
+    """w_e of the MPC objective: ``training.soc_weight`` or ``mpc.soc_weight`` (per source)."""
+    if cfg.mpc.soc_weight_source == "training":
+        return cfg.training.soc_weight
+    return cfg.mpc.soc_weight
+
+
+def osqp_settings(cfg: Config) -> OsqpSettings:
+    """OSQP settings from the ``[mpc]`` section."""
+    m = cfg.mpc
+    return OsqpSettings(eps_abs=m.eps_abs, eps_rel=m.eps_rel, max_iter=m.max_iter,
+                        polishing=m.polishing, check_termination=m.check_termination)
+
+
+@dataclass
+class MpcStats:
+    """Counters and per-tick timings of an MPC run.
+
+    Attributes:
+        counts: Event counters: ``replans``, ``solves``, ``status:<OSQP status>``,
+            ``solve_failures``, ``time_limit``, ``fallback_plan_moves``,
+            ``fallback_pjm_moves``, ``direction_flips``, ``polish_failures``.
+        tick_s: Wall time of every ``step`` (s).
+        solver_s: OSQP's run time of every solve (s).
+        solve_s: Wall time of every solve call: parameter map, update, OSQP (s).
+        iterations: ADMM iterations of every solve.
+        max_simultaneous_mw: Largest min(discharge, charge) of any accepted plan (MW).
+    """
+
+    counts: Counter = field(default_factory=Counter)
+    tick_s: list[float] = field(default_factory=list)
+    solver_s: list[float] = field(default_factory=list)
+    solve_s: list[float] = field(default_factory=list)
+    iterations: list[int] = field(default_factory=list)
+    max_simultaneous_mw: float = 0.0
+
+    def record(self, info: SolveInfo) -> None:
+        """Count one solve."""
+        self.counts["solves"] += 1
+        self.counts[f"status:{info.status}"] += 1
+        self.counts["polish_failures"] += int(info.polish_failed)
+        self.solver_s.append(info.solver_s)
+        self.solve_s.append(info.total_s)
+        self.iterations.append(info.iterations)
+
+    def summary(self) -> dict[str, float]:
+        """Counters, and medians / 99th percentiles of the timings (ms) and iterations."""
+        out: dict[str, float] = {k: float(v) for k, v in sorted(self.counts.items())}
+        for name, values, scale in (("tick", self.tick_s, 1e3), ("solver", self.solver_s, 1e3),
+                                    ("solve", self.solve_s, 1e3),
+                                    ("iterations", self.iterations, 1.0)):
+            if values:
+                v = np.asarray(values, dtype=float) * scale
+                unit = "" if name == "iterations" else "_ms"
+                out[f"{name}_median{unit}"] = float(np.median(v))
+                out[f"{name}_p99{unit}"] = float(np.percentile(v, 99))
+                out[f"{name}_max{unit}"] = float(np.max(v))
+        out["max_simultaneous_mw"] = self.max_simultaneous_mw
+        return out
+
+
+class MpcController:
+    """Receding-horizon MPC that knows the future uncorrected ACE exactly (a reference).
+
+    Args:
+        cfg: Configuration (plant, ``[mpc]`` settings, PJM fallback).
+        forecast: The uncorrected ACE of the whole run.
+        soc_weight: w_e; None means :func:`soc_weight_of` ``(cfg)``.
+
+    Raises:
+        AgcctlError: If w_e is negative.
+    """
+
+    name = "mpc"
+    state_names = ("tick", "setpoint", "rega", "regd_fast", "regd_energy")
+
+    def __init__(self, cfg: Config, forecast: HindsightForecast,
+                 soc_weight: float | None = None) -> None:
+        self.cfg = cfg
+        self.plant = Plant.from_config(cfg)
+        self.forecast = forecast
+        self.horizon = cfg.mpc.horizon_ticks
+        self.model = MpcModel(self.plant, self.horizon,
+                              soc_weight_of(cfg) if soc_weight is None else soc_weight)
+        self.qp = CompiledQp(self.model.problem, osqp_settings(cfg),
+                             polish_retries=cfg.mpc.polish_retries)
+        self._discharge_rows = self.qp.bound_rows(self.model.p_d)
+        self._charge_rows = self.qp.bound_rows(self.model.p_c)
+        self._clips = ClipPattern(self.plant)
+        self._pjm = PjmController.from_config(cfg, self.plant.agc)
+        self._zero_tol = cfg.mpc.eps_abs
+        self.stats = MpcStats()
+        self.reset()
+
+    # ---- protocol -----------------------------------------------------------------------
+
+    def reset(self, state: Mapping[str, float] | None = None) -> None:
+        """Set the tick index, the generator setpoint s[k−1] and the RegA/PJM filters.
+
+        Absent keys are zero; the plan, warm start and patterns are dropped.
+
+        Raises:
+            ValueError: If ``state`` has a key this controller does not know.
+        """
+        values = dict(state or {})
+        unknown = set(values) - set(self.state_names)
+        if unknown:
+            raise ValueError(f"mpc: unknown state key(s) {sorted(unknown)}; expected "
+                             f"{list(self.state_names)}")
+        self._tick = int(values.get("tick", 0))
+        self._setpoint = float(values.get("setpoint", 0.0))
+        self._pjm.reset({k: values[k] for k in ("rega", "regd_fast", "regd_energy")
+                         if k in values})
+        self._plan: Prediction | None = None
+        self._plan_age = 0         # ticks since the plan was made
+        self._discharging: np.ndarray | None = None
+        self.qp.cold_start()
+
+    def state(self) -> dict[str, float]:
+        """Return the tick index, the setpoint and the RegA/PJM filter states."""
+        return {"tick": float(self._tick), "setpoint": self._setpoint, **self._pjm.state()}
+
+    def step(self, obs: Observation) -> tuple[float, float]:
+        """Compute ``(RegA[k], RegD[k])`` for the current tick k and advance k.
+
+        Raises:
+            AgcctlError: If SoC is outside its bounds or the observation does not match
+                the forecast at this tick.
+            DataError: If the forecast ends before the horizon does.
+        """
+        start = time.perf_counter()
+        k = self._tick
+        self._check(obs, k)
+        rega, regd_pjm = self._pjm.step(obs)
+        pg1, self._setpoint = generator_step(obs.pg, self._setpoint, rega, self.plant.gen)
+        # I[k+1] as the model has it: RegD delivered, RegD − Pe[k+1] = 0
+        integral1 = integrator_step(obs.integral, obs.p_ace, rega, 0.0, pg1, 0.0,
+                                    self.plant.agc)
+        replanned = None
+        if self._plan is None or self._plan_age >= self.cfg.mpc.replan_ticks:
+            replanned = self._replan(k, obs.soc, pg1, integral1, rega, start)
+        if self._plan is not None and self._plan_age < self.horizon:
+            regd = float(self._plan.regd[self._plan_age])
+            if replanned is False:
+                self.stats.counts["fallback_plan_moves"] += 1
+        else:
+            regd = regd_pjm
+            self.stats.counts["fallback_pjm_moves"] += 1
+        self._plan_age += 1
+        self._tick += 1
+        self.stats.tick_s.append(time.perf_counter() - start)
+        return rega, regd
+
+    @property
+    def plan(self) -> Prediction | None:
+        """The last good plan and the model's prediction for it (None before the first)."""
+        return self._plan
+
+    # ---- internals ----------------------------------------------------------------------
+
+    def _check(self, obs: Observation, k: int) -> None:
+        bes = self.plant.bes
+        if not bes.soc_min_mwh <= obs.soc <= bes.soc_max_mwh:
+            raise AgcctlError(
+                f"mpc: infeasible state at tick {k}: SoC = {obs.soc!r} MWh is outside "
+                f"[{bes.soc_min_mwh:g}, {bes.soc_max_mwh:g}] MWh")
+        if k >= len(self.forecast):
+            raise AgcctlError(f"mpc: tick {k} is past the forecast's last tick "
+                              f"{len(self.forecast) - 1}")
+        w = self.forecast.at(k)
+        seen = obs.p_ace - obs.pg - obs.pe
+        if abs(seen - w) > ALIGNMENT_TOL_MW + 1e-12 * abs(w):
+            raise AgcctlError(
+                f"mpc: observation does not match the forecast at tick {k}: P_ace − Pg − Pe "
+                f"= {seen!r} MW but w[{k}] = {w!r} MW (is the forecast aligned with the "
+                "loop, and does the observation carry pg and pe?)")
+
+    def _replan(self, k: int, soc: float, pg1: float, integral1: float, rega0: float,
+                start: float) -> bool:
+        """Solve for a new plan; keep the last good one if the solves fail or time out.
+
+        Returns:
+            Whether a new plan was made.
+        """
+        stats = self.stats
+        stats.counts["replans"] += 1
+        model = self.model
+        w = self.forecast.window(k, self.horizon)
+        model.set_inputs(w, pg1, integral1, rega0, soc)
+        mpc = self.cfg.mpc
+        first = self._discharging is None
+        if first:
+            # the relaxation's directions and plan are the first guess
+            model.set_directions(None)
+            guess = self._solve(start)
+            if guess is None:
+                return False
+            discharging = guess.regd >= 0.0
+            passes = mpc.initial_passes
+        else:
+            age = self._plan_age
+            self.qp.shift_warm_start(age)
+            discharging = _shifted(self._discharging, age)
+            guess = self._plan
+            passes = mpc.passes
+        regd_guess = _shifted(guess.regd, 0 if first else self._plan_age)
+        clips = None
+        made = False
+        for _ in range(passes):
+            if made and time.perf_counter() - start >= mpc.time_budget_s:
+                break
+            new_clips = self._clips(regd_guess, w, pg1, soc, integral1, rega0)
+            model.set_clips(*new_clips)
+            model.set_directions(discharging)
+            plan = self._solve(start)
+            if plan is None:
+                break
+            made = True
+            flipped = self._flip_directions(discharging, plan)
+            settled = clips is not None and max(
+                np.max(np.abs(a - b)) for a, b in zip(clips, new_clips)) < CLIP_CHANGE_TOL_MW
+            clips, regd_guess = new_clips, plan.regd
+            self._plan, self._plan_age, self._discharging = plan, 0, discharging
+            stats.max_simultaneous_mw = max(stats.max_simultaneous_mw,
+                                            float(np.max(np.minimum(plan.discharge,
+                                                                    plan.charge))))
+            if first and (flipped.any() or not settled):
+                continue
+            if not first and flipped[0]:
+                continue
+            break
+        return made
+
+    def _solve(self, start: float) -> Prediction | None:
+        """One OSQP solve within the tick's remaining budget; None (and counted) on failure."""
+        stats = self.stats
+        left = self.cfg.mpc.time_budget_s - (time.perf_counter() - start)
+        if left <= 0:
+            info = None
+        else:
+            info = self.qp.solve(time_limit_s=left, values=self.model.values)
+            stats.record(info)
+        if info is None or not info.solved:
+            stats.counts["solve_failures"] += 1
+            if info is None or info.status == TIME_LIMIT_STATUS:
+                stats.counts["time_limit"] += 1
+            return None
+        return self.model.prediction(self.qp.value)
+
+    def _flip_directions(self, discharging: np.ndarray, plan: Prediction) -> np.ndarray:
+        """Flip stages that sit at zero power while the blocked direction would lower J.
+
+        At such a stage the dual of the blocked part's bound (OSQP's y > 0 at an active
+        upper bound) says that opening it lowers the objective; the current plan stays
+        feasible after the flip, so no pass makes the plan worse. Changes ``discharging``
+        in place and returns the mask of flipped stages.
+        """
+        y = self.qp.y
+        tol = self._zero_tol * self.model.power_base_mw
+        to_charge = discharging & (plan.discharge <= tol) & (y[self._charge_rows] > 0)
+        to_discharge = ~discharging & (plan.charge <= tol) & (y[self._discharge_rows] > 0)
+        flipped = to_charge | to_discharge
+        discharging[flipped] = ~discharging[flipped]
+        self.stats.counts["direction_flips"] += int(flipped.sum())
+        return flipped
+
+
+def _shifted(values: np.ndarray, stages: int) -> np.ndarray:
+    """``values`` moved ``stages`` ahead, the last entry repeated to keep the length."""
+    if stages == 0:
+        return values.copy()
+    stages = min(stages, values.shape[0] - 1)
+    return np.concatenate([values[stages:], np.repeat(values[-1:], stages)])

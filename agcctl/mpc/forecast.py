@@ -1,0 +1,51 @@
+"""What a hindsight MPC knows of the future: the uncorrected ACE series, exactly."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agcctl.errors import DataError
+
+
+class HindsightForecast:
+    """The whole uncorrected-ACE series, read ahead of the tick that the loop is at.
+
+    Tick k of the loop is ``w[k]``; a plan made at tick k reads ``w[k+1 … k+N]``.
+
+    Args:
+        w: Uncorrected ACE per tick (MW), one-dimensional and finite.
+
+    Raises:
+        DataError: If ``w`` is not one-dimensional or holds a NaN or infinity.
+    """
+
+    def __init__(self, w: np.ndarray) -> None:
+        w = np.array(w, dtype=np.float64)
+        if w.ndim != 1:
+            raise DataError(f"MPC forecast: uncorrected ACE must be one-dimensional, got "
+                            f"shape {w.shape}")
+        bad = np.flatnonzero(~np.isfinite(w))
+        if bad.size:
+            raise DataError(f"MPC forecast: uncorrected ACE is {w[bad[0]]} at tick "
+                            f"{int(bad[0])} ({bad.size} non-finite values); expected finite MW")
+        w.setflags(write=False)
+        self.w = w
+
+    def __len__(self) -> int:
+        return self.w.shape[0]
+
+    def window(self, tick: int, horizon: int) -> np.ndarray:
+        """Return ``w[tick+1 … tick+horizon]``.
+
+        Raises:
+            DataError: If the series ends before ``tick + horizon``.
+        """
+        if tick < 0 or tick + horizon >= len(self):
+            raise DataError(
+                f"MPC forecast: a {horizon}-tick horizon at tick {tick} needs ACE up to tick "
+                f"{tick + horizon}, but the series has ticks 0 … {len(self) - 1}")
+        return self.w[tick + 1: tick + 1 + horizon]
+
+    def at(self, tick: int) -> float:
+        """Return ``w[tick]``."""
+        return float(self.w[tick])

@@ -1,0 +1,383 @@
+"""A cvxpy problem compiled once into an OSQP solver whose vectors are updated per solve.
+
+cvxpy compiles a DPP problem into a parametrized QP: matrices ``P``, ``A`` and vectors
+``q``, ``b`` that are affine functions of the stacked parameter vector θ (its "param-to-data
+mapping", ``problem.get_problem_data(cp.OSQP)[0]["param_prob"]``). When the parameters
+enter only the constraint vector, as in :class:`~agcctl.mpc.model.MpcModel`, a re-solve needs
+no new factorization: :class:`CompiledQp` reads the affine map θ ↦ b from that compilation
+once, then per solve evaluates it (one sparse product), passes the bounds to
+``osqp.OSQP.update(l=, u=)`` and solves from a warm start. That skips cvxpy's per-solve
+reduction chain (see ``docs/mpc.md`` for the measured difference).
+
+Two exact rewritings of cvxpy's form make each OSQP iteration cheaper and the warm start
+better:
+
+- cvxpy writes every inequality as its own one-sided row (``x ≥ 0`` and ``x ≤ u`` are two
+  rows). Rows that are the same linear form up to a positive factor are merged into one
+  two-sided OSQP row ``l ≤ a·x ≤ u``; a variable bound becomes a single row.
+- When every variable has its time along its last axis, the one-stage time shift of the
+  solution and of the duals is known, and :meth:`CompiledQp.shift_warm_start` starts the
+  next solve from the previous solution moved one stage ahead (the receding-horizon warm
+  start). Rows are matched to their one-stage-later twins by their pattern of variables,
+  stages and coefficients.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import cvxpy as cp
+import numpy as np
+import osqp
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+SOLVED = osqp.SolverStatus.OSQP_SOLVED
+TIME_LIMIT_STATUS = "run time limit reached"
+"""OSQP's status text when its time limit stops a solve."""
+
+POLISH_FAILED = -1
+"""OSQP's ``status_polish`` when polishing was tried and failed."""
+
+NO_LIMIT_S = 1e10
+"""OSQP's default time limit, which it treats as none."""
+
+_COEF_DIGITS = 12
+"""Rows are compared after rounding their normalized coefficients to this many digits."""
+
+
+@dataclass(frozen=True)
+class OsqpSettings:
+    """OSQP settings used by :class:`CompiledQp` (OSQP's own names and meanings).
+
+    Attributes:
+        eps_abs: Absolute tolerance.
+        eps_rel: Relative tolerance.
+        max_iter: Iteration limit.
+        polishing: Polish the solution once the active set is found.
+        check_termination: Check the termination criteria every this many iterations.
+        rho: Initial ADMM step size.
+        adaptive_rho_interval: Iterations between step-size adaptations (0 = automatic).
+    """
+
+    eps_abs: float = 1e-3
+    eps_rel: float = 1e-3
+    max_iter: int = 4000
+    polishing: bool = False
+    check_termination: int = 25
+    rho: float = 0.1
+    adaptive_rho_interval: int = 50
+    check_dualgap: bool = True
+
+
+@dataclass(frozen=True)
+class SolveInfo:
+    """Outcome of one OSQP solve.
+
+    Attributes:
+        status: OSQP's status text (``solved``, ``run time limit reached``, …).
+        solved: True for status ``solved`` only.
+        iterations: ADMM iterations.
+        solver_s: Time OSQP reports for the solve (its ``run_time``).
+        total_s: Wall time of the call: parameter map, update, solve.
+        objective: Objective value of the cvxpy problem, NaN unless solved.
+        polish_failed: Polishing was tried and failed (the unpolished solution is kept).
+    """
+
+    status: str
+    solved: bool
+    iterations: int
+    solver_s: float
+    total_s: float
+    objective: float
+    polish_failed: bool = False
+
+
+def _depends_on_parameters(tensor, const_col: int) -> bool:
+    """Whether a cvxpy parameter tensor has entries outside its constant column."""
+    return tensor is not None and bool(np.any(sp.coo_array(tensor).col != const_col))
+
+
+def _parameter_vector(param_prob, parameters: list[cp.Parameter],
+                      values: Mapping[int, np.ndarray] | None) -> np.ndarray:
+    """θ in cvxpy's layout: each parameter flattened column-major at its column, then 1."""
+    theta = np.zeros(param_prob.total_param_size + 1)
+    theta[-1] = 1.0
+    for p in parameters:
+        col = param_prob.param_id_to_col[p.id]
+        value = p.value if values is None else values[p.id]
+        theta[col:col + p.size] = np.asarray(value, dtype=float).ravel(order="F")
+    return theta
+
+
+@dataclass(frozen=True)
+class _Rows:
+    """OSQP rows built from cvxpy's rows: ``l ≤ A x ≤ u`` with l, u gathered from b."""
+
+    A: sp.csr_array
+    upper_src: np.ndarray   # cvxpy row giving each row's upper bound (−1: none)
+    upper_scale: np.ndarray
+    lower_src: np.ndarray   # cvxpy row giving each row's lower bound (−1: none)
+    lower_scale: np.ndarray
+
+
+def _merge_rows(AF: sp.csr_array, n_eq: int) -> _Rows:
+    """Turn cvxpy's rows into two-sided OSQP rows.
+
+    cvxpy's rows are ``AF x + b = 0`` (the first n_eq) and ``AF x + b ≥ 0``; inequality
+    rows that are the same linear form up to a positive factor are merged into one.
+    """
+    AF = sp.csr_array(AF)
+    AF.sort_indices()
+    rows, up_src, up_scale, lo_src, lo_scale = [], [], [], [], []
+    groups: dict[bytes, int] = {}
+    for r in range(AF.shape[0]):
+        lo, hi = AF.indptr[r], AF.indptr[r + 1]
+        cols, coef = AF.indices[lo:hi], AF.data[lo:hi]
+        if r < n_eq:  # a x + b = 0  ⇔  −b ≤ a x ≤ −b
+            rows.append((cols, coef))
+            up_src.append(r), up_scale.append(-1.0), lo_src.append(r), lo_scale.append(-1.0)
+            continue
+        # a x + b ≥ 0 with a = σ·f·â (f > 0, â's first coefficient +1):
+        # σ = +1: â x ≥ −b/f (a lower bound); σ = −1: â x ≤ b/f (an upper bound)
+        f = abs(coef[0])
+        sigma = 1.0 if coef[0] > 0 else -1.0
+        unit = coef / (sigma * f)
+        key = cols.tobytes() + np.round(unit, _COEF_DIGITS).tobytes()
+        g = groups.get(key)
+        if g is None:
+            g = groups[key] = len(rows)
+            rows.append((cols, unit))
+            up_src.append(-1), up_scale.append(0.0), lo_src.append(-1), lo_scale.append(0.0)
+        if sigma > 0:
+            if lo_src[g] >= 0:
+                raise ValueError("a constraint row has two lower bounds; state it once")
+            lo_src[g], lo_scale[g] = r, -1.0 / f
+        else:
+            if up_src[g] >= 0:
+                raise ValueError("a constraint row has two upper bounds; state it once")
+            up_src[g], up_scale[g] = r, 1.0 / f
+    indptr = np.cumsum([0] + [len(c) for c, _ in rows])
+    A = sp.csr_array((np.concatenate([d for _, d in rows]),
+                      np.concatenate([c for c, _ in rows]), indptr),
+                     shape=(len(rows), AF.shape[1]))
+    return _Rows(A, np.array(up_src), np.array(up_scale), np.array(lo_src),
+                 np.array(lo_scale))
+
+
+class CompiledQp:
+    """OSQP on the compiled form of a DPP cvxpy problem whose parameters enter only b.
+
+    Args:
+        problem: The cvxpy problem; its parameters must all have values.
+        settings: OSQP settings.
+        polish_retries: When polishing fails, go on from the iterate with the tolerances
+            divided by 10, 100, … and polish again, at most this many times.
+
+    Raises:
+        ValueError: If a parameter enters ``P``, ``A`` or ``q`` (the fast path would then
+            need a refactorization per solve), or if a row is bounded twice on one side.
+    """
+
+    def __init__(self, problem: cp.Problem, settings: OsqpSettings,
+                 polish_retries: int = 0) -> None:
+        self.settings = settings
+        self.polish_retries = polish_retries if settings.polishing else 0
+        data, _, _ = problem.get_problem_data(cp.OSQP)
+        pp = data[cp.settings.PARAM_PROB]
+        self._pp = pp
+        self._parameters = list(problem.parameters())
+        n, m = pp.x.size, pp.constr_size
+        # rows of the tensor: vec([AF | b]) column-major, so b is the last m rows
+        tensor = sp.coo_array(pp.reduced_A.matrix_data)
+        const_col = pp.total_param_size
+        in_b = tensor.row >= n * m
+        if np.any(tensor.col[~in_b] != const_col) or _depends_on_parameters(pp.P, const_col):
+            raise ValueError("a parameter enters the constraint or objective matrix")
+        if _depends_on_parameters(pp.q, const_col):
+            raise ValueError("a parameter enters the linear objective term")
+        self._b_map = sp.csr_array(
+            (tensor.data[in_b], (tensor.row[in_b] - n * m, tensor.col[in_b])),
+            shape=(m, const_col + 1))
+        P, q, _, AF, _ = pp.apply_parameters(quad_obj=True)
+        self._P, self._q = sp.csr_array(P), q
+        self._n_eq = pp.cone_dims.zero
+        self._offset = float(sp.coo_array(pp.q).tocsr()[[n], :].toarray()[0, -1])
+        rows = _merge_rows(AF, pp.cone_dims.zero)
+        self._rows = rows
+        self.A = rows.A
+        self.n, self.m = n, rows.A.shape[0]
+        self._columns = {v.id: (pp.var_id_to_col[v.id], v) for v in problem.variables()}
+        lower, upper = self._bounds()
+        self.solver = osqp.OSQP()
+        self.solver.setup(sp.csc_matrix(sp.triu(P, format="csc")), q,
+                          sp.csc_matrix(rows.A), lower, upper, verbose=False,
+                          warm_starting=True,
+                          **vars(settings))
+        self.x = np.zeros(self.n)
+        self.y = np.zeros(self.m)
+        self._shifts: tuple[np.ndarray, np.ndarray] | None = None
+
+    def _bounds(self, values: Mapping[int, np.ndarray] | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+        b = self._b_map @ _parameter_vector(self._pp, self._parameters, values)
+        r = self._rows
+        upper = np.where(r.upper_src >= 0, r.upper_scale * b[r.upper_src], np.inf)
+        lower = np.where(r.lower_src >= 0, r.lower_scale * b[r.lower_src], -np.inf)
+        return lower, upper
+
+    def solve(self, time_limit_s: float = 0.0,
+              values: Mapping[int, np.ndarray] | None = None) -> SolveInfo:
+        """Update the bounds from the parameters and solve from the current warm start.
+
+        The solution is left in :attr:`x` and the duals in :attr:`y` (OSQP's sign: y > 0
+        where an upper bound is active, y < 0 where a lower bound is).
+
+        Args:
+            time_limit_s: OSQP's time limit (s); 0 means none.
+            values: Parameter values by parameter id; None reads the cvxpy parameters.
+
+        Returns:
+            The solve's outcome.
+        """
+        start = time.perf_counter()
+        lower, upper = self._bounds(values)
+        self.solver.update(l=lower, u=upper)
+        limit = time_limit_s if time_limit_s > 0 else NO_LIMIT_S
+        self.solver.update_settings(time_limit=limit)
+        result = self.solver.solve(raise_error=False)
+        iterations, run_time = int(result.info.iter), float(result.info.run_time)
+        for retry in range(1, self.polish_retries + 1):
+            if not (result.info.status_val == SOLVED
+                    and int(result.info.status_polish) == POLISH_FAILED):
+                break
+            left = limit - (time.perf_counter() - start)
+            if left <= 0:
+                break
+            # go on from the current iterate to a tighter tolerance and polish again
+            tighter = 10.0 ** -retry
+            self.solver.update_settings(eps_abs=self.settings.eps_abs * tighter,
+                                        eps_rel=self.settings.eps_rel * tighter,
+                                        time_limit=left)
+            result = self.solver.solve(raise_error=False)
+            iterations += int(result.info.iter)
+            run_time += float(result.info.run_time)
+        if self.polish_retries:
+            self.solver.update_settings(eps_abs=self.settings.eps_abs,
+                                        eps_rel=self.settings.eps_rel)
+        total = time.perf_counter() - start
+        info = result.info
+        solved = info.status_val == SOLVED
+        if solved:
+            self.x, self.y = result.x, result.y
+        return SolveInfo(
+            status=info.status, solved=solved, iterations=iterations,
+            solver_s=run_time, total_s=total,
+            objective=float(info.obj_val) + self._offset if solved else float("nan"),
+            polish_failed=int(info.status_polish) == POLISH_FAILED)
+
+    def value(self, variable: cp.Variable, x: np.ndarray | None = None) -> np.ndarray:
+        """Return ``variable``'s part of a stacked solution (default: the last one)."""
+        col, v = self._columns[variable.id]
+        x = self.x if x is None else x
+        return x[col:col + v.size].reshape(v.shape, order="F")
+
+    def objective(self, x: np.ndarray) -> float:
+        """The cvxpy problem's objective at a stacked point ``x``."""
+        return float(0.5 * x @ (self._P @ x) + self._q @ x + self._offset)
+
+    def complete(self, decisions: list[cp.Variable], x: np.ndarray | None = None,
+                 values: Mapping[int, np.ndarray] | None = None) -> np.ndarray:
+        """Keep the ``decisions`` of a stacked point and solve the equalities for the rest.
+
+        A first-order solver meets the equality constraints only to its tolerance; this
+        returns the point that has the same decisions and meets them exactly, so that its
+        objective is the objective of those decisions. The equality rows must determine
+        the other variables uniquely.
+
+        Args:
+            decisions: Variables to keep.
+            x: Stacked point (default: the last solution).
+            values: Parameter values by parameter id; None reads the cvxpy parameters.
+
+        Returns:
+            The completed stacked point.
+        """
+        x = (self.x if x is None else x).copy()
+        fixed = np.zeros(self.n, dtype=bool)
+        for v in decisions:
+            col, _ = self._columns[v.id]
+            fixed[col:col + v.size] = True
+        A_eq = sp.csc_array(self.A[: self._n_eq])
+        lower, _ = self._bounds(values)
+        rhs = lower[: self._n_eq] - A_eq[:, fixed] @ x[fixed]
+        x[~fixed] = spla.spsolve(A_eq[:, ~fixed], rhs)
+        return x
+
+    def bound_rows(self, variable: cp.Variable) -> np.ndarray:
+        """OSQP rows that bound ``variable``'s entries (flattened column-major), one each.
+
+        Raises:
+            ValueError: If an entry has no bound row of its own.
+        """
+        col, v = self._columns[variable.id]
+        A = sp.csc_array(self.A)
+        single = np.diff(sp.csr_array(self.A).indptr) == 1
+        out = np.full(v.size, -1)
+        for j in range(v.size):
+            rows = A.indices[A.indptr[col + j]:A.indptr[col + j + 1]]
+            rows = rows[single[rows]]
+            if rows.size != 1:
+                raise ValueError(f"{v.name()}[{j}] has {rows.size} bound rows, expected 1")
+            out[j] = rows[0]
+        return out
+
+    def warm_start(self, x: np.ndarray, y: np.ndarray) -> None:
+        """Start the next solve from ``x``, ``y``."""
+        self.solver.warm_start(x=x, y=y)
+
+    def cold_start(self) -> None:
+        """Start the next solve from x = 0, y = 0."""
+        self.warm_start(np.zeros(self.n), np.zeros(self.m))
+
+    def shift_warm_start(self, stages: int = 1) -> None:
+        """Start the next solve from the last solution and duals moved ``stages`` ahead.
+
+        Stage t of the new start is stage t + stages of the last solution; the last stage
+        is repeated. Every variable must have its time along its last axis. The index maps
+        are built at the first call.
+        """
+        if self._shifts is None:
+            self._shifts = self._shift_maps()
+        x_shift, y_shift = self._shifts
+        x, y = self.x, self.y
+        for _ in range(stages):
+            x, y = x[x_shift], y[y_shift]
+        self.warm_start(x, y)
+
+    def _shift_maps(self) -> tuple[np.ndarray, np.ndarray]:
+        """Index maps that move the stacked solution and the rows one stage ahead."""
+        stage = np.zeros(self.n, dtype=np.int64)   # time index of each column
+        series = np.zeros(self.n, dtype=np.int64)  # column of stage 0 of its time series
+        x_shift = np.arange(self.n)
+        for col, v in self._columns.values():
+            idx = col + np.arange(v.size).reshape(v.shape, order="F")
+            t = np.broadcast_to(np.arange(v.shape[-1]), v.shape)
+            stage[idx] = t
+            series[idx] = idx[..., :1]
+            x_shift[idx] = np.concatenate([idx[..., 1:], idx[..., -1:]], axis=-1)
+        A = sp.csr_array(self.A)
+        keys: dict[bytes, int] = {}
+        row_key = []
+        for r in range(self.m):
+            cols = A.indices[A.indptr[r]:A.indptr[r + 1]]
+            base = int(stage[cols].min())
+            pattern = np.stack([series[cols], stage[cols] - base]).tobytes() + np.round(
+                A.data[A.indptr[r]:A.indptr[r + 1]], _COEF_DIGITS).tobytes()
+            keys.setdefault(pattern + base.to_bytes(8, "little"), r)
+            row_key.append((pattern, base))
+        y_shift = np.array([keys.get(pattern + (base + 1).to_bytes(8, "little"), r)
+                            for r, (pattern, base) in enumerate(row_key)])
+        return x_shift, y_shift

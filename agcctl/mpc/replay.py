@@ -1,0 +1,192 @@
+"""Closed-loop replay of the hindsight MPC on the true nonlinear plant, and its metrics."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from tqdm import tqdm
+
+from agcctl.config import Config
+from agcctl.controllers import Observation
+from agcctl.errors import AgcctlError
+from agcctl.metrics import ace2_mean, compute_metrics, e2_mean
+from agcctl.mpc.controller import MpcController, MpcStats
+from agcctl.mpc.forecast import HindsightForecast
+from agcctl.simulate import SimResult, simulate, simulate_reference
+from agcctl.system import Plant, PlantState, build_controller
+
+BASELINES = ("pjm", "lqr", "lookup")
+"""The causal controllers an MPC run is compared with."""
+
+
+@dataclass
+class MpcRun:
+    """One MPC replay.
+
+    Attributes:
+        result: Tick series and final states (as from :func:`agcctl.simulate.simulate`).
+        stats: Counters and timings of the controller.
+        soc_weight: w_e of the objective.
+        energy_mwh: BES energy E (for e = S − E/2).
+        state: The initial loop state.
+    """
+
+    result: SimResult
+    stats: MpcStats
+    soc_weight: float
+    energy_mwh: float
+    state: PlantState
+
+    @property
+    def objective(self) -> float:
+        """J = mean P_ace² + w_e · mean e² over the run (MW²)."""
+        return objective(self.result, self.soc_weight, self.energy_mwh)
+
+
+def objective(result: SimResult, soc_weight: float, energy_mwh: float) -> float:
+    """J = mean P_ace² + w_e · mean e² of a run (MW²), e = S − E/2."""
+    return ace2_mean(result["p_ace"]) + soc_weight * e2_mean(result["soc"], energy_mwh)
+
+
+def run_metrics(cfg: Config, result: SimResult) -> dict[str, float]:
+    """:func:`agcctl.metrics.compute_metrics` of a run under the storage size of ``cfg``."""
+    bes = cfg.bes
+    return compute_metrics(
+        result.frame(), energy_mwh=bes.energy_mwh, power_mw=bes.power_mw,
+        soc_min_mwh=bes.soc_min_fraction * bes.energy_mwh,
+        soc_max_mwh=bes.soc_max_fraction * bes.energy_mwh, dt_s=cfg.simulation.dt_s)
+
+
+class _Progress:
+    """A controller wrapper that advances a progress bar once per tick."""
+
+    def __init__(self, controller: MpcController, bar: tqdm) -> None:
+        self._controller = controller
+        self._bar = bar
+        self.name = controller.name
+
+    def reset(self, state=None) -> None:
+        self._controller.reset(state)
+
+    def state(self) -> dict[str, float]:
+        return self._controller.state()
+
+    def step(self, obs: Observation) -> tuple[float, float]:
+        out = self._controller.step(obs)
+        self._bar.update(1)
+        return out
+
+
+def replay_ticks(cfg: Config, n_data: int, n_ticks: int | None = None) -> int:
+    """Number of ticks a replay on ``n_data`` ticks of ACE can cover with the horizon.
+
+    Args:
+        cfg: Configuration (``mpc.horizon_ticks`` = N).
+        n_data: Length of the ACE series.
+        n_ticks: Ticks asked for; None means as many as the data allow (n_data − N).
+
+    Raises:
+        AgcctlError: If the data cannot cover ``n_ticks`` plus the horizon.
+    """
+    n_max = n_data - cfg.mpc.horizon_ticks
+    n = n_max if n_ticks is None else n_ticks
+    if n < 1 or n > n_max:
+        raise AgcctlError(
+            f"MPC replay of {n} ticks with a {cfg.mpc.horizon_ticks}-tick horizon needs "
+            f"{n + cfg.mpc.horizon_ticks} ticks of ACE, but the data have {n_data}")
+    return n
+
+
+def simulate_mpc(cfg: Config, w: np.ndarray, n_ticks: int | None = None, *,
+                 soc_weight: float | None = None, state: PlantState | None = None,
+                 progress: bool = False) -> MpcRun:
+    """Replay the MPC in closed loop on the true nonlinear plant.
+
+    The loop is :func:`agcctl.simulate.simulate_reference` (the plant's own step
+    functions); the MPC reads ``w`` ahead as its forecast.
+
+    Args:
+        cfg: Configuration.
+        w: Uncorrected ACE (MW); the replay covers ticks 0 … n_ticks − 1 and reads up to
+            tick n_ticks − 1 + N.
+        n_ticks: Ticks to replay; None means ``len(w) − N``.
+        soc_weight: w_e; None means :func:`~agcctl.mpc.controller.soc_weight_of` ``(cfg)``.
+        state: Initial loop state; None means :meth:`PlantState.from_config`.
+        progress: Show a progress bar on stderr.
+
+    Returns:
+        The run.
+
+    Raises:
+        AgcctlError: On bad input: data too short for the horizon, NaN in ``w``, w_e < 0,
+            an initial SoC outside its bounds.
+    """
+    forecast = HindsightForecast(w)
+    n = replay_ticks(cfg, len(forecast), n_ticks)
+    state = state or PlantState.from_config(cfg)
+    controller = MpcController(cfg, forecast, soc_weight)
+    controller.reset({"setpoint": state.setpoint})
+    plant = Plant.from_config(cfg)
+    with tqdm(total=n, desc="mpc", unit="tick", disable=not progress, smoothing=0.05) as bar:
+        result = simulate_reference(_Progress(controller, bar), forecast.w[:n], plant, state)
+    return MpcRun(result, controller.stats, controller.model.soc_weight, cfg.bes.energy_mwh,
+                  state)
+
+
+def regrets(cfg: Config, w: np.ndarray, run: MpcRun,
+            controllers: tuple[str, ...] = BASELINES) -> dict[str, dict[str, float]]:
+    """Run causal controllers on the same ticks and state; their J and regret vs the MPC.
+
+    Args:
+        cfg: Configuration (the controllers as built by
+            :func:`agcctl.system.build_controller`).
+        w: The uncorrected ACE of the MPC run (only its first ``len(run.result)`` ticks
+            are used).
+        run: The MPC run.
+        controllers: Controller names.
+
+    Returns:
+        Per controller: ``ace2_mean``, ``e2_mean``, ``objective`` J and
+        ``regret`` = (J − J_mpc) / J_mpc.
+    """
+    n = len(run.result)
+    plant = Plant.from_config(cfg)
+    j_mpc = run.objective
+    out = {}
+    for name in controllers:
+        result = simulate(build_controller(cfg, name), np.asarray(w)[:n], plant, run.state)
+        j = objective(result, run.soc_weight, run.energy_mwh)
+        out[name] = {"ace2_mean": ace2_mean(result["p_ace"]),
+                     "e2_mean": e2_mean(result["soc"], run.energy_mwh), "objective": j,
+                     "regret": (j - j_mpc) / j_mpc}
+    return out
+
+
+def mpc_table_column(cfg: Config, w_test: np.ndarray, w_e: float) -> dict[str, float]:
+    """The MPC column of the performance table for one storage size.
+
+    Replays the MPC with w_e on ``w_test`` from the config's initial state. The run covers
+    the first ``len(w_test) − N`` ticks (the last N ticks are only read ahead), reported as
+    ``ticks``; compare the causal controllers on the same ticks.
+
+    Cost: one OSQP solve per tick (``replan_ticks`` = 1), about 5 ms per tick on a busy
+    2-core machine, so about 55 min for 15 test days (648,000 ticks) per storage size;
+    ``docs/mpc.md`` has the measured figures.
+
+    Args:
+        cfg: Configuration of the storage size.
+        w_test: Uncorrected ACE of the test period (MW).
+        w_e: SoC weight of the objective (≥ 0).
+
+    Returns:
+        ``ace2_mean`` (MW²), ``e2_mean`` (MWh²), ``objective`` (MW²), ``ticks``, and the
+        controller's counters (``solves``, ``solve_failures``, ``time_limit``,
+        ``fallback_plan_moves``, ``fallback_pjm_moves``, ...).
+    """
+    run = simulate_mpc(cfg, w_test, soc_weight=w_e)
+    out = {"ace2_mean": ace2_mean(run.result["p_ace"]),
+           "e2_mean": e2_mean(run.result["soc"], run.energy_mwh), "objective": run.objective,
+           "ticks": float(len(run.result))}
+    out.update({k: float(v) for k, v in sorted(run.stats.counts.items())})
+    return out

@@ -1,0 +1,89 @@
+"""The clip pattern of a plan: what the RegA and generator clips take off their linear updates.
+
+The MPC's model keeps RegA and the generator linear and subtracts, at each stage, what the
+clips (RegA to ±C_a, the generator's ramp and capacity) remove. Those amounts come from
+running the plant's own compiled step functions along a plan (the previous plan, moved one
+tick on): the same equations as the simulator, with the generator deadband left out.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from agcctl.agc import AgcParams, integrator_step, pi_command, rega_step
+from agcctl.plant import JIT, BesParams, GeneratorParams, bes_step, generator_step
+from agcctl.system import Plant
+
+
+@numba.njit(**JIT)
+def _clip_pattern(regd: np.ndarray, w: np.ndarray, pg: float, pe: float, soc: float,
+                  integral: float, rega: float, gen: GeneratorParams, gen_linear: GeneratorParams,
+                  bes: BesParams, agc: AgcParams, agc_linear: AgcParams,
+                  rega_clip: np.ndarray, pg_clip: np.ndarray) -> None:
+    """Run ticks k+1 … k+N−1 of a plan; store what the clips take off each linear update.
+
+    ``regd[t]`` is RegD[k+1+t] and ``w[t]`` is w[k+1+t]; the state is that of tick k+1.
+    ``gen`` and ``agc`` are the plant's (deadband set to zero); ``gen_linear`` and
+    ``agc_linear`` the same without ramp, capacity and RegA limits.
+    """
+    setpoint = rega
+    for t in range(regd.shape[0]):
+        p_ace = w[t] + pg + pe
+        p_agc = pi_command(p_ace, integral, agc)
+        rega_linear = rega_step(rega, p_agc, agc_linear)
+        rega = rega_step(rega, p_agc, agc)
+        rega_clip[t] = rega_linear - rega
+        pg_linear, _ = generator_step(pg, setpoint, rega, gen_linear)
+        pg_next, setpoint = generator_step(pg, setpoint, rega, gen)
+        pg_clip[t] = pg_linear - pg_next
+        pe_next, soc = bes_step(soc, regd[t], bes)
+        integral = integrator_step(integral, p_ace, rega, regd[t], pg_next, pe_next, agc)
+        pg, pe = pg_next, pe_next
+
+
+class ClipPattern:
+    """Computes the clip pattern of plans for one plant.
+
+    Args:
+        plant: Plant parameters.
+
+    The compiled kernel is loaded (or compiled) here, not in the first call, so that it
+    does not count against a tick's solve-time budget.
+    """
+
+    def __init__(self, plant: Plant) -> None:
+        self._gen = plant.gen._replace(deadband_mw=0.0)
+        self._gen_linear = self._gen._replace(ramp_mw_per_tick=math.inf, capacity_mw=math.inf)
+        self._bes = plant.bes
+        self._agc = plant.agc
+        self._agc_linear = plant.agc._replace(rega_cap_mw=math.inf)
+        self(np.zeros(2), np.zeros(2), 0.0, plant.bes.soc_min_mwh, 0.0, 0.0)
+
+    def __call__(self, regd_mw: np.ndarray, w_mw: np.ndarray, pg1_mw: float, soc0_mwh: float,
+                 integral1: float, rega0_mw: float) -> tuple[np.ndarray, np.ndarray]:
+        """Clip pattern of a plan made at tick k.
+
+        Args:
+            regd_mw: RegD[k … k+N−1] (MW).
+            w_mw: w[k+1 … k+N] (MW).
+            pg1_mw: Pg[k+1] (MW).
+            soc0_mwh: S[k] (MWh).
+            integral1: I[k+1] as the model has it (MW·min).
+            rega0_mw: RegA[k] (MW).
+
+        Returns:
+            ``(rega_clip, pg_clip)`` (MW), N−1 values each: what the clips take off the
+            linear updates of RegA[k+1 …] and of Pg[k+2 …].
+        """
+        regd = np.ascontiguousarray(regd_mw, dtype=np.float64)
+        w = np.ascontiguousarray(w_mw, dtype=np.float64)
+        pe1, soc1 = bes_step(soc0_mwh, regd[0], self._bes)
+        n = regd.shape[0] - 1
+        rega_clip, pg_clip = np.empty(n), np.empty(n)
+        _clip_pattern(regd[1:], w[:n], pg1_mw, pe1, soc1, integral1, rega0_mw, self._gen,
+                      self._gen_linear, self._bes, self._agc, self._agc_linear, rega_clip,
+                      pg_clip)
+        return rega_clip, pg_clip
