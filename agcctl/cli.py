@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from agcctl import __version__
+from agcctl import __version__, cli_mpc
 from agcctl.atomic import atomic_path, write_text_atomic
 from agcctl.config import SIZE_NAMES, Config, describe_fields, load_config
 from agcctl.errors import AgcctlError
@@ -26,7 +26,7 @@ from agcctl.system import CONTROLLERS, Plant, PlantState, build_controller
 
 EXIT_USAGE = 2
 
-COMMAND_MODULES: tuple = ()
+COMMAND_MODULES: tuple = (cli_mpc.add_commands,)
 """``add_commands(subparsers)`` functions of the command modules (``agcctl/cli_*.py``)."""
 
 

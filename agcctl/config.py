@@ -239,8 +239,12 @@ class MpcConfig:
         60.0, "1/MWh^2·MW^2", "w_e of J = Σ P_ace² + w_e·e² when soc_weight_source = mpc",
         *NON_NEGATIVE,
     )
-    eps_abs: float = _param(1e-3, "1", "OSQP absolute tolerance (per-unit problem)", *POSITIVE)
-    eps_rel: float = _param(1e-3, "1", "OSQP relative tolerance", *POSITIVE)
+    cost_scale: float = _param(
+        3000.0, "1", "the objective is its per-unit mean over the horizon times this "
+        "(balances it against the constraints for OSQP's step size)", *POSITIVE,
+    )
+    eps_abs: float = _param(1e-5, "1", "OSQP absolute tolerance (per-unit problem)", *POSITIVE)
+    eps_rel: float = _param(1e-5, "1", "OSQP relative tolerance", *POSITIVE)
     max_iter: int = _param(
         4000, "", "OSQP iteration limit per solve", _positive, "a positive integer"
     )
@@ -249,11 +253,7 @@ class MpcConfig:
         "a positive integer",
     )
     polishing: bool = _param(
-        True, "", "OSQP polishing: solve the found active set exactly"
-    )
-    polish_retries: int = _param(
-        2, "", "when polishing fails, go on at tolerances / 10, / 100 … and polish again, "
-        "at most this many times", _non_negative, "an integer >= 0",
+        False, "", "OSQP polishing: solve the found active set exactly"
     )
     passes: int = _param(
         2, "", "solves per replan at most; a pass repeats only if stage 0 changes direction",

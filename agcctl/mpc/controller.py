@@ -69,6 +69,7 @@ class MpcStats:
             ``solve_failures``, ``time_limit``, ``fallback_plan_moves``,
             ``fallback_pjm_moves``, ``direction_flips``, ``polish_failures``.
         tick_s: Wall time of every ``step`` (s).
+        tick_solver_s: OSQP's run time within every ``step`` (s; 0 without a replan).
         solver_s: OSQP's run time of every solve (s).
         solve_s: Wall time of every solve call: parameter map, update, OSQP (s).
         iterations: ADMM iterations of every solve.
@@ -77,6 +78,7 @@ class MpcStats:
 
     counts: Counter = field(default_factory=Counter)
     tick_s: list[float] = field(default_factory=list)
+    tick_solver_s: list[float] = field(default_factory=list)
     solver_s: list[float] = field(default_factory=list)
     solve_s: list[float] = field(default_factory=list)
     iterations: list[int] = field(default_factory=list)
@@ -129,9 +131,9 @@ class MpcController:
         self.forecast = forecast
         self.horizon = cfg.mpc.horizon_ticks
         self.model = MpcModel(self.plant, self.horizon,
-                              soc_weight_of(cfg) if soc_weight is None else soc_weight)
-        self.qp = CompiledQp(self.model.problem, osqp_settings(cfg),
-                             polish_retries=cfg.mpc.polish_retries)
+                              soc_weight_of(cfg) if soc_weight is None else soc_weight,
+                              cfg.mpc.cost_scale)
+        self.qp = CompiledQp(self.model.problem, osqp_settings(cfg))
         self._discharge_rows = self.qp.bound_rows(self.model.p_d)
         self._charge_rows = self.qp.bound_rows(self.model.p_c)
         self._clips = ClipPattern(self.plant)
@@ -177,6 +179,7 @@ class MpcController:
             DataError: If the forecast ends before the horizon does.
         """
         start = time.perf_counter()
+        solves_before = len(self.stats.solver_s)
         k = self._tick
         self._check(obs, k)
         rega, regd_pjm = self._pjm.step(obs)
@@ -197,6 +200,7 @@ class MpcController:
         self._plan_age += 1
         self._tick += 1
         self.stats.tick_s.append(time.perf_counter() - start)
+        self.stats.tick_solver_s.append(sum(self.stats.solver_s[solves_before:]))
         return rega, regd
 
     @property

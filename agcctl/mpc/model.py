@@ -10,7 +10,7 @@ so the problem is DPP with constant matrices: compiled once, re-solved with new 
 (see ``docs/mpc.md`` for the formulation and :mod:`agcctl.mpc.qp` for the fast path).
 
 All quantities are per unit: power over the BES rating C_d, SoC deviation over the energy
-E, the integrator over C_d (MW·min / MW); the objective is divided by N·C_d².
+E, the integrator over C_d (MW·min / MW); the objective is J / (N·C_d²) times a cost scale.
 """
 
 from __future__ import annotations
@@ -56,6 +56,7 @@ class MpcModel:
         plant: Plant parameters (the same ones the simulator runs).
         horizon: N, the number of RegD moves planned (≥ 2).
         soc_weight: w_e of J = Σ P_ace² + w_e·e² (MW²/MWh², ≥ 0).
+        cost_scale: The objective is the per-unit mean over the horizon times this.
 
     Attributes:
         problem: The cvxpy problem (DPP).
@@ -69,7 +70,8 @@ class MpcModel:
         AgcctlError: If the horizon is shorter than 2 or w_e is negative or not finite.
     """
 
-    def __init__(self, plant: Plant, horizon: int, soc_weight: float) -> None:
+    def __init__(self, plant: Plant, horizon: int, soc_weight: float,
+                 cost_scale: float = 1.0) -> None:
         if horizon < 2:
             raise AgcctlError(f"MPC horizon must be at least 2 ticks, got {horizon}")
         if not (np.isfinite(soc_weight) and soc_weight >= 0):
@@ -131,7 +133,8 @@ class MpcModel:
             - self.rega_clip,
         ]
         soc_weight_pu = self.soc_weight * (bes.energy_mwh / bes.power_mw) ** 2
-        objective = (cp.sum_squares(self.ace) + soc_weight_pu * cp.sum_squares(self.e)) / n
+        objective = (cp.sum_squares(self.ace) + soc_weight_pu * cp.sum_squares(self.e)) * (
+            cost_scale / n)
         self.problem = cp.Problem(cp.Minimize(objective), constraints)
         if not self.problem.is_dpp():  # pragma: no cover - a construction error
             raise RuntimeError("MPC model is not DPP")

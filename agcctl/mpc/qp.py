@@ -173,18 +173,14 @@ class CompiledQp:
     Args:
         problem: The cvxpy problem; its parameters must all have values.
         settings: OSQP settings.
-        polish_retries: When polishing fails, go on from the iterate with the tolerances
-            divided by 10, 100, … and polish again, at most this many times.
 
     Raises:
         ValueError: If a parameter enters ``P``, ``A`` or ``q`` (the fast path would then
             need a refactorization per solve), or if a row is bounded twice on one side.
     """
 
-    def __init__(self, problem: cp.Problem, settings: OsqpSettings,
-                 polish_retries: int = 0) -> None:
+    def __init__(self, problem: cp.Problem, settings: OsqpSettings) -> None:
         self.settings = settings
-        self.polish_retries = polish_retries if settings.polishing else 0
         data, _, _ = problem.get_problem_data(cp.OSQP)
         pp = data[cp.settings.PARAM_PROB]
         self._pp = pp
@@ -245,36 +241,16 @@ class CompiledQp:
         start = time.perf_counter()
         lower, upper = self._bounds(values)
         self.solver.update(l=lower, u=upper)
-        limit = time_limit_s if time_limit_s > 0 else NO_LIMIT_S
-        self.solver.update_settings(time_limit=limit)
+        self.solver.update_settings(time_limit=time_limit_s if time_limit_s > 0 else NO_LIMIT_S)
         result = self.solver.solve(raise_error=False)
-        iterations, run_time = int(result.info.iter), float(result.info.run_time)
-        for retry in range(1, self.polish_retries + 1):
-            if not (result.info.status_val == SOLVED
-                    and int(result.info.status_polish) == POLISH_FAILED):
-                break
-            left = limit - (time.perf_counter() - start)
-            if left <= 0:
-                break
-            # go on from the current iterate to a tighter tolerance and polish again
-            tighter = 10.0 ** -retry
-            self.solver.update_settings(eps_abs=self.settings.eps_abs * tighter,
-                                        eps_rel=self.settings.eps_rel * tighter,
-                                        time_limit=left)
-            result = self.solver.solve(raise_error=False)
-            iterations += int(result.info.iter)
-            run_time += float(result.info.run_time)
-        if self.polish_retries:
-            self.solver.update_settings(eps_abs=self.settings.eps_abs,
-                                        eps_rel=self.settings.eps_rel)
         total = time.perf_counter() - start
         info = result.info
         solved = info.status_val == SOLVED
         if solved:
             self.x, self.y = result.x, result.y
         return SolveInfo(
-            status=info.status, solved=solved, iterations=iterations,
-            solver_s=run_time, total_s=total,
+            status=info.status, solved=solved, iterations=int(info.iter),
+            solver_s=float(info.run_time), total_s=total,
             objective=float(info.obj_val) + self._offset if solved else float("nan"),
             polish_failed=int(info.status_polish) == POLISH_FAILED)
 

@@ -14,9 +14,9 @@ from agcctl.metrics import ace2_mean, compute_metrics, e2_mean
 from agcctl.mpc.controller import MpcController, MpcStats
 from agcctl.mpc.forecast import HindsightForecast
 from agcctl.simulate import SimResult, simulate, simulate_reference
-from agcctl.system import Plant, PlantState, build_controller
+from agcctl.system import CONTROLLERS, Plant, PlantState, build_controller
 
-BASELINES = ("pjm", "lqr", "lookup")
+BASELINES = tuple(CONTROLLERS)
 """The causal controllers an MPC run is compared with."""
 
 

@@ -1,0 +1,123 @@
+"""``agcctl mpc``: replay the hindsight MPC reference and write its series and metrics.
+
+cvxpy and OSQP are imported when the command runs, not when the CLI starts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from agcctl.atomic import atomic_path, write_text_atomic
+from agcctl.config import load_config
+from agcctl.errors import AgcctlError
+from agcctl.inputs import SPLITS, load_ace
+from agcctl.system import CONTROLLERS
+
+SECONDS_PER_DAY = 86400.0
+
+BASELINES = tuple(CONTROLLERS)
+"""The causal controllers whose regret is reported by default."""
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the ``mpc`` command."""
+    from agcctl.cli import _add_config
+
+    mpc = sub.add_parser(
+        "mpc", help="replay the hindsight MPC reference (knows the future ACE)",
+        description="Replay the receding-horizon hindsight MPC on the true plant; write the "
+        "tick series (parquet) and metrics with solver counters and the regret of the "
+        "causal controllers (JSON). See docs/mpc.md.",
+    )
+    _add_config(mpc)
+    mpc.add_argument("--data", metavar="FILE", default=None,
+                     help="ACE data (CSV/parquet with timestamp, ace_mw); default: the "
+                     "embedded synthetic dataset")
+    mpc.add_argument("--split", choices=SPLITS, default=None,
+                     help="part of the data (default: test for the default data, all for a "
+                     "user file)")
+    mpc.add_argument("--days", type=float, default=1.0,
+                     help="days to replay from the start of the data (default 1); the data "
+                     "must extend a horizon beyond them")
+    mpc.add_argument("--soc-weight", type=float, default=None, metavar="W_E",
+                     help="w_e of J = mean P_ace^2 + w_e mean e^2 (default: from the config, "
+                     "mpc.soc_weight_source)")
+    mpc.add_argument("--compare", default=",".join(BASELINES),
+                     help="causal controllers to report regret for, comma-separated, or "
+                     "'none' (default " + ",".join(BASELINES) + ")")
+    mpc.add_argument("--oracle", action="store_true",
+                     help="also solve the full-horizon oracle (one QP over the replayed ticks)")
+    mpc.add_argument("--out", metavar="DIR", type=Path, default=None,
+                     help="output folder (default out/mpc-<config>)")
+    mpc.add_argument("--no-progress", action="store_true", help="no progress bar")
+    mpc.set_defaults(func=cmd_mpc)
+
+
+def _compare_names(text: str) -> tuple[str, ...]:
+    if text.strip().lower() == "none":
+        return ()
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    unknown = [n for n in names if n not in BASELINES]
+    if unknown:
+        raise AgcctlError(f"--compare: unknown controller(s) {', '.join(unknown)}; expected "
+                          f"some of {', '.join(BASELINES)} or none")
+    return names
+
+
+def cmd_mpc(args: argparse.Namespace) -> int:
+    """Run ``agcctl mpc``."""
+    from agcctl.mpc.oracle import solve_oracle
+    from agcctl.mpc.replay import regrets, run_metrics, simulate_mpc
+
+    cfg = load_config(args.config)
+    compare = _compare_names(args.compare)
+    if not args.days > 0:
+        raise AgcctlError(f"--days = {args.days!r}: expected a positive number")
+    if args.soc_weight is not None and not args.soc_weight >= 0:
+        raise AgcctlError(f"--soc-weight = {args.soc_weight!r}: expected a number >= 0")
+    ace = load_ace(args.data, args.split)
+    n = round(args.days * SECONDS_PER_DAY / cfg.simulation.dt_s)
+    progress = not args.no_progress and sys.stderr.isatty()
+    run = simulate_mpc(cfg, ace.values, n, soc_weight=args.soc_weight, progress=progress)
+    metrics = {**run_metrics(cfg, run.result), "objective": run.objective}
+    summary = {"config": cfg.name, "data": ace.source, "split": ace.split, "ticks": n,
+               "horizon_ticks": cfg.mpc.horizon_ticks, "replan_ticks": cfg.mpc.replan_ticks,
+               "soc_weight": run.soc_weight, "metrics": metrics, "mpc": run.stats.summary(),
+               "regret": regrets(cfg, ace.values, run, compare)}
+    if args.oracle:
+        oracle = solve_oracle(cfg, ace.values[:n + 1], soc_weight=run.soc_weight,
+                              state=run.state)
+        summary["oracle"] = {"objective": oracle.objective, "ace2_mean": oracle.ace2_mean,
+                             "e2_mean": oracle.e2_mean,
+                             "replay_objective": oracle.replay_objective,
+                             "build_s": oracle.build_s, "solve_s": oracle.solve_s,
+                             **oracle.stats.summary()}
+    out = args.out or Path("out") / f"mpc-{cfg.name}"
+    with atomic_path(out / "series.parquet") as tmp:
+        run.result.frame(start=ace.start).to_parquet(tmp)
+    write_text_atomic(out / "metrics.json", json.dumps(summary, indent=2) + "\n")
+    _print_summary(cfg.name, ace.source, ace.split, summary)
+    print(f"wrote {out / 'series.parquet'} and {out / 'metrics.json'}")
+    return 0
+
+
+def _print_summary(name: str, source: str, split: str, summary: dict) -> None:
+    m, s = summary["metrics"], summary["mpc"]
+    print(f"{name} · mpc (N = {summary['horizon_ticks']}, w_e = {summary['soc_weight']:g}) · "
+          f"{source} [{split}] · {summary['ticks']:,} ticks")
+    print(f"  J = {m['objective']:.6g} MW²   ace2_mean = {m['ace2_mean']:.6g} MW²   "
+          f"e2_mean = {m['e2_mean']:.6g} MWh²")
+    print(f"  solves {s.get('solves', 0):.0f}, failures {s.get('solve_failures', 0):.0f} "
+          f"(time limit {s.get('time_limit', 0):.0f}), fallback moves: plan "
+          f"{s.get('fallback_plan_moves', 0):.0f}, pjm {s.get('fallback_pjm_moves', 0):.0f}; "
+          f"tick median {s.get('tick_median_ms', float('nan')):.2f} ms, "
+          f"p99 {s.get('tick_p99_ms', float('nan')):.2f} ms")
+    for ctl, row in summary["regret"].items():
+        print(f"  {ctl:8s} J = {row['objective']:12.6g}   regret = {row['regret']:+.3f}")
+    if "oracle" in summary:
+        o = summary["oracle"]
+        print(f"  oracle   J = {o['objective']:12.6g} (model), {o['replay_objective']:.6g} "
+              f"(its plan on the true plant); solved in {o['solve_s']:.1f} s")

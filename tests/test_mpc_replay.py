@@ -1,0 +1,103 @@
+"""MPC replay products: the full-horizon oracle, the table column and ``agcctl mpc``."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import synthetic_w
+
+from agcctl.cli import main
+from agcctl.config import Config
+from agcctl.mpc.oracle import solve_oracle
+from agcctl.mpc.replay import mpc_table_column, simulate_mpc
+
+N = 30
+TICKS = 120
+
+
+def small_cfg(deadband: bool = True) -> Config:
+    cfg = Config()
+    gen = cfg.generator if deadband else dataclasses.replace(cfg.generator,
+                                                             deadband_fraction=0.0)
+    return dataclasses.replace(cfg, generator=gen,
+                               mpc=dataclasses.replace(cfg.mpc, horizon_ticks=N))
+
+
+@pytest.fixture(scope="module")
+def w():
+    return synthetic_w(TICKS + N + 1, seed=11)
+
+
+def test_oracle_bounds_the_receding_horizon_mpc(w):
+    cfg = small_cfg(deadband=False)
+    oracle = solve_oracle(cfg, w[:TICKS + 1])
+    mpc = simulate_mpc(cfg, w, TICKS)
+    assert oracle.replay_objective <= mpc.objective
+    # without a deadband the model is the plant: the plan does on the plant what it predicts
+    np.testing.assert_allclose(oracle.plan.p_ace[:-1], oracle.replay["p_ace"][1:], atol=1e-3)
+    assert oracle.plan.regd.shape == (TICKS,)
+    assert oracle.stats.counts["solve_failures"] == 0
+    assert oracle.objective == pytest.approx(
+        np.mean(oracle.plan.p_ace ** 2) + 60.0 * oracle.e2_mean)
+
+
+def test_table_column_reports_means_ticks_and_counters(w):
+    col = mpc_table_column(small_cfg(), w[:TICKS + N], 60.0)
+    assert col["ticks"] == TICKS
+    assert col["objective"] == pytest.approx(col["ace2_mean"] + 60.0 * col["e2_mean"])
+    assert col["solves"] >= TICKS and col.get("solve_failures", 0.0) == 0.0
+    assert all(isinstance(v, float) for v in col.values())
+
+
+def write_inputs(tmp_path, n, nan_at=None):
+    cfg = tmp_path / "small.toml"
+    cfg.write_text(f"[bes]\npower_mw = 200.0\nduration_min = 15.0\n[mpc]\nhorizon_ticks = {N}\n")
+    w = synthetic_w(n, seed=5)
+    if nan_at is not None:
+        w[nan_at] = np.nan
+    t = pd.date_range("2026-03-01", periods=n, freq="2s")
+    data = tmp_path / "ace.csv"
+    pd.DataFrame({"timestamp": t.strftime("%Y-%m-%d %H:%M:%S"), "ace_mw": w}).to_csv(
+        data, index=False)
+    return cfg, data
+
+
+def test_cli_writes_series_metrics_counters_and_regret(tmp_path, capsys):
+    cfg, data = write_inputs(tmp_path, 200)
+    out = tmp_path / "out"
+    days = 150 * 2.0 / 86400
+    assert main(["mpc", "--config", str(cfg), "--data", str(data), "--days", str(days),
+                 "--out", str(out), "--compare", "pjm,lookup", "--no-progress"]) == 0
+    series = pd.read_parquet(out / "series.parquet")
+    assert len(series) == 150 and "regd" in series
+    summary = json.loads((out / "metrics.json").read_text())
+    assert summary["ticks"] == 150 and set(summary["regret"]) == {"pjm", "lookup"}
+    assert summary["mpc"]["solves"] >= 150 and "tick_p99_ms" in summary["mpc"]
+    assert summary["metrics"]["ace2_mean"] == pytest.approx(np.mean(series["p_ace"] ** 2))
+    assert "regret" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--days", "1"], "needs 43230 ticks of ACE, but the data have 200"),
+    (["--soc-weight", "-1"], "--soc-weight = -1.0: expected a number >= 0"),
+    (["--compare", "pjm,magic"], "unknown controller"),
+    (["--days", "0"], "--days = 0.0: expected a positive number"),
+])
+def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys, extra, message):
+    cfg, data = write_inputs(tmp_path, 200)
+    out = tmp_path / "out"
+    args = ["mpc", "--config", str(cfg), "--data", str(data), "--out", str(out),
+            "--days", "0.001", *extra]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err
+    assert not out.exists()
+
+
+def test_cli_nan_in_the_data_is_an_error(tmp_path, capsys):
+    cfg, data = write_inputs(tmp_path, 200, nan_at=120)
+    assert main(["mpc", "--config", str(cfg), "--data", str(data), "--days", "0.001",
+                 "--out", str(tmp_path / "out")]) == 2
+    assert "agcctl: error:" in capsys.readouterr().err
