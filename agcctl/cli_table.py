@@ -17,7 +17,7 @@ from agcctl.config import SIZE_NAMES, Config, load_config
 from agcctl.errors import ConfigError
 from agcctl.fsoc_file import save_table
 from agcctl.parallel import Executor, make_executor, progress_enabled
-from agcctl.perftable.profiles import PROFILES, Profile, load_split
+from agcctl.perftable.profiles import PROFILES, Profile, SplitData, load_split
 from agcctl.perftable.regress import (
     DEFAULT_RTOL,
     baseline_document,
@@ -221,11 +221,16 @@ def _configs(sizes: str | None) -> list[Config]:
     return [load_config(name) for name in names]
 
 
-def _table_run(args: argparse.Namespace, profile: Profile, configs: list[Config],
-               cache_dir: Path | None, tune: bool, grid: list[float] | None) -> TableRun:
+def _load_data(args: argparse.Namespace, profile: Profile, configs: list[Config]) -> SplitData:
     data = load_split(profile, args.data, args.train_days)
     for cfg in configs:  # every size must fit its window before anything is computed
         window_starts(data.train.values.size, cfg.training.window_ticks, 1)
+    return data
+
+
+def _table_run(args: argparse.Namespace, profile: Profile, configs: list[Config],
+               data: SplitData, cache_dir: Path | None, tune: bool,
+               grid: list[float] | None) -> TableRun:
     executor = _executor(args)
     try:
         return run_table(configs, data, profile, cache_dir=cache_dir, executor=executor,
@@ -236,7 +241,12 @@ def _table_run(args: argparse.Namespace, profile: Profile, configs: list[Config]
 
 def cmd_table(args: argparse.Namespace) -> int:
     """Run ``agcctl table``."""
-    from agcctl.perftable.figures import plot_fsoc, plot_pareto, plot_trace  # matplotlib
+    from agcctl.perftable.figures import (  # matplotlib: only when plotting
+        check_trace_day,
+        plot_fsoc,
+        plot_pareto,
+        plot_trace,
+    )
 
     profile = PROFILES[args.profile]
     configs = _configs(args.sizes)
@@ -245,8 +255,10 @@ def cmd_table(args: argparse.Namespace) -> int:
     if trace_cfg.name not in [c.name for c in configs]:
         raise ConfigError(f"--trace-size {args.trace_size}: not one of the table's sizes")
     cache_dir = None if args.no_cache else (args.cache or default_cache_dir())
+    data = _load_data(args, profile, configs)
+    check_trace_day(data.test.values.size, args.trace_day)
     started = time.perf_counter()
-    run = _table_run(args, profile, configs, cache_dir, not args.no_tune, grid)
+    run = _table_run(args, profile, configs, data, cache_dir, not args.no_tune, grid)
     seconds = time.perf_counter() - started
     out = args.out or Path("out") / f"table-{profile.name}"
     trace_size = next(s for s in run.sizes if s.cfg.name == trace_cfg.name)
@@ -280,7 +292,9 @@ def cmd_regress(args: argparse.Namespace) -> int:
     baseline = None if args.update_baseline else load_baseline(path)
     started = time.perf_counter()
     grid = parse_weights(args.soc_weights) if args.soc_weights is not None else None
-    run = _table_run(args, profile, _configs(args.sizes), None, True, grid)
+    configs = _configs(args.sizes)
+    run = _table_run(args, profile, configs, _load_data(args, profile, configs), None, True,
+                     grid)
     current = baseline_document(run_document(run))
     seconds = time.perf_counter() - started
     if args.out is not None:

@@ -37,6 +37,11 @@ def one_error_line(capsys):
     return err
 
 
+def cache_line(capsys):
+    printed = capsys.readouterr().out.splitlines()
+    return next(line for line in printed if line.startswith("tables from the cache"))
+
+
 def test_table_writes_reports_figures_and_reuses_the_cache(ace_file, tmp_path, capsys):
     out, cache = tmp_path / "out", tmp_path / "cache"
     assert main(["table", *small_run(ace_file, "--out", str(out), "--cache", str(cache))]) == 0
@@ -67,7 +72,17 @@ def test_table_writes_reports_figures_and_reuses_the_cache(ace_file, tmp_path, c
 
     again = tmp_path / "again"
     assert main(["table", *small_run(ace_file, "--out", str(again), "--cache", str(cache))]) == 0
-    assert "tables from the cache" in capsys.readouterr().out
+    assert cache_line(capsys).endswith(": size-200mw-15min, size-400mw-15min")
+    assert json.loads((again / "table.json").read_text())["rows"] == rows
+
+    # a damaged cache entry is recomputed, to the same numbers
+    damaged = sorted(cache.glob("table-size-400mw-15min-*.npz"))
+    assert len(damaged) == 1
+    damaged[0].write_bytes(b"truncated")
+    for entry in cache.glob("tuning-size-400mw-15min-*.json"):
+        entry.write_text("{")
+    assert main(["table", *small_run(ace_file, "--out", str(again), "--cache", str(cache))]) == 0
+    assert cache_line(capsys).endswith(": size-200mw-15min")
     assert json.loads((again / "table.json").read_text())["rows"] == rows
 
 
@@ -151,6 +166,9 @@ def test_table_bad_input(ace_file, tmp_path, capsys):
     assert main(["table", *small_run(ace_file, "--out", str(out), "--no-cache",
                                      "--trace-size", "size-300mw-15min")]) == 2
     assert "--trace-size" in one_error_line(capsys)
+    assert main(["table", *small_run(ace_file, "--out", str(out), "--no-cache",
+                                     "--trace-day", "3")]) == 2
+    assert "--trace-day 3" in one_error_line(capsys)
     assert not out.exists()
 
 

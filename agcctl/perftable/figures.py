@@ -1,7 +1,8 @@
 """Figures of the table run (matplotlib, Agg backend, PNG).
 
 - f_SoC of every size over the SoC fraction (paper Fig. 4);
-- ACE and SoC of the three controllers over one test day (paper Fig. 5);
+- ACE (as a 5-minute moving RMS, which keeps the three controllers apart) and SoC of the
+  three controllers over one test day (paper Fig. 5);
 - the w_e tuning grid in the (mean P_ace², mean e²) plane with its Pareto front, per size.
 """
 
@@ -28,6 +29,17 @@ TICKS_PER_DAY = 43_200
 """Ticks of one day at Δ = 2 s."""
 
 LABELS = {"proposed": "Proposed", "lqr": "LQR", "pjm": "PJM"}
+
+RMS_TICKS = 150
+"""Window of the moving RMS of the trace's ACE panel (150 ticks = 5 min at 2 s)."""
+
+
+def moving_rms(x: np.ndarray, ticks: int) -> np.ndarray:
+    """Centred moving root-mean-square over ``ticks`` ticks (shorter at the ends)."""
+    kernel = np.ones(ticks)
+    total = np.convolve(np.square(x), kernel, mode="same")
+    count = np.convolve(np.ones_like(x), kernel, mode="same")
+    return np.sqrt(total / count)
 
 
 def _save(fig: plt.Figure, path: Path) -> Path:
@@ -58,6 +70,18 @@ def plot_fsoc(sizes: list[SizeResult], path: Path) -> Path:
     return _save(fig, path)
 
 
+def check_trace_day(test_ticks: int, day: int) -> None:
+    """Refuse a trace day the test split does not have (day 0 is always allowed).
+
+    Raises:
+        AgcctlError: Naming the day and the number of whole test days.
+
+    """
+    days = test_ticks // TICKS_PER_DAY
+    if not 0 <= day < max(days, 1):
+        raise AgcctlError(f"--trace-day {day}: the test split has {days} whole day(s)")
+
+
 def plot_trace(cfg: Config, f_soc: np.ndarray, w_test: np.ndarray, day: int,
                path: Path) -> Path:
     """ACE and SoC of PJM, LQR and Proposed over test day ``day`` (0 = first test day).
@@ -69,22 +93,22 @@ def plot_trace(cfg: Config, f_soc: np.ndarray, w_test: np.ndarray, day: int,
         AgcctlError: If the test split has no such day.
 
     """
-    days = w_test.size // TICKS_PER_DAY
-    if not 0 <= day < max(days, 1):
-        raise AgcctlError(f"--trace-day {day}: the test split has {days} whole day(s)")
+    check_trace_day(w_test.size, day)
     start, stop = day * TICKS_PER_DAY, min((day + 1) * TICKS_PER_DAY, w_test.size)
     hours = np.arange(stop - start) * cfg.simulation.dt_s / 3600.0
     fig, (ax_ace, ax_soc) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    ax_ace.plot(hours, w_test[start:stop], color="0.75", lw=0.6, label="uncorrected ACE")
+    ax_ace.plot(hours, moving_rms(w_test[start:stop], RMS_TICKS), color="0.6", lw=0.8,
+                label="uncorrected ACE")
     plant = Plant.from_config(cfg)
     for column, controller in BUILTIN_COLUMNS.items():
         table = f_soc if controller == "lookup" else None
         result = simulate_fast(build_controller(cfg, controller, table), w_test[:stop], plant,
                                PlantState.from_config(cfg))
-        ax_ace.plot(hours, result["p_ace"][start:], lw=0.6, label=LABELS[column])
+        ax_ace.plot(hours, moving_rms(result["p_ace"][start:], RMS_TICKS), lw=0.9,
+                    label=LABELS[column])
         ax_soc.plot(hours, result["soc"][start:] / cfg.bes.energy_mwh, lw=0.9,
                     label=LABELS[column])
-    ax_ace.set_ylabel("ACE (MW)")
+    ax_ace.set_ylabel(f"ACE, {RMS_TICKS * cfg.simulation.dt_s / 60:g}-min RMS (MW)")
     ax_ace.legend(fontsize=8, ncol=4)
     ax_soc.set_ylabel("SoC S/E")
     ax_soc.set_xlabel(f"hour of test day {day}")

@@ -22,6 +22,7 @@ import numpy as np
 from agcctl._jit_cache import cache_root
 from agcctl.atomic import write_text_atomic
 from agcctl.config import Config
+from agcctl.errors import ConfigError
 from agcctl.fsoc_file import (
     TableFile,
     check_compatible,
@@ -112,6 +113,8 @@ def test_metrics(cfg: Config, w: np.ndarray, controller: str,
 class TableCache:
     """Tuning results (JSON) and tables (.npz) on disk; None as folder disables it.
 
+    An entry that cannot be read (e.g. truncated by a full disk) is recomputed.
+
     Args:
         folder: Cache folder, or None for no caching.
 
@@ -134,7 +137,10 @@ class TableCache:
         """The cached tuning result, or ``compute()`` (then stored)."""
         path = self._path("tuning", cfg, self.key("tuning", cfg, settings, w), ".json")
         if path is not None and path.is_file():
-            return TuningResult.from_dict(json.loads(path.read_text(encoding="utf-8")))
+            try:
+                return TuningResult.from_dict(json.loads(path.read_text(encoding="utf-8")))
+            except (OSError, ValueError, KeyError, TypeError):
+                pass  # an unreadable entry is recomputed and overwritten
         result = compute()
         if path is not None:
             write_text_atomic(path, json.dumps(result.to_dict(), indent=1) + "\n")
@@ -145,9 +151,12 @@ class TableCache:
         """The cached table, or ``compute()`` (then stored); returns (table, was cached)."""
         path = self._path("table", cfg, self.key("table", cfg, settings, w), ".npz")
         if path is not None and path.is_file():
-            stored = read_table_file(path)
-            check_compatible(stored, cfg, path)
-            return stored, True
+            try:
+                stored = read_table_file(path)
+                check_compatible(stored, cfg, path)
+                return stored, True
+            except ConfigError:
+                pass  # an unreadable entry is recomputed and overwritten
         trained = compute()
         if path is not None:
             trained.save(path)

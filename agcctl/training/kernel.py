@@ -11,11 +11,11 @@ with its own gain, in an inner loop over lanes that LLVM vectorizes; every lane 
 independent, so a window's result does not depend on which windows share its block.
 
 The search per window (:func:`solve_windows`) is deterministic and uses a fixed number of
-evaluations: a uniform coarse grid over [0, K_max], a uniform fine grid inside the bracket
-around the best coarse point, then golden-section iterations inside the bracket around the
-best fine point. The best gain seen anywhere is the answer, so the search never does worse
-than its own grids; on the kinked, discontinuous objective (deadband, SoC and power limits)
-it is compared with a dense grid by :func:`dense_grid_minimum`.
+evaluations: a uniform coarse grid over [0, K_max], successive uniform fine grids inside the
+bracket around the best point so far, then golden-section iterations inside the bracket
+around the best fine point. The best gain seen anywhere is the answer, so the search never
+does worse than its own grids; on the kinked, discontinuous objective (deadband, SoC and
+power limits) it is compared with a dense grid by :func:`dense_grid_minimum`.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ class SearchParams(NamedTuple):
     Attributes:
         soc_weight: w_e of J (MW²/MWh²).
         gain_max: Upper bound K_max of the search (MW/MWh); the lower bound is 0.
-        coarse_points: Points of the uniform coarse grid over [0, K_max] (≥ 3).
+        coarse_points: Points of the uniform coarse grid over [0, K_max] (≥ 2).
         fine_points: Points of each uniform fine grid inside the bracket around the best
             point so far.
         fine_levels: Number of successive fine grids.
