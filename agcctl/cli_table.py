@@ -6,8 +6,10 @@ See docs/training.md and docs/regression.md.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +19,7 @@ from agcctl.config import SIZE_NAMES, Config, load_config
 from agcctl.errors import ConfigError
 from agcctl.fsoc_file import save_table
 from agcctl.parallel import Executor, make_executor, progress_enabled
-from agcctl.perftable.profiles import PROFILES, Profile, SplitData, load_split
+from agcctl.perftable.profiles import PROFILES, Profile, SplitData, load_split, load_training
 from agcctl.perftable.regress import (
     DEFAULT_RTOL,
     baseline_document,
@@ -91,7 +93,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     )
     tr.add_argument("--config", metavar="FILE|SIZE", default=None,
                     help="config file or size name (" + ", ".join(SIZE_NAMES) + ")")
-    _add_data(tr, "default 30")
+    _add_data(tr, "default: 30 for the default data, the whole file for --data")
     weight = tr.add_mutually_exclusive_group()
     weight.add_argument("--soc-weight", type=float, default=None,
                         help="w_e (default training.soc_weight)")
@@ -156,8 +158,14 @@ def _add_profile(parser: argparse.ArgumentParser, default: str = "full") -> None
                         + f" (default {default})")
 
 
-def _executor(args: argparse.Namespace) -> Executor:
-    return make_executor(args.scheduler, args.workers)
+@contextlib.contextmanager
+def _executing(args: argparse.Namespace) -> Iterator[Executor]:
+    """Connect first (a dead scheduler fails before any work), disconnect at the end."""
+    executor = make_executor(args.scheduler, args.workers)
+    try:
+        yield executor
+    finally:
+        executor.close()
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -169,28 +177,24 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.soc_weight is not None and not (np.isfinite(args.soc_weight)
                                             and args.soc_weight >= 0):
         raise ConfigError(f"--soc-weight {args.soc_weight}: expected a number >= 0")
-    profile = PROFILES["full"]
-    data = load_split(profile, args.data, args.train_days)
-    w = data.train.values
-    window_starts(w.size, cfg.training.window_ticks, 1)  # fail early on too short data
     out = args.out or Path("out") / "tables" / f"{cfg.name}.npz"
     progress = progress_enabled(not args.no_progress)
-    executor = _executor(args)
-    try:
+    with _executing(args) as executor:
+        series = load_training(args.data, args.train_days)
+        w = series.values
+        window_starts(w.size, cfg.training.window_ticks, 1)  # fail early on too short data
         soc_weight, tuning = args.soc_weight, None
         if args.tune:
             tuning = tune_soc_weight(cfg, w, grid=grid, executor=executor, progress=progress)
             soc_weight = tuning.chosen
         started = time.perf_counter()
         trained = train(cfg, w, soc_weight=soc_weight, stride=args.stride, executor=executor,
-                        progress=progress, data_source=data.train.source)
+                        progress=progress, data_source=series.source)
         seconds = time.perf_counter() - started
-    finally:
-        executor.close()
     save_table(out, trained.table_file())
     meta = trained.metadata
     search = search_params(cfg, meta["soc_weight"])
-    print(f"{cfg.name} · {data.train.source} [train, {w.size:,} ticks] · "
+    print(f"{cfg.name} · {series.source} [{series.split}, {w.size:,} ticks] · "
           f"w_e = {meta['soc_weight']:g} · T = {cfg.training.window_ticks} ticks")
     print(f"  {meta['windows']:,} windows (stride {meta['training']['stride']}), "
           f"{evaluations_per_window(search)} window simulations each, {seconds:.1f} s "
@@ -221,22 +225,18 @@ def _configs(sizes: str | None) -> list[Config]:
     return [load_config(name) for name in names]
 
 
-def _load_data(args: argparse.Namespace, profile: Profile, configs: list[Config]) -> SplitData:
-    data = load_split(profile, args.data, args.train_days)
-    for cfg in configs:  # every size must fit its window before anything is computed
-        window_starts(data.train.values.size, cfg.training.window_ticks, 1)
-    return data
-
-
 def _table_run(args: argparse.Namespace, profile: Profile, configs: list[Config],
-               data: SplitData, cache_dir: Path | None, tune: bool,
-               grid: list[float] | None) -> TableRun:
-    executor = _executor(args)
-    try:
+               cache_dir: Path | None, tune: bool, grid: list[float] | None,
+               check: Callable[[SplitData], None] | None = None) -> TableRun:
+    """Connect, load and check the data (every size must fit its window), then run."""
+    with _executing(args) as executor:
+        data = load_split(profile, args.data, args.train_days)
+        for cfg in configs:
+            window_starts(data.train.values.size, cfg.training.window_ticks, 1)
+        if check is not None:
+            check(data)
         return run_table(configs, data, profile, cache_dir=cache_dir, executor=executor,
                          tune=tune, grid=grid, progress=progress_enabled(not args.no_progress))
-    finally:
-        executor.close()
 
 
 def cmd_table(args: argparse.Namespace) -> int:
@@ -255,10 +255,9 @@ def cmd_table(args: argparse.Namespace) -> int:
     if trace_cfg.name not in [c.name for c in configs]:
         raise ConfigError(f"--trace-size {args.trace_size}: not one of the table's sizes")
     cache_dir = None if args.no_cache else (args.cache or default_cache_dir())
-    data = _load_data(args, profile, configs)
-    check_trace_day(data.test.values.size, args.trace_day)
     started = time.perf_counter()
-    run = _table_run(args, profile, configs, data, cache_dir, not args.no_tune, grid)
+    run = _table_run(args, profile, configs, cache_dir, not args.no_tune, grid,
+                     lambda data: check_trace_day(data.test.values.size, args.trace_day))
     seconds = time.perf_counter() - started
     out = args.out or Path("out") / f"table-{profile.name}"
     trace_size = next(s for s in run.sizes if s.cfg.name == trace_cfg.name)
@@ -293,8 +292,7 @@ def cmd_regress(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     grid = parse_weights(args.soc_weights) if args.soc_weights is not None else None
     configs = _configs(args.sizes)
-    run = _table_run(args, profile, configs, _load_data(args, profile, configs), None, True,
-                     grid)
+    run = _table_run(args, profile, configs, None, True, grid)
     current = baseline_document(run_document(run))
     seconds = time.perf_counter() - started
     if args.out is not None:

@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from agcctl.errors import AgcctlError
 
-SCHEDULER_TIMEOUT_S = 5.0
+SCHEDULER_TIMEOUT_S = 3.0
 """How long to wait for a Dask scheduler to answer before giving up."""
 
 
@@ -92,9 +92,9 @@ class DaskExecutor:
 
         try:
             self.client = Client(address, timeout=f"{timeout_s}s", set_as_default=False)
-        except (OSError, TimeoutError, ValueError, TypeError) as exc:
-            raise AgcctlError(f"--scheduler {address}: no Dask scheduler answered within "
-                              f"{timeout_s:g} s ({type(exc).__name__}: {exc})") from None
+        except Exception as exc:  # whatever answers (or not) there, it is no scheduler
+            raise AgcctlError(f"--scheduler {address}: no Dask scheduler there (waited up to "
+                              f"{timeout_s:g} s; {type(exc).__name__}: {exc})") from None
         self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
 
     def map(self, fn: Callable[..., Any], shared: Sequence[Any], chunks: Sequence[tuple],

@@ -106,7 +106,9 @@ def main() -> None:
     started = time.perf_counter()
     base_gain, base_cost = baseline_solve(cfg, plant, w, t0_b, st_b, search)
     base_rate = n_base / (time.perf_counter() - started)
+    started = time.perf_counter()
     ours_gain, ours_cost = solve(w, t0_b, st_b, cfg, search, executor)
+    same_rate = n_base / (time.perf_counter() - started)
     check = baseline_cost(cfg, plant, w[t0_b[0]: t0_b[0] + T + 1], st_b[:, 0], ours_gain[0],
                           search.soc_weight)
     print(f"baseline (minimize_scalar over simulate_reference): {n_base} windows, "
@@ -114,6 +116,8 @@ def main() -> None:
           f"{np.mean(ours_cost <= base_cost * (1 + 1e-6)):.0%} of them (within 1e-6); "
           f"J of both paths at the same K_e: relative difference "
           f"{abs(check - ours_cost[0]) / ours_cost[0]:.1e}")
+    print(f"agcctl on the same {n_base} windows: {same_rate:,.0f} windows/s (one padded block "
+          f"of 32 lanes, one thread: {same_rate / base_rate:,.0f}x the baseline)")
 
     t0_s, st_s = sample(n_sample)
     started = time.perf_counter()

@@ -11,6 +11,7 @@ from conftest import synthetic_w
 from agcctl.cli import main
 from agcctl.config import load_config
 from agcctl.controllers.lookup import load_table
+from agcctl.fsoc_file import read_table_file
 
 SIZES = "size-200mw-15min,size-400mw-15min"
 
@@ -124,6 +125,35 @@ def test_train_writes_a_table_file(ace_file, tmp_path, capsys):
     assert not (tmp_path / "sim2").exists()
 
 
+def test_train_on_a_whole_user_file(ace_file, tmp_path, capsys):
+    out = tmp_path / "t.npz"
+    assert main(["train", "--data", str(ace_file), "--stride", "40", "--out", str(out),
+                 "--no-progress"]) == 0
+    assert "[all, 64,800 ticks]" in capsys.readouterr().out
+    assert read_table_file(out).metadata["data"]["ticks"] == 64_800
+
+
+def test_an_extra_column_joins_the_table(ace_file):
+    from agcctl.perftable.profiles import PROFILES, load_split
+    from agcctl.perftable.report import columns, table_rows, to_markdown
+    from agcctl.perftable.run import run_table
+
+    calls = []
+
+    def bound(cfg, w_test):
+        calls.append((cfg.name, w_test.size))
+        return {"ace2_mean": 1000.0, "e2_mean": 2.0}
+
+    data = load_split(PROFILES["quick"], ace_file, 1.0)
+    run = run_table([load_config("size-200mw-15min")], data, PROFILES["quick"], tune=False,
+                    extra_columns={"mpc": bound})
+    assert calls == [("size-200mw-15min", 21_600)]
+    rows = table_rows(run)
+    assert columns(rows) == ["proposed", "lqr", "pjm", "mpc"]
+    assert rows[0]["metrics"]["mpc"] == {"ace2_mean": 1000.0, "e2_mean": 2.0}
+    assert "ACE² mpc" in to_markdown(rows) and "| 1.0 [–] |" in to_markdown(rows)
+
+
 def free_port():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -137,7 +167,7 @@ def free_port():
     (["--tune", "--soc-weights", "a,b"], "--soc-weights"),
     (["--soc-weight", "-1"], "--soc-weight"),
     (["--stride", "0"], "--stride"),
-    (["--scheduler", "tcp://127.0.0.1:{port}"], "no Dask scheduler answered"),
+    (["--scheduler", "tcp://127.0.0.1:{port}"], "no Dask scheduler there"),
 ])
 def test_train_bad_input_is_one_line_exit_2_and_writes_nothing(ace_file, tmp_path, capsys,
                                                                args, message):

@@ -40,7 +40,7 @@ def test_dask_cluster_gives_the_local_result_bit_for_bit():
 def test_unreachable_scheduler_is_a_clear_error_within_10_s():
     address = f"tcp://127.0.0.1:{free_port()}"
     started = time.perf_counter()
-    with pytest.raises(AgcctlError, match="no Dask scheduler answered") as info:
+    with pytest.raises(AgcctlError, match="no Dask scheduler there") as info:
         make_executor(address)
     assert time.perf_counter() - started < 10
     assert address in str(info.value) and "\n" not in str(info.value)

@@ -83,5 +83,27 @@ def load_split(profile: Profile, data: str | Path | None = None,
     return SplitData(_series(train, source, "train"), _series(test, source, "test"))
 
 
+def load_training(data: str | Path | None = None, train_days: float | None = None
+                  ) -> AceSeries:
+    """The series to train on: a training split, or a whole user file.
+
+    Args:
+        data: Canonical ACE file, or None for the default synthetic dataset.
+        train_days: Days of the training split; None means the full profile's 30 days for
+            the default data and the whole file for a user file.
+
+    Returns:
+        The contiguous training series.
+
+    Raises:
+        DataError: If the data cannot be read or split.
+
+    """
+    if data is not None and train_days is None:
+        frame, source = load_ace_frame(data)
+        return _series(frame, source, "all")
+    return load_split(PROFILES["full"], data, train_days).train
+
+
 def _series(frame: pd.DataFrame, source: str, split: str) -> AceSeries:
     return AceSeries(frame["ace_mw"].to_numpy(dtype=np.float64), frame.index[0], source, split)
