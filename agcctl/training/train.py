@@ -12,7 +12,7 @@ import numpy as np
 from agcctl import __version__
 from agcctl._jit_cache import source_fingerprint
 from agcctl.agc import AgcParams
-from agcctl.config import Config
+from agcctl.config import Config, config_to_dict
 from agcctl.controllers.lookup import LookupParams, lookup_params
 from agcctl.fsoc_file import (
     TableFile,
@@ -183,6 +183,7 @@ def train(cfg: Config, w: np.ndarray, *, soc_weight: float | None = None,
     fitted = fit_table(soc0, gains, law, cfg.training.min_bin_windows)
     metadata = {
         "config_name": cfg.name,
+        "config": config_to_dict(cfg),
         "compatibility": compatibility_key(cfg),
         "training": settings,
         "soc_weight": search.soc_weight,
