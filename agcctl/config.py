@@ -264,7 +264,7 @@ class MpcConfig:
         _positive, "a positive integer",
     )
     oracle_passes: int = _param(
-        10, "", "solves at most for the full-horizon oracle, while directions or clips "
+        30, "", "solves at most for the full-horizon oracle, while directions or clips "
         "change", _positive, "a positive integer",
     )
 

@@ -196,15 +196,24 @@ def main() -> None:
           "direction-fixed plan's")
 
     # ---- full-horizon oracle ---------------------------------------------------------
-    t0 = time.perf_counter()
-    oracle = solve_oracle(cfg, w[: oracle_ticks + 1])
-    print(f"\noracle over {oracle_ticks:,} ticks: built in {oracle.build_s:.1f} s, solved in "
-          f"{oracle.solve_s:.1f} s ({oracle.stats.counts['solves']} solves; "
-          f"{dict(sorted(oracle.stats.counts.items()))}), total "
-          f"{time.perf_counter() - t0:.1f} s; {load()}")
-    print(f"  J = {oracle.objective:.1f} MW² (model), {oracle.replay_objective:.1f} MW² (its plan "
-          f"on the true plant); ace2_mean {oracle.ace2_mean:.1f} MW², e2_mean "
-          f"{oracle.e2_mean:.2f} MWh²")
+    starts = {"the relaxation": None}
+    if oracle_ticks == ticks:
+        starts["the MPC run's RegD"] = run.result["regd"]
+    for label, initial in starts.items():
+        t0 = time.perf_counter()
+        oracle = solve_oracle(cfg, w[: oracle_ticks + 1], initial_regd=initial)
+        c = oracle.stats.counts
+        print(f"\noracle over {oracle_ticks:,} ticks, started from {label}: built in "
+              f"{oracle.build_s:.1f} s, solved in {oracle.solve_s:.1f} s ({c['solves']} solves, "
+              f"{c['direction_flips']} flips, statuses "
+              f"{ {k: v for k, v in c.items() if k.startswith('status')} }), total "
+              f"{time.perf_counter() - t0:.1f} s; {load()}")
+        print(f"  J = {oracle.objective:.1f} MW² (model, ticks 1 … n; relaxation "
+              f"{oracle.relaxed_objective:.1f}), {oracle.replay_objective:.1f} MW² (its plan "
+              f"open loop on the true plant, ticks 0 … n−1); ace2_mean {oracle.ace2_mean:.1f} "
+              f"MW², e2_mean {oracle.e2_mean:.2f} MWh²")
+        if oracle_ticks == ticks:
+            print(f"  MPC replay J = {run.objective:.1f} MW² on the same ticks")
     print(f"mpc: tick_median_ms={np.median(tick_s) * 1e3:.3f} "
           f"tick_p99_ms={np.percentile(tick_s, 99) * 1e3:.3f} "
           f"solver_median_ms={np.median(solver_s) * 1e3:.3f} "

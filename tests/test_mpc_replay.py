@@ -36,7 +36,7 @@ def test_oracle_bounds_the_receding_horizon_mpc(w):
     mpc = simulate_mpc(cfg, w, TICKS)
     assert oracle.replay_objective <= mpc.objective
     # without a deadband the model is the plant: the plan does on the plant what it predicts
-    np.testing.assert_allclose(oracle.plan.p_ace[:-1], oracle.replay["p_ace"][1:], atol=1e-3)
+    np.testing.assert_allclose(oracle.plan.p_ace[:-1], oracle.replay["p_ace"][1:], atol=1e-2)
     assert oracle.plan.regd.shape == (TICKS,)
     assert oracle.stats.counts["solve_failures"] == 0
     assert oracle.objective == pytest.approx(

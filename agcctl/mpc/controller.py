@@ -42,8 +42,8 @@ from agcctl.system import Plant
 ALIGNMENT_TOL_MW = 1e-6
 """Largest |w[k] − (P_ace − Pg − Pe)| (MW, plus 1e-12 relative) accepted as the same tick."""
 
-CLIP_CHANGE_TOL_MW = 1e-6
-"""A clip pattern that moves by less than this (MW) counts as settled."""
+CLIP_SETTLED_MW = 0.01
+"""A clip pattern that moves by less than this (MW) between passes counts as settled."""
 
 
 def soc_weight_of(cfg: Config) -> float:
@@ -116,20 +116,29 @@ class MpcController:
         cfg: Configuration (plant, ``[mpc]`` settings, PJM fallback).
         forecast: The uncorrected ACE of the whole run.
         soc_weight: w_e; None means :func:`soc_weight_of` ``(cfg)``.
+        initial_regd: RegD (MW) over the first horizon to take the first plan's directions
+            and clip pattern from; None takes them from the convex relaxation.
 
     Raises:
-        AgcctlError: If w_e is negative.
+        AgcctlError: If w_e is negative, or ``initial_regd`` is not N finite values.
     """
 
     name = "mpc"
     state_names = ("tick", "setpoint", "rega", "regd_fast", "regd_energy")
 
     def __init__(self, cfg: Config, forecast: HindsightForecast,
-                 soc_weight: float | None = None) -> None:
+                 soc_weight: float | None = None, initial_regd: np.ndarray | None = None
+                 ) -> None:
         self.cfg = cfg
         self.plant = Plant.from_config(cfg)
         self.forecast = forecast
         self.horizon = cfg.mpc.horizon_ticks
+        if initial_regd is not None:
+            initial_regd = np.asarray(initial_regd, dtype=float)
+            if initial_regd.shape != (self.horizon,) or not np.all(np.isfinite(initial_regd)):
+                raise AgcctlError(f"mpc: initial_regd must be {self.horizon} finite values, "
+                                  f"got shape {initial_regd.shape}")
+        self.initial_regd = initial_regd
         self.model = MpcModel(self.plant, self.horizon,
                               soc_weight_of(cfg) if soc_weight is None else soc_weight,
                               cfg.mpc.cost_scale)
@@ -241,21 +250,23 @@ class MpcController:
         model.set_inputs(w, pg1, integral1, rega0, soc)
         mpc = self.cfg.mpc
         first = self._discharging is None
-        if first:
+        if first and self.initial_regd is not None:
+            regd_guess = self.initial_regd.copy()
+            passes = mpc.initial_passes
+        elif first:
             # the relaxation's directions and plan are the first guess
             model.set_directions(None)
-            guess = self._solve(start)
-            if guess is None:
+            relaxed = self._solve(start)
+            if relaxed is None:
                 return False
-            discharging = guess.regd >= 0.0
+            regd_guess = relaxed.regd
             passes = mpc.initial_passes
         else:
-            age = self._plan_age
-            self.qp.shift_warm_start(age)
-            discharging = _shifted(self._discharging, age)
-            guess = self._plan
+            self.qp.shift_warm_start(self._plan_age)
+            regd_guess = _shifted(self._plan.regd, self._plan_age)
             passes = mpc.passes
-        regd_guess = _shifted(guess.regd, 0 if first else self._plan_age)
+        discharging = (regd_guess >= 0.0 if first
+                       else _shifted(self._discharging, self._plan_age))
         clips = None
         made = False
         for _ in range(passes):
@@ -270,7 +281,7 @@ class MpcController:
             made = True
             flipped = self._flip_directions(discharging, plan)
             settled = clips is not None and max(
-                np.max(np.abs(a - b)) for a, b in zip(clips, new_clips)) < CLIP_CHANGE_TOL_MW
+                np.max(np.abs(a - b)) for a, b in zip(clips, new_clips)) < CLIP_SETTLED_MW
             clips, regd_guess = new_clips, plan.regd
             self._plan, self._plan_age, self._discharging = plan, 0, discharging
             stats.max_simultaneous_mw = max(stats.max_simultaneous_mw,

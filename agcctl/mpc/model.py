@@ -24,6 +24,10 @@ from agcctl.errors import AgcctlError
 from agcctl.system import Plant
 
 
+UNBOUNDED = np.inf
+"""The parametric bound of a free RegA or cut (OSQP and Clarabel take ±∞ as no bound)."""
+
+
 @dataclass(frozen=True)
 class Prediction:
     """A plan and the trajectory the model predicts for it, in physical units.
@@ -83,6 +87,7 @@ class MpcModel:
         self.soc_weight = float(soc_weight)
         self.power_base_mw = bes.power_mw
         self.energy_base_mwh = bes.energy_mwh
+        self._rega_cap = agc.rega_cap_mw / bes.power_mw
         # SoC change per tick of a per-unit power: Δ_h · C_d / E
         kappa = bes.tick_h * bes.power_mw / bes.energy_mwh
 
@@ -95,8 +100,12 @@ class MpcModel:
         # direction pattern: upper bounds of the discharge and charge parts (1 or 0)
         self.discharge_cap = cp.Parameter(n, name="discharge_cap")
         self.charge_cap = cp.Parameter(n, name="charge_cap")
-        # clip pattern: what the clips take off the linear RegA and generator updates
-        self.rega_clip = cp.Parameter(n - 1, name="rega_clip")  # for RegA[k+1 … k+N−1]
+        # clip pattern: bounds that pin RegA[k+1 … k+N−1] at ±C_a where it saturates (and
+        # free its cut there), and what the ramp clip takes off the generator's update
+        self.rega_lower = cp.Parameter(n - 1, name="rega_lower")
+        self.rega_upper = cp.Parameter(n - 1, name="rega_upper")
+        self.cut_lower = cp.Parameter(n - 1, name="cut_lower")
+        self.cut_upper = cp.Parameter(n - 1, name="cut_upper")
         self.pg_clip = cp.Parameter(n - 1, name="pg_clip")      # for Pg[k+2 … k+N]
 
         # decisions and predicted states (per unit)
@@ -107,6 +116,7 @@ class MpcModel:
         self.pg = cp.Variable(n, name="pg")                  # Pg[k+1 … k+N]
         self.rega = cp.Variable(n - 1, name="rega")          # RegA[k+1 … k+N−1]
         self.integral = cp.Variable(n - 1, name="integral")  # I[k+1 … k+N−1]
+        self.rega_cut = cp.Variable(n - 1, name="rega_cut")  # what RegA's clip takes off
 
         rega_prev = cp.hstack([self.rega0, self.rega[:-1]])
         constraints = [
@@ -130,7 +140,9 @@ class MpcModel:
             # shared RegA path: low-pass of P_agc = −K_p·P_ace − K_i·I, less its clip
             self.rega == rega_prev + agc.rega_beta
             * (-agc.kp * self.ace[:n - 1] - agc.ki * self.integral - rega_prev)
-            - self.rega_clip,
+            - self.rega_cut,
+            self.rega >= self.rega_lower, self.rega <= self.rega_upper,
+            self.rega_cut >= self.cut_lower, self.rega_cut <= self.cut_upper,
         ]
         soc_weight_pu = self.soc_weight * (bes.energy_mwh / bes.power_mw) ** 2
         objective = (cp.sum_squares(self.ace) + soc_weight_pu * cp.sum_squares(self.e)) * (
@@ -189,8 +201,22 @@ class MpcModel:
             self._set(self.charge_cap, ~d)
 
     def set_clips(self, rega_clip_mw: np.ndarray, pg_clip_mw: np.ndarray) -> None:
-        """Set what the clips take off the linear updates of RegA[k+1 …] and Pg[k+2 …] (MW)."""
-        self._set(self.rega_clip, np.asarray(rega_clip_mw, dtype=float) / self.power_base_mw)
+        """Set the clip pattern from what the clips take off the linear updates (MW).
+
+        Args:
+            rega_clip_mw: For RegA[k+1 … k+N−1]: > 0 where RegA saturates at +C_a, < 0 at
+                −C_a, 0 where it is free. A saturated stage pins RegA at the bound (its cut
+                is free); a free stage has no cut and no bound.
+            pg_clip_mw: What the ramp and capacity clips take off the linear generator
+                updates of Pg[k+2 … k+N] (subtracted as is).
+        """
+        clip = np.asarray(rega_clip_mw, dtype=float)
+        cap = self._rega_cap
+        high, low, free = clip > 0, clip < 0, clip == 0
+        self._set(self.rega_lower, np.where(high, cap, np.where(low, -cap, -UNBOUNDED)))
+        self._set(self.rega_upper, np.where(high, cap, np.where(low, -cap, UNBOUNDED)))
+        self._set(self.cut_lower, np.where(free, 0.0, -UNBOUNDED))
+        self._set(self.cut_upper, np.where(free, 0.0, UNBOUNDED))
         self._set(self.pg_clip, np.asarray(pg_clip_mw, dtype=float) / self.power_base_mw)
 
     def prediction(self, values) -> Prediction:

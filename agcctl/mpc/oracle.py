@@ -69,6 +69,8 @@ class OracleResult:
     Attributes:
         plan: RegD[0 … n−1] and the model's prediction of ticks 1 … n.
         objective: J = mean over ticks 1 … n of P_ace² + w_e·e² in the model (MW²).
+        relaxed_objective: The same with both directions open at every stage, the final
+            clip pattern kept: a lower bound of ``objective`` for that pattern (MW²).
         ace2_mean: Mean P_ace² of the prediction (MW²).
         e2_mean: Mean e² of the prediction (MWh²).
         replay: The plan played open loop on the true plant (ticks 0 … n−1).
@@ -80,6 +82,7 @@ class OracleResult:
 
     plan: Prediction
     objective: float
+    relaxed_objective: float
     ace2_mean: float
     e2_mean: float
     replay: SimResult
@@ -90,9 +93,13 @@ class OracleResult:
 
 
 def solve_oracle(cfg: Config, w: np.ndarray, n_ticks: int | None = None, *,
-                 soc_weight: float | None = None, state: PlantState | None = None
-                 ) -> OracleResult:
+                 soc_weight: float | None = None, state: PlantState | None = None,
+                 initial_regd: np.ndarray | None = None) -> OracleResult:
     """Solve one QP over ticks 0 … n−1 of ``w`` at once.
+
+    The direction pattern of the plan is a local optimum reached from its start; started
+    from a receding-horizon MPC run's RegD (``initial_regd``), the oracle's plan is at
+    least as good as that run in the model.
 
     Args:
         cfg: Configuration; ``mpc.oracle_passes`` bounds the passes.
@@ -100,6 +107,9 @@ def solve_oracle(cfg: Config, w: np.ndarray, n_ticks: int | None = None, *,
         n_ticks: Ticks of the run; None means ``len(w) − 1``.
         soc_weight: w_e; None means the configured one.
         state: Initial loop state; None means :meth:`PlantState.from_config`.
+        initial_regd: RegD (MW) of ticks 0 … n−1 to start the patterns from (e.g. the
+            ``regd`` series of :func:`~agcctl.mpc.replay.simulate_mpc` on the same ticks);
+            None starts from the convex relaxation.
 
     Returns:
         The oracle's plan, objective, replay and timings.
@@ -118,7 +128,7 @@ def solve_oracle(cfg: Config, w: np.ndarray, n_ticks: int | None = None, *,
         time_budget_s=NO_BUDGET_S))
     state = state or PlantState.from_config(cfg)
     start = time.perf_counter()
-    controller = MpcController(oracle_cfg, forecast, soc_weight)
+    controller = MpcController(oracle_cfg, forecast, soc_weight, initial_regd)
     controller.reset({"setpoint": state.setpoint})
     build_s = time.perf_counter() - start
     plant = Plant.from_config(cfg)
@@ -131,10 +141,15 @@ def solve_oracle(cfg: Config, w: np.ndarray, n_ticks: int | None = None, *,
     if plan is None or controller.stats.counts["fallback_pjm_moves"]:
         raise AgcctlError(f"oracle: no pass solved ({dict(controller.stats.counts)})")
     model = controller.model
+    model.set_directions(None)
+    relaxed = controller.qp.solve(values=model.values)
+    if not relaxed.solved:
+        raise AgcctlError(f"oracle: the relaxation did not solve ({relaxed.status})")
+    relaxed_objective = model.cost(model.prediction(controller.qp.value)) / n
     replay = simulate_reference(PlanPlayback(cfg, plan.regd), forecast.w[:n], plant, state)
     e = plan.soc - 0.5 * cfg.bes.energy_mwh
     return OracleResult(
-        plan=plan, objective=model.cost(plan) / n,
+        plan=plan, objective=model.cost(plan) / n, relaxed_objective=relaxed_objective,
         ace2_mean=float(np.mean(plan.p_ace ** 2)), e2_mean=float(np.mean(e ** 2)),
         replay=replay, replay_objective=objective(replay, model.soc_weight,
                                                   cfg.bes.energy_mwh),

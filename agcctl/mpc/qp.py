@@ -199,7 +199,6 @@ class CompiledQp:
             shape=(m, const_col + 1))
         P, q, _, AF, _ = pp.apply_parameters(quad_obj=True)
         self._P, self._q = sp.csr_array(P), q
-        self._n_eq = pp.cone_dims.zero
         self._offset = float(sp.coo_array(pp.q).tocsr()[[n], :].toarray()[0, -1])
         rows = _merge_rows(AF, pp.cone_dims.zero)
         self._rows = rows
@@ -268,10 +267,10 @@ class CompiledQp:
                  values: Mapping[int, np.ndarray] | None = None) -> np.ndarray:
         """Keep the ``decisions`` of a stacked point and solve the equalities for the rest.
 
-        A first-order solver meets the equality constraints only to its tolerance; this
-        returns the point that has the same decisions and meets them exactly, so that its
-        objective is the objective of those decisions. The equality rows must determine
-        the other variables uniquely.
+        The equalities are the rows whose lower and upper bounds are equal (equality
+        constraints, and bounds that pin a variable) and that involve a non-decision
+        variable; they must determine the other variables uniquely. This gives the exact
+        trajectory of a plan, e.g. to compare a model with a simulator.
 
         Args:
             decisions: Variables to keep.
@@ -286,9 +285,12 @@ class CompiledQp:
         for v in decisions:
             col, _ = self._columns[v.id]
             fixed[col:col + v.size] = True
-        A_eq = sp.csc_array(self.A[: self._n_eq])
-        lower, _ = self._bounds(values)
-        rhs = lower[: self._n_eq] - A_eq[:, fixed] @ x[fixed]
+        lower, upper = self._bounds(values)
+        A = sp.csr_array(self.A)
+        # the equalities: equality rows and bounds with lower = upper, on a free variable
+        pinned = (lower == upper) & (abs(A) @ (~fixed).astype(float) > 0)
+        A_eq = sp.csc_array(A[pinned])
+        rhs = lower[pinned] - A_eq[:, fixed] @ x[fixed]
         x[~fixed] = spla.spsolve(A_eq[:, ~fixed], rhs)
         return x
 
