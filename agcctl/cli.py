@@ -14,19 +14,17 @@ from pathlib import Path
 
 import numpy as np
 
-from agcctl import __version__, cli_data
+from agcctl import __version__, cli_data, cli_runtime
 from agcctl.atomic import atomic_path, write_text_atomic
 from agcctl.config import SIZE_NAMES, Config, describe_fields, load_config
-from agcctl.errors import AgcctlError
+from agcctl.errors import run_command
 from agcctl.inputs import SPLITS, load_ace
 from agcctl.lqr_design import STATE_NAMES, controller_gain, design_gain
 from agcctl.metrics import compute_metrics
 from agcctl.simulate import simulate
 from agcctl.system import CONTROLLERS, Plant, PlantState, build_controller
 
-EXIT_USAGE = 2
-
-COMMAND_MODULES: tuple = (cli_data.add_commands,)
+COMMAND_MODULES: tuple = (cli_data.add_commands, cli_runtime.add_commands)
 """``add_commands(subparsers)`` functions of the command modules (``agcctl/cli_*.py``)."""
 
 
@@ -143,14 +141,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``agcctl`` command; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except AgcctlError as exc:
-        print(f"agcctl: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except BrokenPipeError:  # output piped into a reader that stopped early (e.g. head)
-        sys.stderr.close()
-        return 0
+    return run_command(args.func, args)
 
 
 if __name__ == "__main__":

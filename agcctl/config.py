@@ -222,6 +222,57 @@ class MpcConfig:
     )
 
 
+def _non_empty(value: str) -> bool:
+    return value != ""
+
+
+@dataclass(frozen=True)
+class CanConfig:
+    """CAN bus shared by the real-time runtime and the BES emulator (python-can)."""
+
+    interface: str = _param(
+        "socketcan", "", "python-can interface: socketcan, or virtual (in-process only)",
+        _non_empty, "a python-can interface name",
+    )
+    channel: str = _param(
+        "vcan0", "", "python-can channel (the SocketCAN network interface)",
+        _non_empty, "a channel name",
+    )
+    dbc: str = _param("", "", "message-set DBC file; empty means configs/bes.dbc")
+
+
+@dataclass(frozen=True)
+class RuntimeConfig:
+    """Real-time replay loop (docs/runtime.md)."""
+
+    speed: float = _param(
+        1.0, "1", "replay speed: 1 = real time (a tick every Δ), N = N times faster",
+        *POSITIVE,
+    )
+    lockstep: bool = _param(
+        False, "", "start each tick as soon as the previous status frame arrived (no clock)"
+    )
+    status_timeout_s: float = _param(
+        0.5, "s", "longest wait for the status answering a setpoint (paced ticks: at most "
+        "half the tick period)", *POSITIVE,
+    )
+    heartbeat_timeout_s: float = _param(
+        2.5, "s", "the BES counts as lost after this long without a heartbeat", *POSITIVE
+    )
+    connect_timeout_s: float = _param(
+        10.0, "s", "wait at start-up for the first BES heartbeat", *POSITIVE
+    )
+
+
+@dataclass(frozen=True)
+class EmulatorConfig:
+    """BES emulator process: runs the [bes] model behind the CAN message set."""
+
+    heartbeat_interval_s: float = _param(
+        1.0, "s", "period of the BES heartbeat frame", *POSITIVE
+    )
+
+
 @dataclass(frozen=True)
 class Config:
     """A complete configuration: one storage size with all model and controller settings."""
@@ -236,6 +287,9 @@ class Config:
     lookup: LookupConfig = field(default_factory=LookupConfig)
     training: TrainingConfig = field(default_factory=TrainingConfig)
     mpc: MpcConfig = field(default_factory=MpcConfig)
+    can: CanConfig = field(default_factory=CanConfig)
+    runtime: RuntimeConfig = field(default_factory=RuntimeConfig)
+    emulator: EmulatorConfig = field(default_factory=EmulatorConfig)
 
 
 SECTIONS: dict[str, type] = {
@@ -339,6 +393,12 @@ def _check_consistency(config: Config, source: str) -> None:
         raise ConfigError(
             f"{source}: bes.initial_soc_fraction = {bes.initial_soc_fraction!r}: expected "
             f"within [soc_min_fraction, soc_max_fraction]"
+        )
+    if config.runtime.heartbeat_timeout_s <= config.emulator.heartbeat_interval_s:
+        raise ConfigError(
+            f"{source}: runtime.heartbeat_timeout_s = {config.runtime.heartbeat_timeout_s!r}: "
+            f"expected more than emulator.heartbeat_interval_s = "
+            f"{config.emulator.heartbeat_interval_s!r}"
         )
     if abs(config.generator.initial_mw) > config.generator.capacity_mw:
         raise ConfigError(

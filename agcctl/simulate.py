@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import typing
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import pandas as pd
@@ -70,19 +71,43 @@ def _as_ace(w: np.ndarray) -> np.ndarray:
     return w
 
 
+class Quantization(Protocol):
+    """Rounding of the values that travel between the controller and the BES.
+
+    The real-time runtime sends RegD to the BES in a CAN frame and reads Pe and SoC back
+    from one (``runtime.messages.FrameQuantization`` implements this from the DBC file).
+    """
+
+    def regd(self, value: float) -> float:
+        """RegD as the BES receives it (MW)."""
+
+    def pe(self, value: float) -> float:
+        """Delivered power as the controller receives it (MW)."""
+
+    def soc(self, value: float) -> float:
+        """State of charge as the controller receives it (MWh)."""
+
+
 def simulate_reference(controller: Controller, w: np.ndarray, plant: Plant,
-                       state: PlantState) -> SimResult:
+                       state: PlantState, quantize: Quantization | None = None) -> SimResult:
     """Run the loop in Python, calling ``controller.step`` once per tick.
 
     Works with any object that follows the :class:`~agcctl.controllers.Controller`
     protocol. The controller is used from its current internal state (call ``reset``
     first for a fresh run).
 
+    With ``quantize``, the loop computes what a lock-step replay over the CAN message set
+    computes: the BES runs on ``quantize.regd(RegD)`` (which is also the RegD of the
+    series and of the integrator) and the controller observes ``quantize.pe(Pe)`` and
+    ``quantize.soc(S)``. The series then hold the observed Pe and S; ``final`` holds the
+    plant's own Pe and S, so a run continued from it continues the same replay.
+
     Args:
         controller: The controller.
         w: Uncorrected ACE per tick (MW).
         plant: Plant parameters.
         state: Initial loop state.
+        quantize: Rounding of RegD, Pe and S between controller and BES; None for none.
 
     Returns:
         The tick series and final states.
@@ -92,16 +117,25 @@ def simulate_reference(controller: Controller, w: np.ndarray, plant: Plant,
     out = np.empty((len(COLUMNS), w.shape[0]))
     pg, setpoint, pe, soc, integral = (state.pg, state.setpoint, state.pe, state.soc,
                                        state.integral)
+    q_regd, q_pe, q_soc = ((quantize.regd, quantize.pe, quantize.soc) if quantize
+                           else (_same, _same, _same))
+    pe_seen, soc_seen = q_pe(pe), q_soc(soc)
     for k in range(w.shape[0]):
-        p_ace = w[k] + pg + pe
-        rega, regd = controller.step(Observation(p_ace, integral, soc, pg, pe))
-        out[:, k] = (w[k], p_ace, rega, regd, pg, pe, soc, integral)
+        p_ace = w[k] + pg + pe_seen
+        rega, regd = controller.step(Observation(p_ace, integral, soc_seen, pg, pe_seen))
+        regd = q_regd(regd)
+        out[:, k] = (w[k], p_ace, rega, regd, pg, pe_seen, soc_seen, integral)
         pg_next, setpoint = generator_step(pg, setpoint, rega, plant.gen)
-        pe_next, soc = bes_step(soc, regd, plant.bes)
-        integral = integrator_step(integral, p_ace, rega, regd, pg_next, pe_next, plant.agc)
-        pg, pe = pg_next, pe_next
+        pe, soc = bes_step(soc, regd, plant.bes)
+        pe_seen, soc_seen = q_pe(pe), q_soc(soc)
+        integral = integrator_step(integral, p_ace, rega, regd, pg_next, pe_seen, plant.agc)
+        pg = pg_next
     return SimResult(out, PlantState(pg, setpoint, pe, soc, integral), controller.state(),
                      plant.dt_s)
+
+
+def _same(value: float) -> float:
+    return value
 
 
 _PLACEHOLDERS: dict[type, tuple] = {}
@@ -154,7 +188,8 @@ def simulate_fast(controller: AgcController, w: np.ndarray, plant: Plant,
 
 
 def simulate(controller: Controller, w: np.ndarray, plant: Plant,
-             state: PlantState, *, fast: bool = True) -> SimResult:
+             state: PlantState, *, fast: bool = True,
+             quantize: Quantization | None = None) -> SimResult:
     """Simulate a closed loop, on the compiled path where one exists.
 
     Args:
@@ -163,11 +198,14 @@ def simulate(controller: Controller, w: np.ndarray, plant: Plant,
         plant: Plant parameters.
         state: Initial loop state.
         fast: Use the compiled path for built-in controllers.
+        quantize: Rounding between controller and BES (see :func:`simulate_reference`);
+            a quantized run always takes the reference path.
 
     Returns:
         The tick series and final states.
 
     """
-    if fast and isinstance(controller, (PjmController, LqrController, LookupController)):
+    if (fast and quantize is None
+            and isinstance(controller, (PjmController, LqrController, LookupController))):
         return simulate_fast(controller, w, plant, state)
-    return simulate_reference(controller, w, plant, state)
+    return simulate_reference(controller, w, plant, state, quantize)

@@ -1,0 +1,311 @@
+"""Command lines of the runtime: ``replay``, ``emulator`` and ``vcan up``.
+
+They are ``agcctl replay|emulator|vcan`` (registered by :mod:`agcctl.cli_runtime`) and
+also ``python -m runtime.replay`` and ``python -m runtime.emulator``, which start without
+the rest of agcctl's command line (pandas, scipy): that matters on slow hosts such as the
+QEMU guest of the CAN tests. Heavy modules are imported inside the commands.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import signal
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from agcctl.config import Config, load_config
+from agcctl.errors import AgcctlError, DataError, run_command
+from agcctl.system import CONTROLLERS
+
+STATUS_LINE_INTERVAL_S = 0.5
+"""Refresh interval of the live status line (s)."""
+
+
+def add_config_option(parser: argparse.ArgumentParser) -> None:
+    """Add ``--config``."""
+    parser.add_argument("--config", default=None, metavar="FILE|SIZE",
+                        help="config file or size name: BES, bus ([can]), runtime and "
+                        "emulator settings (default size-200mw-15min)")
+
+
+def add_bus_options(parser: argparse.ArgumentParser) -> None:
+    """Add ``--interface``, ``--channel`` and ``--dbc`` (overrides of the ``[can]`` section)."""
+    parser.add_argument("--interface", default=None,
+                        help="python-can interface (default can.interface: socketcan)")
+    parser.add_argument("--channel", default=None, help="CAN channel (default can.channel: vcan0)")
+    parser.add_argument("--dbc", default=None, metavar="FILE",
+                        help="message-set DBC file (default can.dbc: configs/bes.dbc)")
+
+
+def bus_settings(cfg: Config, args: argparse.Namespace) -> tuple[str, str, Path]:
+    """``(interface, channel, dbc path)`` from the ``[can]`` section and the options.
+
+    Args:
+        cfg: The configuration.
+        args: Parsed options of :func:`add_bus_options`.
+
+    Returns:
+        The bus interface, channel and DBC file.
+
+    """
+    from runtime.messages import DEFAULT_DBC
+
+    dbc = args.dbc or cfg.can.dbc
+    return (args.interface or cfg.can.interface, args.channel or cfg.can.channel,
+            Path(dbc) if dbc else DEFAULT_DBC)
+
+
+def run_parsed(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
+    """Parse ``argv`` and run the chosen command, as the ``agcctl`` CLI does.
+
+    Args:
+        parser: A parser whose commands set ``func``.
+        argv: Arguments (None: ``sys.argv[1:]``).
+
+    Returns:
+        The exit code (2 with a one-line message on a user error).
+
+    """
+    args = parser.parse_args(argv)
+    return run_command(args.func, args)
+
+
+# ---------------------------------------------------------------------- replay
+def build_replay_parser(parser: argparse.ArgumentParser | None = None
+                        ) -> argparse.ArgumentParser:
+    """Add the replay options to ``parser`` (a new ``python -m runtime.replay`` one if None)."""
+    parser = parser or argparse.ArgumentParser(
+        prog="python -m runtime.replay",
+        description="Replay uncorrected ACE in real time: run a controller at 2-s ticks and "
+        "send RegD to a BES (agcctl emulator) over CAN.")
+    add_config_option(parser)
+    parser.add_argument("--controller", default="lookup", choices=tuple(CONTROLLERS),
+                        help="controller (default lookup)")
+    parser.add_argument("--data", default=None, metavar="FILE",
+                        help="ACE: canonical CSV/parquet (timestamp, ace_mw) or a .npy array "
+                        "of MW per tick; default the embedded synthetic dataset")
+    parser.add_argument("--split", choices=("train", "test", "all"), default=None,
+                        help="part of --data (default: test for the embedded data, else all)")
+    parser.add_argument("--ticks", type=int, default=None, metavar="N",
+                        help="replay only the first N ticks of the series")
+    pace = parser.add_mutually_exclusive_group()
+    pace.add_argument("--speed", type=float, default=None, metavar="X",
+                      help="X times real time (default runtime.speed: 1)")
+    pace.add_argument("--lockstep", action="store_true", default=None,
+                      help="start each tick when the previous status arrived (no clock)")
+    parser.add_argument("--out", type=Path, default=None, metavar="DIR",
+                        help="output folder (default out/replay-<config>-<controller>)")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the replay logged in --out after its last complete tick")
+    add_bus_options(parser)
+    parser.add_argument("--local-emulator", action="store_true",
+                        help="run the BES emulator in a thread of this process (same config); "
+                        "with --interface virtual this needs no CAN kernel")
+    parser.add_argument("--no-progress", action="store_true", help="no live status line")
+    parser.set_defaults(func=cmd_replay)
+    return parser
+
+
+def load_ace_input(data: str | None, split: str | None) -> tuple[list[float], str]:
+    """The replay's ACE series and a description of where it comes from.
+
+    Args:
+        data: A canonical data file, a ``.npy`` array (MW per tick, read with numpy only),
+            or None for the embedded synthetic dataset.
+        split: Part of the data (see :func:`agcctl.inputs.load_ace`); not for ``.npy``.
+
+    Returns:
+        ``(values, source)``.
+
+    Raises:
+        DataError: If the file is unreadable or not a finite one-dimensional series.
+
+    """
+    import numpy as np
+
+    if data is not None and data.endswith(".npy"):
+        if split not in (None, "all"):
+            raise DataError(f"{data}: --split needs a dated data file, not a .npy array")
+        try:
+            values = np.load(data, allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise DataError(f"{data}: cannot read: {exc}") from None
+        if values.ndim != 1 or values.size == 0 or values.dtype.kind not in "fiu":
+            raise DataError(f"{data}: expected a non-empty 1-D numeric array of ACE in MW, "
+                            f"got shape {values.shape} dtype {values.dtype}")
+        if not np.all(np.isfinite(values)):
+            bad = int(np.flatnonzero(~np.isfinite(values))[0])
+            raise DataError(f"{data}: non-finite ACE at tick {bad}")
+        return values.astype(np.float64), Path(data).name
+    from agcctl.inputs import load_ace
+
+    ace = load_ace(data, split)
+    return ace.values, f"{ace.source} [{ace.split}] from {ace.start}"
+
+
+class _StatusLine:
+    """Live one-line status on stderr (tqdm), refreshed every STATUS_LINE_INTERVAL_S."""
+
+    def __init__(self, first: int, total: int) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=total, initial=first, unit="tick", file=sys.stderr,
+                        mininterval=STATUS_LINE_INTERVAL_S, dynamic_ncols=True)
+        self._next = 0.0
+
+    def __call__(self, replay) -> None:
+        self.bar.update(1)
+        now = time.monotonic()
+        if now >= self._next:
+            self._next = now + STATUS_LINE_INTERVAL_S
+            c = replay.counters
+            late = replay.times.late_s[max(replay.times.count - 100, 0):replay.times.count]
+            late_max = "-" if not late.size or math.isnan(late[0]) else f"{1e3 * late.max():.2f} ms"
+            self.bar.set_postfix_str(
+                f"BES {'ok' if replay.bes_ok else 'STANDBY'} RegD {replay.regd:8.2f} MW "
+                f"SoC {replay.soc:7.3f} MWh late {late_max} misses {replay.times.misses} "
+                f"faults {c['faults']} rejected "
+                f"{sum(v for k, v in c.items() if k.startswith('rejected_'))}", refresh=False)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """Run ``agcctl replay``."""
+    from runtime.session import EVENTS_FILE, LOG_FILE, SUMMARY_FILE, run_replay
+
+    cfg = load_config(args.config)
+    if args.speed is not None and not (math.isfinite(args.speed) and args.speed > 0):
+        raise AgcctlError(f"--speed {args.speed!r}: expected a positive number")
+    overrides = {k: v for k, v in (("speed", args.speed), ("lockstep", args.lockstep))
+                 if v is not None}
+    settings = dataclasses.replace(cfg.runtime, **overrides)
+    interface, channel, dbc = bus_settings(cfg, args)
+    w, source = load_ace_input(args.data, args.split)
+    if args.ticks is not None:
+        if not 0 < args.ticks <= len(w):
+            raise AgcctlError(f"--ticks {args.ticks}: expected 1 … {len(w)} (the series length)")
+        w = w[:args.ticks]
+    out = args.out or Path("out") / f"replay-{cfg.name}-{args.controller}"
+    status_line: list[_StatusLine] = []
+
+    def on_start(replay, first: int) -> None:
+        mode = "lock-step" if settings.lockstep else f"{settings.speed:g}x real time"
+        if first >= len(w):
+            print(f"replay {cfg.name} · {args.controller}: all {len(w):,} ticks are already "
+                  f"logged in {out}", flush=True)
+            return
+        print(f"replay {cfg.name} · {args.controller} · {source} · ticks {first}–{len(w) - 1} "
+              f"· {mode} · {interface}:{channel}", flush=True)
+        if not args.no_progress and sys.stderr.isatty():
+            status_line.append(_StatusLine(first, len(w)))
+
+    try:
+        summary = run_replay(cfg, args.controller, w, source, out, interface=interface,
+                             channel=channel, dbc=dbc, settings=settings, resume=args.resume,
+                             local_emulator=args.local_emulator, on_start=on_start,
+                             on_tick=lambda replay: status_line and status_line[0](replay))
+    finally:
+        for line in status_line:
+            line.close()
+    _print_summary(summary)
+    print(f"wrote {out / LOG_FILE}, {out / EVENTS_FILE} and {out / SUMMARY_FILE}")
+    if summary["interrupted"]:
+        print(f"interrupted after tick {summary['last_tick']}; continue with --resume",
+              file=sys.stderr)
+        return 130
+    return 0
+
+
+def _print_summary(s: dict) -> None:
+    if s.get("ticks_per_s") is not None:
+        print(f"  ticks {s['ticks']:,} in {s['elapsed_s']:.1f} s ({s['ticks_per_s']:,.0f} "
+              "ticks/s)")
+    if s["late_median_ms"] is not None:
+        print(f"  tick start lateness: median {s['late_median_ms']:.3f} ms, p99 "
+              f"{s['late_p99_ms']:.3f} ms, max {s['late_max_ms']:.3f} ms; deadline misses "
+              f"{s['deadline_misses']}")
+    if s["rtt_median_ms"] is not None:
+        print(f"  status round trip: median {s['rtt_median_ms']:.3f} ms, p99 "
+              f"{s['rtt_p99_ms']:.3f} ms, max {s['rtt_max_ms']:.3f} ms")
+    rejected = {k.removeprefix("rejected_"): v for k, v in s.items() if k.startswith("rejected_")}
+    print(f"  BES faults {s['faults']} (recovered {s['recoveries']}, standby ticks "
+          f"{s['standby_ticks']}, missing statuses {s['missing']}); rejected frames "
+          + ", ".join(f"{k} {v}" for k, v in rejected.items()))
+
+
+# ---------------------------------------------------------------------- emulator
+def build_emulator_parser(parser: argparse.ArgumentParser | None = None
+                          ) -> argparse.ArgumentParser:
+    """Add the emulator options to ``parser`` (a new ``python -m runtime.emulator`` one if None)."""
+    parser = parser or argparse.ArgumentParser(
+        prog="python -m runtime.emulator",
+        description="BES emulator: the simulator's BES model behind the CAN message set.")
+    add_config_option(parser)
+    add_bus_options(parser)
+    parser.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="stop after S seconds (default: run until SIGINT or SIGTERM)")
+    parser.add_argument("--stats", type=Path, default=None, metavar="FILE",
+                        help="write the final SoC and the frame counters to FILE (JSON)")
+    parser.set_defaults(func=cmd_emulator)
+    return parser
+
+
+def cmd_emulator(args: argparse.Namespace) -> int:
+    """Run ``agcctl emulator`` until SIGINT/SIGTERM (or ``--duration``)."""
+    from agcctl.atomic import write_text_atomic
+    from runtime.bus import open_link
+    from runtime.emulator import BesEmulator, serve
+    from runtime.messages import BesMessages
+
+    cfg = load_config(args.config)
+    interface, channel, dbc = bus_settings(cfg, args)
+    messages = BesMessages(dbc)
+    emulator = BesEmulator.from_config(cfg, messages)
+    emulator.warm_up()
+    link = open_link(interface, channel, [messages.setpoint.frame_id])
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set())
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    end = math.inf if args.duration is None else time.monotonic() + args.duration
+    print(f"emulator: ready on {interface}:{channel} · {cfg.name}: C_d "
+          f"{emulator.bes.power_mw:g} MW, E {emulator.bes.energy_mwh:g} MWh, SoC "
+          f"{emulator.soc:g} MWh", flush=True)
+    try:
+        serve(link, emulator, cfg.emulator.heartbeat_interval_s,
+              lambda: stop.is_set() or time.monotonic() >= end)
+    finally:
+        link.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    report = {"soc_mwh": emulator.soc, **emulator.counters}
+    if args.stats:
+        write_text_atomic(args.stats, json.dumps(report, indent=2) + "\n")
+    print("emulator: stopped · " + json.dumps(report), flush=True)
+    return 0
+
+
+# ---------------------------------------------------------------------- vcan
+def add_vcan_commands(parser: argparse.ArgumentParser) -> None:
+    """Add ``vcan up`` to ``parser``."""
+    sub = parser.add_subparsers(dest="vcan_command", required=True, metavar="SUBCOMMAND")
+    up = sub.add_parser("up", help="create and raise a vcan interface (needs root)",
+                        description="Create the virtual CAN interface (ip link add … type "
+                        "vcan) and set it up. Needs root and a kernel with vcan.")
+    up.add_argument("--channel", default="vcan0", help="interface name (default vcan0)")
+    up.set_defaults(func=cmd_vcan_up)
+
+
+def cmd_vcan_up(args: argparse.Namespace) -> int:
+    """Run ``agcctl vcan up``."""
+    from runtime.vcan import vcan_up
+
+    print(vcan_up(args.channel))
+    return 0

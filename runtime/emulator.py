@@ -1,0 +1,210 @@
+"""The BES emulator: the simulator's BES model behind the CAN message set, as its own process.
+
+Run it with ``agcctl emulator`` or ``python -m runtime.emulator``. It applies each
+accepted RegD setpoint with :func:`agcctl.plant.bes_step` (the simulator's very function),
+answers it with one status frame, and sends a heartbeat every
+``emulator.heartbeat_interval_s``. Its own configuration file gives the BES (``[bes]``:
+C_d, E, SoC bounds, initial SoC, efficiencies; ``[simulation] dt_s``), the bus (``[can]``)
+and the heartbeat period (``[emulator]``).
+
+A setpoint is applied at most once. Frames with a wrong length, a bad checksum or a value
+outside its DBC range are rejected; so is a stale sequence (one at or behind the last
+applied, within half the sequence range). A repeat of the last applied frame, byte for
+byte (a runtime resuming after a crash sends it again), is answered with the same status
+and not applied again. Each case is counted.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+
+from agcctl.config import Config
+from agcctl.plant import BesParams, bes_params, bes_step, clip
+from runtime.bus import FrameLink
+from runtime.messages import (
+    MODE_REGULATE,
+    STATE_REGULATING,
+    STATE_STANDBY,
+    BesMessages,
+    FrameError,
+    Heartbeat,
+    Status,
+)
+
+POLL_S = 0.1
+"""Longest the serving loop blocks before it checks whether it should stop (s)."""
+
+
+class BesEmulator:
+    """The BES state machine behind the message set (no I/O).
+
+    Args:
+        messages: The message set.
+        bes: BES parameters (the simulator's).
+        soc: Initial state of charge (MWh).
+
+    """
+
+    def __init__(self, messages: BesMessages, bes: BesParams, soc: float) -> None:
+        self.messages = messages
+        self.bes = bes
+        self.soc = soc
+        self.mode = 0
+        self.counters = {"accepted": 0, "repeated": 0, "heartbeats": 0, "ignored": 0,
+                         "rejected_length": 0, "rejected_checksum": 0, "rejected_range": 0,
+                         "rejected_stale": 0, "send_errors": 0}
+        self._setpoint_id = messages.setpoint.frame_id
+        self._last_sequence: int | None = None
+        self._last_frame = b""
+        self._last_status = b""
+        self._beat = 0
+
+    @classmethod
+    def from_config(cls, cfg: Config, messages: BesMessages) -> BesEmulator:
+        """Emulator of the configuration's BES, at its initial SoC.
+
+        Raises:
+            ConfigError: If the DBC ranges do not cover this BES.
+
+        """
+        bes = bes_params(cfg.bes, cfg.simulation.dt_s)
+        messages.check_covers(bes)
+        return cls(messages, bes, cfg.bes.initial_soc_fraction * bes.energy_mwh)
+
+    def warm_up(self) -> None:
+        """Load the compiled BES model now rather than at the first setpoint."""
+        bes_step(self.soc, 0.0, self.bes)
+        clip(0.0, 1.0)
+
+    def on_frame(self, can_id: int, data: bytes) -> bytes | None:
+        """Handle one received frame.
+
+        Args:
+            can_id: Frame id.
+            data: Frame bytes.
+
+        Returns:
+            The status frame to send, or None (not a setpoint, or rejected).
+
+        """
+        if can_id != self._setpoint_id:
+            self.counters["ignored"] += 1
+            return None
+        try:
+            setpoint = self.messages.decode_setpoint(data)
+        except FrameError as exc:
+            self.counters[f"rejected_{exc.reason}"] += 1
+            return None
+        if self._last_sequence is not None:
+            modulus = self.messages.sequence_modulus
+            ahead = (setpoint.sequence - self._last_sequence) % modulus
+            if ahead == 0 and data == self._last_frame:
+                self.counters["repeated"] += 1
+                return self._last_status
+            if ahead == 0 or ahead >= modulus // 2:
+                self.counters["rejected_stale"] += 1
+                return None
+        regd = setpoint.regd if setpoint.mode == MODE_REGULATE else 0.0
+        power, soc = bes_step(self.soc, regd, self.bes)
+        wanted = clip(regd, self.bes.power_mw)
+        status = self.messages.encode_status(Status(
+            pe=power, soc=soc, power_limit=int(abs(regd) > self.bes.power_mw),
+            soc_low_limit=int(power < wanted), soc_high_limit=int(power > wanted), fault=0,
+            mode=setpoint.mode, sequence=setpoint.sequence))
+        self.soc, self.mode = soc, setpoint.mode
+        self._last_sequence, self._last_frame, self._last_status = (
+            setpoint.sequence, data, status)
+        self.counters["accepted"] += 1
+        return status
+
+    def heartbeat(self) -> bytes:
+        """The next heartbeat frame (advances the alive counter)."""
+        frame = self.messages.encode_heartbeat(Heartbeat(
+            soc=self.soc, state=STATE_REGULATING if self.mode == MODE_REGULATE
+            else STATE_STANDBY, counter=self._beat))
+        self._beat = (self._beat + 1) % self.messages.sequence_modulus
+        self.counters["heartbeats"] += 1
+        return frame
+
+
+def serve(link: FrameLink, emulator: BesEmulator, heartbeat_interval_s: float,
+          should_stop: Callable[[], bool], clock: Callable[[], float] = time.monotonic) -> None:
+    """Answer setpoints and send heartbeats until ``should_stop()`` is true.
+
+    Heartbeats go out at absolute times start + n·interval (the first at once).
+
+    Args:
+        link: The bus.
+        emulator: The BES.
+        heartbeat_interval_s: Heartbeat period (s).
+        should_stop: Checked at least every :data:`POLL_S` seconds.
+        clock: Monotonic clock (s).
+
+    """
+    status_id = emulator.messages.status.frame_id
+    heartbeat_id = emulator.messages.heartbeat.frame_id
+    next_beat = clock()
+    while not should_stop():
+        now = clock()
+        if now >= next_beat:
+            _send(link, emulator, heartbeat_id, emulator.heartbeat())
+            next_beat += heartbeat_interval_s
+            if next_beat <= now:  # fell behind by more than a period: do not burst
+                next_beat = now + heartbeat_interval_s
+        frame = link.recv(min(next_beat - now, POLL_S))
+        if frame is not None:
+            reply = emulator.on_frame(*frame)
+            if reply is not None:
+                _send(link, emulator, status_id, reply)
+
+
+def _send(link: FrameLink, emulator: BesEmulator, can_id: int, data: bytes) -> None:
+    try:
+        link.send(can_id, data)
+    except OSError:  # e.g. ENOBUFS: the frame is lost, as on a real bus
+        emulator.counters["send_errors"] += 1
+
+
+class EmulatorThread:
+    """An emulator served from a background thread of this process.
+
+    For hosts without a CAN kernel (python-can ``virtual`` interface), the in-process
+    tests and the benchmark.
+
+    Args:
+        emulator: The BES.
+        link: Its own link to the bus.
+        heartbeat_interval_s: Heartbeat period (s).
+
+    """
+
+    def __init__(self, emulator: BesEmulator, link: FrameLink,
+                 heartbeat_interval_s: float) -> None:
+        self.emulator = emulator
+        self.link = link
+        self._stop = threading.Event()
+        emulator.warm_up()
+        self._thread = threading.Thread(
+            target=serve, args=(link, emulator, heartbeat_interval_s, self._stop.is_set),
+            name="bes-emulator", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop serving and close the link."""
+        self._stop.set()
+        self._thread.join()
+        self.link.close()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``python -m runtime.emulator`` (same as ``agcctl emulator``)."""
+    from runtime.commands import build_emulator_parser, run_parsed
+
+    return run_parsed(build_emulator_parser(), argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,331 @@
+"""The real-time replay loop: ACE at 2-s ticks, a controller, RegD to the BES over CAN.
+
+Per tick k (the order of DESIGN.md §2, as in :func:`agcctl.simulate.simulate_reference`):
+
+1. wait until the tick is due (paced modes) while handling heartbeats;
+2. observe P_ace[k] = w[k] + Pg[k] + Pe[k], I[k] and S[k] (Pe and S from the last status);
+3. the controller gives RegA[k], RegD[k]; RegD goes out in a setpoint frame (sequence
+   k mod 256) and the generators advance in this process (``generator_step``);
+4. wait for the status answering the setpoint: it gives Pe[k+1] and S[k+1];
+5. the integrator advances (``integrator_step``) and the tick is logged and flushed.
+
+Without a status by the deadline, with a status that reports a fault, or with no
+heartbeat for ``runtime.heartbeat_timeout_s``, the BES counts as lost: RegD is taken as 0
+for that tick (Pe[k+1] = 0, S[k+1] = S[k]), a fault event is logged, and the following
+setpoints go out in standby until a valid status (with a fresh heartbeat) arrives.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from agcctl.agc import integrator_step
+from agcctl.config import RuntimeConfig
+from agcctl.controllers import Observation
+from agcctl.controllers.base import AgcController
+from agcctl.errors import AgcctlError
+from agcctl.kernel import COLUMNS
+from agcctl.plant import generator_step
+from agcctl.system import Plant, PlantState
+from runtime.bus import FrameLink
+from runtime.messages import (
+    MODE_REGULATE,
+    MODE_STANDBY,
+    BesMessages,
+    FrameError,
+    FrameQuantization,
+    Heartbeat,
+    Status,
+)
+from runtime.ticklog import EventLog, TickLog
+from runtime.timing import TickTimes, wait_until
+
+STATE_COLUMNS = ("next_pg", "next_setpoint", "next_pe", "next_soc", "next_integral")
+"""Log columns holding the loop state after the tick (what a resume starts from)."""
+
+MODE_NAMES = {MODE_REGULATE: "regulate", MODE_STANDBY: "standby"}
+
+REJECT_REASONS = ("length", "checksum", "range", "stale")
+
+
+def log_columns(controller: AgcController) -> tuple[str, ...]:
+    """The tick log's columns for this controller.
+
+    ``tick, wall_time``, the simulator's series (:data:`agcctl.kernel.COLUMNS`),
+    ``regd_law`` (the law's RegD before quantization and fault handling), ``mode``,
+    ``status`` (``ok``, ``missing`` or ``fault``), ``late_ms``, ``rtt_ms``, the loop state
+    after the tick (:data:`STATE_COLUMNS`) and the controller's state after the tick
+    (``ctl_<name>``).
+
+    Args:
+        controller: The controller.
+
+    Returns:
+        The column names.
+
+    """
+    return ("tick", "wall_time", *COLUMNS, "regd_law", "mode", "status", "late_ms", "rtt_ms",
+            *STATE_COLUMNS, *(f"ctl_{name}" for name in controller.state()))
+
+
+def state_from_row(row: dict, controller: AgcController) -> PlantState:
+    """Restore the loop after a logged tick: reset the controller and return the plant state.
+
+    Args:
+        row: A complete row of the tick log.
+        controller: The controller to reset to the row's state.
+
+    Returns:
+        The loop state at the start of the next tick.
+
+    """
+    controller.reset({name: row[f"ctl_{name}"] for name in controller.state()})
+    return PlantState(*(row[c] for c in STATE_COLUMNS))
+
+
+class Replay:
+    """The soft-real-time loop over a frame link to a BES.
+
+    Args:
+        controller: The controller (at the state the first tick starts from).
+        plant: Plant parameters (the generators run here; ``plant.bes`` bounds the
+            plausible status values).
+        w: Uncorrected ACE per tick (MW).
+        messages: The message set.
+        link: The bus.
+        settings: Speed, lock-step and timeouts.
+        log: The tick log.
+        events: The event log.
+        clock: Monotonic clock (s).
+        sleep: Sleep function (s).
+        wall: Wall clock for the log (s since the epoch).
+        on_tick: Called after every tick with the replay (for a live status line).
+
+    """
+
+    def __init__(self, controller: AgcController, plant: Plant, w: np.ndarray,
+                 messages: BesMessages, link: FrameLink, settings: RuntimeConfig,
+                 log: TickLog, events: EventLog, *,
+                 clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep,
+                 wall: Callable[[], float] = time.time,
+                 on_tick: Callable[[Replay], None] | None = None) -> None:
+        self.controller = controller
+        self.plant = plant
+        self.w = np.ascontiguousarray(w, dtype=np.float64).tolist()
+        self.messages = messages
+        self.link = link
+        self.settings = settings
+        self.log = log
+        self.events = events
+        self.clock, self.sleep, self.wall = clock, sleep, wall
+        self.on_tick = on_tick
+        self.quantize = FrameQuantization(messages)
+        self.counters = {"statuses": 0, "missing": 0, "faults": 0, "recoveries": 0,
+                         "standby_ticks": 0, "heartbeats": 0, "ignored": 0, "send_errors": 0,
+                         **{f"rejected_{r}": 0 for r in REJECT_REASONS}}
+        self.bes_ok = True
+        self.heartbeat: Heartbeat | None = None
+        self.last_heartbeat = -math.inf
+        self.tick = -1
+        self.soc = math.nan
+        self.regd = 0.0
+        self.times = TickTimes(0)
+        q = self.quantize
+        bes = plant.bes
+        self._pe_limit = q.pe(bes.power_mw)
+        self._soc_range = (q.soc(bes.soc_min_mwh), q.soc(bes.soc_max_mwh))
+        self._ids = (messages.setpoint.frame_id, messages.status.frame_id,
+                     messages.heartbeat.frame_id)
+
+    def warm_up(self) -> None:
+        """Load the compiled controller and plant functions now, not in the first tick.
+
+        The controller is stepped once and reset to the state it had.
+        """
+        saved = self.controller.state()
+        self.controller.step(Observation(0.0, 0.0, self.plant.bes.energy_mwh / 2, 0.0, 0.0))
+        self.controller.reset(saved)
+        generator_step(0.0, 0.0, 0.0, self.plant.gen)
+        integrator_step(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, self.plant.agc)
+
+    # ----------------------------------------------------------------- receiving
+    def _reject(self, reason: str, frame: str) -> None:
+        self.counters[f"rejected_{reason}"] += 1
+        self.events.write(event="rejected", reason=reason, frame=frame, tick=self.tick,
+                          time=self.wall())
+
+    def _receive(self, timeout: float, expect: tuple[int, int] | None) -> Status | None:
+        """Receive one frame within ``timeout``: the status answering ``expect`` or None.
+
+        Heartbeats are recorded; any other acceptable status is stale (rejected).
+        """
+        frame = self.link.recv(timeout)
+        if frame is None:
+            return None
+        can_id, data = frame
+        if can_id == self._ids[1]:
+            try:
+                status = self.messages.decode_status(data)
+            except FrameError as exc:
+                self._reject(exc.reason, "status")
+                return None
+            if expect is None or (status.sequence, status.mode) != expect:
+                self._reject("stale", "status")
+                return None
+            lo, hi = self._soc_range
+            if abs(status.pe) > self._pe_limit or not lo <= status.soc <= hi:
+                self._reject("range", "status")
+                return None
+            return status
+        if can_id == self._ids[2]:
+            try:
+                self.heartbeat = self.messages.decode_heartbeat(data)
+            except FrameError as exc:
+                self._reject(exc.reason, "heartbeat")
+                return None
+            self.last_heartbeat = self.clock()
+            self.counters["heartbeats"] += 1
+            return None
+        self.counters["ignored"] += 1
+        return None
+
+    def _service(self, timeout: float) -> None:
+        self._receive(timeout, None)
+
+    def _await_status(self, deadline: float, expect: tuple[int, int]) -> Status | None:
+        while True:
+            remaining = deadline - self.clock()
+            if remaining <= 0:
+                return None
+            status = self._receive(remaining, expect)
+            if status is not None:
+                return status
+
+    def connect(self) -> Heartbeat:
+        """Wait for the first BES heartbeat (``runtime.connect_timeout_s``).
+
+        Returns:
+            The heartbeat (its SoC is S[0] of a fresh replay).
+
+        Raises:
+            AgcctlError: If none comes in time.
+
+        """
+        deadline = self.clock() + self.settings.connect_timeout_s
+        while self.heartbeat is None:
+            remaining = deadline - self.clock()
+            if remaining <= 0:
+                raise AgcctlError(
+                    f"no BES heartbeat within {self.settings.connect_timeout_s:g} s: start the "
+                    "emulator (agcctl emulator) on the same interface and channel")
+            self._service(remaining)
+        return self.heartbeat
+
+    # ----------------------------------------------------------------- health
+    def _fault(self, reason: str) -> None:
+        if self.bes_ok:
+            self.bes_ok = False
+            self.counters["faults"] += 1
+            self.events.write(event="fault", reason=reason, tick=self.tick, time=self.wall())
+
+    def _recover(self) -> None:
+        self.bes_ok = True
+        self.counters["recoveries"] += 1
+        self.events.write(event="recovered", tick=self.tick, time=self.wall())
+
+    # ----------------------------------------------------------------- the loop
+    def run(self, first_tick: int, state: PlantState, stop_after: int | None = None
+            ) -> dict[str, float]:
+        """Run ticks ``first_tick`` … end of the ACE series (or ``stop_after`` ticks).
+
+        Args:
+            first_tick: Index of the first tick to run.
+            state: Loop state at the start of that tick (Pe and S as last reported).
+            stop_after: Run at most this many ticks.
+
+        Returns:
+            Timing statistics of this session and the counters.
+
+        """
+        cfg = self.settings
+        last = len(self.w) if stop_after is None else min(len(self.w), first_tick + stop_after)
+        self.times = times = TickTimes(max(last - first_tick, 0))
+        paced = not cfg.lockstep
+        period = self.plant.dt_s / cfg.speed
+        gen, agc = self.plant.gen, self.plant.agc
+        controller, messages, link = self.controller, self.messages, self.link
+        clock, wall, w, quantize = self.clock, self.wall, self.w, self.quantize.regd
+        setpoint_id = self._ids[0]
+        pg, setpoint, pe, soc, integral = (state.pg, state.setpoint, state.pe, state.soc,
+                                           state.integral)
+        t0 = clock()
+        started = t0
+        for j in range(last - first_tick):
+            k = self.tick = first_tick + j
+            due = t0 + j * period
+            if paced:
+                wait_until(due, clock, self.sleep, self._service)
+            start = clock()
+            if self.bes_ok and start - self.last_heartbeat > cfg.heartbeat_timeout_s:
+                self._fault("heartbeat lost")
+            p_ace = w[k] + pg + pe
+            rega, regd_law = controller.step(Observation(p_ace, integral, soc, pg, pe))
+            mode = MODE_REGULATE if self.bes_ok else MODE_STANDBY
+            regd = quantize(regd_law) if mode == MODE_REGULATE else 0.0
+            sequence = messages.sequence(k)
+            sent = clock()
+            try:
+                link.send(setpoint_id, messages.encode_setpoint(regd, mode, sequence))
+            except OSError:
+                self.counters["send_errors"] += 1
+            status = self._await_status(
+                min(sent + cfg.status_timeout_s, due + period / 2) if paced
+                else sent + cfg.status_timeout_s, (sequence, mode))
+            got = clock()
+            pg_next, setpoint = generator_step(pg, setpoint, rega, gen)
+            if status is None:
+                outcome, regd, pe_next, soc_next = "missing", 0.0, 0.0, soc
+                self.counters["missing"] += 1
+                self._fault("no status")
+            elif status.fault:
+                outcome, regd, pe_next, soc_next = "fault", 0.0, status.pe, status.soc
+                self._fault("BES reports fault")
+            else:
+                outcome, pe_next, soc_next = "ok", status.pe, status.soc
+                self.counters["statuses"] += 1
+                if not self.bes_ok and got - self.last_heartbeat <= cfg.heartbeat_timeout_s:
+                    self._recover()
+            self.counters["standby_ticks"] += mode == MODE_STANDBY
+            integral_next = integrator_step(integral, p_ace, rega, regd, pg_next, pe_next, agc)
+            late = start - due if paced else math.nan
+            rtt = got - sent if status is not None else math.nan
+            self.log.write((k, wall(), w[k], p_ace, rega, regd, pg, pe, soc, integral, regd_law,
+                            MODE_NAMES[mode], outcome, late * 1e3, rtt * 1e3, pg_next, setpoint,
+                            pe_next, soc_next, integral_next,
+                            *controller.state().values()))
+            pg, pe, soc, integral = pg_next, pe_next, soc_next, integral_next
+            self.soc, self.regd = soc, regd
+            if self.on_tick is not None:
+                self.on_tick(self)
+            times.record(late, rtt, paced and clock() > due + period)
+        elapsed = clock() - started
+        return {**times.summary(), "elapsed_s": elapsed,
+                "ticks_per_s": times.count / elapsed if elapsed > 0 else math.nan,
+                "period_s": math.nan if not paced else period, **self.counters}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``python -m runtime.replay`` (same as ``agcctl replay``)."""
+    from runtime.commands import build_replay_parser, run_parsed
+
+    return run_parsed(build_replay_parser(), argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,172 @@
+"""One replay session: output folder, resume, bus, optional in-process emulator, the loop.
+
+:func:`run_replay` is what ``agcctl replay`` runs after parsing its options; the tests and
+the benchmark call it directly.
+
+The output folder holds ``ticks.csv`` (one line per tick, see
+:func:`runtime.replay.log_columns`), ``events.jsonl`` (faults, recoveries, rejected
+frames), ``run.json`` (what is replayed: a resume must match it) and ``summary.json``
+(timing and counters of the last session that ran ticks).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import signal
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from agcctl.atomic import write_text_atomic
+from agcctl.config import Config, RuntimeConfig
+from agcctl.errors import AgcctlError
+from agcctl.system import Plant, PlantState, build_controller
+from runtime.bus import FrameLink, open_link
+from runtime.emulator import BesEmulator, EmulatorThread
+from runtime.messages import BesMessages
+from runtime.replay import Replay, log_columns, state_from_row
+from runtime.ticklog import EventLog, open_log
+
+LOG_FILE = "ticks.csv"
+EVENTS_FILE = "events.jsonl"
+RUN_FILE = "run.json"
+SUMMARY_FILE = "summary.json"
+
+RUN_IDENTITY = ("config", "controller", "data", "ticks", "ace_sha256", "dt_s", "dbc")
+"""Keys of ``run.json`` that a resumed replay must match."""
+
+
+def run_identity(cfg: Config, controller: str, w: np.ndarray, source: str, dbc: Path) -> dict:
+    """What a replay replays: a resumed one must have the same.
+
+    Args:
+        cfg: Configuration.
+        controller: Controller name.
+        w: ACE series.
+        source: Where the ACE comes from.
+        dbc: The message-set file.
+
+    Returns:
+        The :data:`RUN_IDENTITY` mapping (the ACE by its SHA-256).
+
+    """
+    data = np.ascontiguousarray(w, dtype=np.float64)
+    return {"config": cfg.name, "controller": controller, "data": source, "ticks": len(data),
+            "ace_sha256": hashlib.sha256(data.tobytes()).hexdigest(),
+            "dt_s": cfg.simulation.dt_s, "dbc": str(dbc)}
+
+
+def _check_resume(path: Path, identity: dict) -> None:
+    try:
+        logged = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise AgcctlError(f"{path}: cannot read the replay's run file: {exc}") from None
+    for key in RUN_IDENTITY:
+        if logged.get(key) != identity[key]:
+            raise AgcctlError(f"{path}: the logged replay has {key} = {logged.get(key)!r}, "
+                              f"this one {identity[key]!r}; resume with the same options")
+
+
+def _json_safe(value):
+    return None if isinstance(value, float) and math.isnan(value) else value
+
+
+def run_replay(cfg: Config, controller_name: str, w: np.ndarray, source: str, out: Path, *,
+               interface: str, channel: str, dbc: Path, settings: RuntimeConfig | None = None,
+               resume: bool = False, local_emulator: bool = False,
+               on_tick: Callable[[Replay], None] | None = None,
+               on_start: Callable[[Replay, int], None] | None = None,
+               link: FrameLink | None = None, clock: Callable[[], float] = time.monotonic,
+               sleep: Callable[[float], None] = time.sleep) -> dict:
+    """Run (or resume) a replay session to the end of ``w`` or until SIGINT/SIGTERM.
+
+    Args:
+        cfg: Configuration (plant, controller, emulator for ``local_emulator``).
+        controller_name: Built-in controller name.
+        w: Uncorrected ACE per tick (MW).
+        source: Where the ACE comes from (recorded in ``run.json``).
+        out: Output folder.
+        interface: python-can interface.
+        channel: CAN channel.
+        dbc: Message-set DBC file.
+        settings: Runtime settings (default ``cfg.runtime``).
+        resume: Continue the replay logged in ``out`` after its last complete tick.
+        local_emulator: Serve a BES emulator from a thread of this process.
+        on_tick: Called after every tick (live status line, tests).
+        on_start: Called with the replay and its first tick, just before the loop.
+        link: An open frame link to use instead of opening ``interface:channel``.
+        clock: Monotonic clock (s).
+        sleep: Sleep function (s).
+
+    Returns:
+        The session summary (also written to ``summary.json``); ``interrupted`` is true
+        when SIGINT or SIGTERM ended it early.
+
+    Raises:
+        AgcctlError: On a bad message set, a mismatched resume, a bus that cannot be
+            opened, or no BES heartbeat.
+
+    """
+    settings = settings or cfg.runtime
+    messages = BesMessages(dbc)
+    plant = Plant.from_config(cfg)
+    messages.check_covers(plant.bes)
+    controller = build_controller(cfg, controller_name)
+    identity = run_identity(cfg, controller_name, w, source, dbc)
+    if resume:
+        _check_resume(out / RUN_FILE, identity)
+    log, last = open_log(out / LOG_FILE, log_columns(controller), resume)
+    first = 0 if last is None else last["tick"] + 1
+    if not resume:
+        write_text_atomic(out / RUN_FILE, json.dumps(identity, indent=2) + "\n")
+    events = EventLog(out / EVENTS_FILE)
+    local = None
+    interrupted = False
+    try:
+        link = link or open_link(interface, channel,
+                                 [messages.status.frame_id, messages.heartbeat.frame_id])
+        if local_emulator:
+            local = EmulatorThread(BesEmulator.from_config(cfg, messages),
+                                   open_link(interface, channel, [messages.setpoint.frame_id]),
+                                   cfg.emulator.heartbeat_interval_s)
+        replay = Replay(controller, plant, w, messages, link, settings, log, events,
+                        clock=clock, sleep=sleep, on_tick=on_tick)
+        if first < len(w):
+            replay.warm_up()
+            beat = replay.connect()
+        state = (dataclasses.replace(PlantState.from_config(cfg), soc=beat.soc) if last is None
+                 else state_from_row(last, controller))
+        if on_start is not None:
+            on_start(replay, first)
+        previous = signal.signal(signal.SIGTERM, _interrupt)
+        try:
+            summary = replay.run(first, state)
+        except KeyboardInterrupt:
+            interrupted = True
+            summary = {**replay.times.summary(), **replay.counters}
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+    finally:
+        if local is not None:
+            local.stop()
+        if link is not None:
+            link.close()
+        log.close()
+        events.close()
+    summary.update(first_tick=first, last_tick=first + summary["ticks"] - 1,
+                   mode="lock-step" if settings.lockstep else f"{settings.speed:g}x",
+                   interrupted=interrupted,
+                   emulator=None if local is None else dict(local.emulator.counters))
+    summary = {k: _json_safe(v) for k, v in summary.items()}
+    if summary["ticks"]:  # a session with nothing left to run keeps the last summary
+        write_text_atomic(out / SUMMARY_FILE, json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def _interrupt(*_) -> None:
+    raise KeyboardInterrupt

@@ -1,0 +1,249 @@
+"""The replay loop on a fake bus and clock: determinism, resume, faults, bad frames, pacing."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from runtime_support import FakeClock, LoopbackBes, ace_signal, offline_replay, read_log, series
+
+from agcctl.config import BesConfig, Config
+from agcctl.errors import AgcctlError
+from runtime.emulator import BesEmulator
+from runtime.messages import DEFAULT_DBC, BesMessages, FrameQuantization
+from runtime.session import run_replay
+from runtime.ticklog import read_events
+
+M = BesMessages()
+
+
+class Crash(Exception):
+    """Stands for the process dying."""
+
+
+def replay(tmp_path, w, *, cfg=None, controller="lookup", emulator=None, lockstep=True,
+           speed=1.0, resume=False, on_tick=None, setup=None, **runtime):
+    """Run a replay against a BES emulator object on a fake bus and clock."""
+    cfg = cfg or Config()
+    clock = FakeClock()
+    link = LoopbackBes(emulator or BesEmulator.from_config(cfg, M), clock)
+    if setup is not None:
+        setup(link)
+    settings = dataclasses.replace(cfg.runtime, lockstep=lockstep, speed=speed, **runtime)
+    summary = run_replay(cfg, controller, w, "test", tmp_path, interface="fake", channel="fake",
+                         dbc=DEFAULT_DBC, settings=settings, resume=resume, on_tick=on_tick,
+                         link=link, clock=clock, sleep=clock.sleep)
+    return summary, link
+
+
+@pytest.mark.parametrize("controller", ["pjm", "lqr", "lookup"])
+def test_lockstep_replay_equals_the_quantized_simulation_bit_for_bit(tmp_path, controller):
+    cfg = Config(bes=BesConfig(power_mw=100.0, duration_min=5.0))  # small: hits its limits
+    w = ace_signal(3000, seed=1) * 2.5
+    summary, _ = replay(tmp_path, w, cfg=cfg, controller=controller)
+    rows = read_log(tmp_path / "ticks.csv")
+    expected = offline_replay(cfg, controller, w, M)
+    assert [int(r["tick"]) for r in rows] == list(range(len(w)))
+    assert np.array_equal(series(rows), expected.data)
+    assert {r["status"] for r in rows} == {"ok"} and summary["faults"] == 0
+    last = rows[-1]
+    assert {k: float(last[f"ctl_{k}"]) for k in expected.controller_state} == \
+        expected.controller_state
+    soc, regd = series(rows)[6], series(rows)[3]
+    assert soc.min() == 0.0 and np.abs(regd).max() == cfg.bes.power_mw  # limits exercised
+
+
+def test_quantization_changes_the_series_only_slightly(tmp_path):
+    from agcctl.simulate import simulate_reference
+    from agcctl.system import Plant, PlantState, build_controller
+
+    cfg = Config()
+    w = ace_signal(2000, seed=2)
+    quantized = offline_replay(cfg, "lookup", w, M)
+    plain = simulate_reference(build_controller(cfg, "lookup"), w, Plant.from_config(cfg),
+                               PlantState.from_config(cfg))
+    assert not np.array_equal(quantized.data, plain.data)
+    assert np.max(np.abs(quantized["soc"] - plain["soc"])) < 0.01
+    assert np.max(np.abs(quantized["regd"] - plain["regd"])) < 0.05
+
+
+@pytest.mark.parametrize("crash_after_send", [False, True])
+def test_resume_after_a_crash_loses_and_doubles_no_tick(tmp_path, crash_after_send):
+    cfg = Config()
+    w = ace_signal(1500, seed=3)
+    emulator = BesEmulator.from_config(cfg, M)
+    crash_tick = 700
+
+    def crash_on_tick(r):
+        if r.tick == crash_tick and not crash_after_send:
+            raise Crash
+
+    def crash_in_send(link):
+        def tamper(accepted, frame):
+            if accepted == crash_tick + 1:  # the BES applied tick 700; the log never gets it
+                raise Crash
+            return [frame]
+        link.tamper = tamper
+
+    with pytest.raises(Crash):
+        replay(tmp_path, w, emulator=emulator, on_tick=crash_on_tick,
+               setup=crash_in_send if crash_after_send else None)
+    with (tmp_path / "ticks.csv").open("a") as f:
+        f.write("701,1.0,2.0,3")  # a line cut short by the kill
+    summary, _ = replay(tmp_path, w, emulator=emulator, resume=True)
+    rows = read_log(tmp_path / "ticks.csv")
+    assert [int(r["tick"]) for r in rows] == list(range(len(w)))
+    assert np.array_equal(series(rows), offline_replay(cfg, "lookup", w, M).data)
+    assert summary["first_tick"] == (crash_tick if crash_after_send else crash_tick + 1)
+    assert emulator.counters["repeated"] == int(crash_after_send)
+    assert emulator.counters["accepted"] == len(w)
+
+
+def test_resume_must_replay_the_same_thing(tmp_path):
+    w = ace_signal(50)
+    replay(tmp_path, w)
+    with pytest.raises(AgcctlError, match="the logged replay has ace_sha256"):
+        replay(tmp_path, w + 1.0, resume=True)
+    with pytest.raises(AgcctlError, match="already there; continue it with --resume"):
+        replay(tmp_path, w)
+
+
+def silence(link, ticks):
+    """Make the BES fall silent for the setpoints of the given ticks."""
+    sent = []
+
+    def before_send():
+        tick = len(sent)
+        sent.append(tick)
+        link.alive = tick not in ticks
+
+    link.before_send = before_send
+
+
+def test_bes_loss_is_detected_at_once_regd_zero_and_regulation_resumes(tmp_path):
+    w = ace_signal(120, seed=4)
+    summary, link = replay(tmp_path, w, lockstep=False, speed=1.0,
+                           setup=lambda link: silence(link, range(40, 50)))
+    rows = read_log(tmp_path / "ticks.csv")
+    status = [r["status"] for r in rows]
+    assert status[39] == "ok" and status[40:50] == ["missing"] * 10 and status[50] == "ok"
+    assert rows[40]["mode"] == "regulate" and {r["mode"] for r in rows[41:51]} == {"standby"}
+    assert rows[51]["mode"] == "regulate" and {r["mode"] for r in rows[51:]} == {"regulate"}
+    for r in rows[40:51]:
+        assert float(r["regd"]) == 0.0 and float(r["next_pe"]) == 0.0
+    # while lost, SoC holds its last reported value
+    assert {float(r["next_soc"]) for r in rows[40:50]} == {float(rows[39]["next_soc"])}
+    events = read_events(tmp_path / "events.jsonl")
+    assert [(e["event"], e["tick"]) for e in events] == [("fault", 40), ("recovered", 50)]
+    assert events[0]["reason"] == "no status"
+    assert summary["faults"] == 1 and summary["recoveries"] == 1
+    assert summary["standby_ticks"] == 10 and summary["missing"] == 10
+    standby = [d for t, i, d in link.sent if i == M.setpoint.frame_id][41:51]
+    assert {M.decode_setpoint(d).mode for d in standby} == {0}
+
+
+def test_lost_heartbeat_is_a_fault_within_two_ticks(tmp_path):
+    w = ace_signal(60, seed=5)
+    beat_stop = {}
+
+    def setup(link):
+        original = link._beats_until
+
+        def beats_until(horizon):
+            if link.clock.t >= 100.0 + 2.0 * 20:  # heartbeats stop during tick 20
+                beat_stop.setdefault("t", link.clock.t)
+                link._next_beat = horizon + 1.0
+                return
+            original(horizon)
+        link._beats_until = beats_until
+
+    replay(tmp_path, w, lockstep=False, setup=setup)
+    events = read_events(tmp_path / "events.jsonl")
+    assert events[0]["event"] == "fault" and events[0]["reason"] == "heartbeat lost"
+    assert 20 < events[0]["tick"] <= 22
+    rows = read_log(tmp_path / "ticks.csv")
+    assert {r["mode"] for r in rows[events[0]["tick"]:]} == {"standby"}  # no recovery without
+    assert {r["status"] for r in rows} == {"ok"}                         # heartbeats
+
+
+def bad_copies(messages):
+    """A status frame's bad twins, each arriving before the real one."""
+    def tamper(accepted, frame):
+        if accepted % 10:
+            return [frame]
+        status = messages.decode_status(frame)
+        codec = messages.status
+        stale = messages.encode_status(status._replace(sequence=(status.sequence - 1) % 256))
+        word = int.from_bytes(frame, "little") | (1 << 39)  # SoC raw bit 19: 104.9 MWh more
+        huge = bytearray(word.to_bytes(8, "little"))
+        huge[7] = codec.checksum(huge)
+        odd = messages.encode_status(status._replace(pe=status.pe + 1.0))
+        return [odd[:7] + bytes([odd[7] ^ 0x5A]), odd[:7], stale, bytes(huge), frame]
+    return tamper
+
+
+def test_bad_status_frames_are_rejected_counted_and_never_applied(tmp_path):
+    cfg = Config()
+    w = ace_signal(400, seed=6)
+    summary, _ = replay(tmp_path, w, cfg=cfg, setup=lambda link: setattr(
+        link, "tamper", bad_copies(M)))
+    rows = read_log(tmp_path / "ticks.csv")
+    assert np.array_equal(series(rows), offline_replay(cfg, "lookup", w, M).data)
+    bad_ticks = 40
+    assert (summary["rejected_checksum"], summary["rejected_length"], summary["rejected_stale"],
+            summary["rejected_range"]) == (bad_ticks,) * 4
+    events = read_events(tmp_path / "events.jsonl")
+    assert sum(e["event"] == "rejected" for e in events) == 4 * bad_ticks
+    assert summary["faults"] == 0
+
+
+def test_status_with_fault_flag_means_standby(tmp_path):
+    def tamper(accepted, frame):
+        if accepted == 30:
+            return [M.encode_status(M.decode_status(frame)._replace(fault=1))]
+        return [frame]
+
+    replay(tmp_path, ace_signal(60), setup=lambda link: setattr(link, "tamper", tamper))
+    rows = read_log(tmp_path / "ticks.csv")
+    assert rows[29]["status"] == "fault" and float(rows[29]["regd"]) == 0.0
+    assert rows[30]["mode"] == "standby" and rows[30]["status"] == "ok"
+    assert rows[31]["mode"] == "regulate"
+    events = read_events(tmp_path / "events.jsonl")
+    assert [(e["event"], e["tick"]) for e in events] == [("fault", 29), ("recovered", 30)]
+
+
+def test_paced_ticks_start_at_absolute_deadlines_without_drift(tmp_path):
+    w = ace_signal(50)
+    speed = 4.0
+    period = 2.0 / speed
+    starts = []
+
+    def on_tick(r):
+        starts.append(r.clock())
+        if r.tick == 10:
+            r.clock.t += 0.7  # this tick overruns by 0.2 s (> period)
+
+    summary, link = replay(tmp_path, w, lockstep=False, speed=speed, on_tick=on_tick)
+    sent = np.array([t for t, i, _ in link.sent if i == M.setpoint.frame_id])
+    t0 = sent[0]
+    late = sent - (t0 + period * np.arange(len(w)))
+    assert np.all(np.abs(np.delete(late, 11)) < 1e-9)  # every tick but the one after 10
+    assert late[11] == pytest.approx(0.2 + 2e-4, abs=1e-6)
+    assert summary["deadline_misses"] == 1
+    rows = read_log(tmp_path / "ticks.csv")
+    assert float(rows[11]["late_ms"]) == pytest.approx(200.2, abs=1e-3)
+    assert summary["late_max_ms"] == pytest.approx(200.2, abs=1e-3)
+
+
+def test_no_heartbeat_at_start_is_a_one_line_error(tmp_path):
+    def mute(link):
+        link.alive = False
+    with pytest.raises(AgcctlError, match="no BES heartbeat within 10 s"):
+        replay(tmp_path, ace_signal(10), setup=mute)
+
+
+def test_fresh_replay_starts_from_the_bes_reported_soc(tmp_path):
+    emulator = BesEmulator.from_config(Config(), M)
+    emulator.soc = 31.23456789
+    replay(tmp_path, ace_signal(5), emulator=emulator)
+    first = read_log(tmp_path / "ticks.csv")[0]
+    assert float(first["soc"]) == FrameQuantization(M).soc(31.23456789) == 31.2346
