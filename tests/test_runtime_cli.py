@@ -1,0 +1,196 @@
+"""``agcctl replay|emulator|vcan`` on this host: python-can's virtual bus, emulator in a thread."""
+
+import json
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+from runtime_support import ace_signal, offline_replay, read_log, series
+
+from agcctl.cli import main
+from agcctl.config import Config
+from runtime.bus import open_link
+from runtime.emulator import BesEmulator, EmulatorThread
+from runtime.messages import BesMessages
+from runtime.ticklog import open_log, parse_row
+from runtime.vcan import is_can_interface, kernel_has_vcan
+
+M = BesMessages()
+VIRTUAL = ["--interface", "virtual", "--local-emulator", "--no-progress"]
+
+
+@pytest.fixture
+def ace(tmp_path):
+    path = tmp_path / "ace.npy"
+    np.save(path, ace_signal(1200, seed=7))
+    return path
+
+
+def test_lockstep_replay_over_the_virtual_bus_equals_the_simulation(tmp_path, ace, capsys):
+    out = tmp_path / "run"
+    assert main(["replay", "--lockstep", "--controller", "pjm", "--data", str(ace),
+                 "--channel", "cli-lockstep", "--out", str(out), *VIRTUAL]) == 0
+    text = capsys.readouterr().out
+    assert "ticks 1,200 in" in text and "rejected frames length 0, checksum 0" in text
+    rows = read_log(out / "ticks.csv")
+    expected = offline_replay(Config(), "pjm", np.load(ace), M)
+    assert np.array_equal(series(rows), expected.data)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["ticks"] == 1200 and summary["faults"] == 0
+    assert summary["emulator"]["accepted"] == 1200
+    assert summary["late_p99_ms"] is None  # lock-step: nothing is due
+    assert json.loads((out / "run.json").read_text())["controller"] == "pjm"
+
+
+def test_paced_replay_reports_jitter(tmp_path, ace, capsys):
+    out = tmp_path / "paced"
+    assert main(["replay", "--speed", "100", "--ticks", "40", "--data", str(ace),
+                 "--channel", "cli-paced", "--out", str(out), *VIRTUAL]) == 0
+    assert "tick start lateness: median" in capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["ticks"] == 40 and summary["mode"] == "100x"
+    assert 0.015 < summary["elapsed_s"] / 40 < 0.05  # a tick every 20 ms
+    assert summary["late_median_ms"] >= 0.0
+
+
+def test_resume_continues_after_the_last_complete_tick(tmp_path, ace, capsys):
+    out = tmp_path / "resumed"
+    args = ["replay", "--lockstep", "--data", str(ace), "--channel", "cli-resume",
+            "--out", str(out), *VIRTUAL]
+    assert main(args) == 0
+    assert main([*args, "--resume", "--ticks", "300"]) == 2  # not the same replay
+    assert "the logged replay has ticks = 1200, this one 300" in capsys.readouterr().err
+    rows = read_log(out / "ticks.csv")
+    lines = (out / "ticks.csv").read_text().splitlines(keepends=True)
+    (out / "ticks.csv").write_text("".join(lines[:501]) + lines[501][:20])  # killed mid-line
+    assert main([*args, "--resume"]) == 0
+    assert "ticks 500–1199" in capsys.readouterr().out
+    resumed = read_log(out / "ticks.csv")
+    assert [int(r["tick"]) for r in resumed] == list(range(1200))
+    # the emulator restarted from its initial SoC, so from tick 500 on the series differ;
+    # everything logged before the crash is kept as it was
+    assert resumed[:500] == rows[:500]
+
+
+def test_replay_errors_are_one_line(tmp_path, ace, capsys):
+    cases = [
+        (["--ticks", "0"], "--ticks 0: expected 1"),
+        (["--speed", "-2"], "--speed -2.0: expected a positive number"),
+        (["--data", str(tmp_path / "none.npy")], "cannot read"),
+        (["--resume", "--out", str(tmp_path / "nothing")], "run.json: cannot read"),
+        (["--interface", "no-such-interface"], "cannot open CAN bus no-such-interface"),
+    ]
+    for extra, message in cases:
+        assert main(["replay", "--data", str(ace), "--out", str(tmp_path / "e"),
+                     "--no-progress", *extra]) == 2
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1, err
+
+
+def test_replay_without_a_bes_says_so(tmp_path, ace, capsys):
+    cfg = tmp_path / "quick.toml"
+    cfg.write_text("[bes]\npower_mw = 200\nduration_min = 15\n[runtime]\n"
+                   "connect_timeout_s = 0.3\n")
+    assert main(["replay", "--config", str(cfg), "--data", str(ace), "--interface",
+                 "virtual", "--channel", "cli-nobody", "--out", str(tmp_path / "x"),
+                 "--no-progress"]) == 2
+    assert "no BES heartbeat within 0.3 s" in capsys.readouterr().err
+
+
+def test_npy_input_is_validated(tmp_path, capsys):
+    bad = tmp_path / "bad.npy"
+    np.save(bad, np.array([1.0, np.nan]))
+    assert main(["replay", "--data", str(bad), "--no-progress"]) == 2
+    assert "non-finite ACE at tick 1" in capsys.readouterr().err
+    np.save(bad, np.zeros((3, 2)))
+    assert main(["replay", "--data", str(bad), "--no-progress"]) == 2
+    assert "expected a non-empty 1-D numeric array" in capsys.readouterr().err
+
+
+def test_emulator_command_answers_setpoints_and_reports(tmp_path, capsys):
+    link = open_link("virtual", "cli-emulator", [M.status.frame_id, M.heartbeat.frame_id])
+    stats = tmp_path / "emu.json"
+    seen = {}
+
+    def client():  # the emulator command needs the main thread (signal handlers)
+        frame = None
+        deadline = time.monotonic() + 5
+        while frame is None or frame[0] != M.heartbeat.frame_id:
+            frame = link.recv(deadline - time.monotonic())
+            if frame is None:
+                return
+        link.send(M.setpoint.frame_id, M.encode_setpoint(20.0, 1, 0))
+        while (frame := link.recv(2.0)) is not None and frame[0] != M.status.frame_id:
+            pass
+        seen["status"] = None if frame is None else M.decode_status(frame[1])
+        link.send(M.setpoint.frame_id, M.encode_setpoint(20.0, 1, 0)[:5])
+
+    thread = threading.Thread(target=client)
+    thread.start()
+    try:
+        assert main(["emulator", "--interface", "virtual", "--channel", "cli-emulator",
+                     "--duration", "1.5", "--stats", str(stats)]) == 0
+    finally:
+        thread.join()
+        link.close()
+    assert seen["status"].pe == 20.0 and seen["status"].sequence == 0
+    report = json.loads(stats.read_text())
+    assert report["accepted"] == 1 and report["rejected_length"] == 1
+    assert "emulator: ready on virtual:cli-emulator" in capsys.readouterr().out
+
+
+def test_vcan_up_explains_a_kernel_without_vcan(capsys):
+    if is_can_interface("vcan0") or kernel_has_vcan():
+        pytest.fail("this test checks the message on a kernel without vcan; this one has it "
+                    "(the guest tests cover vcan up there)", pytrace=False)
+    assert main(["vcan", "up"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot create vcan0" in err and "has no vcan support" in err
+    assert ".ci/vcan-guest" in err and err.count("\n") == 1
+
+
+def test_light_entry_points_do_not_import_pandas_or_scipy_signal():
+    code = ("import sys, runtime.replay, runtime.emulator, runtime.commands;"
+            "bad = [m for m in ('pandas', 'scipy.signal', 'control', 'cvxpy', 'cantools', 'can')"
+            " if m in sys.modules]; print(bad)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_local_emulator_thread_serves_a_link():
+    cfg = Config()
+    link = open_link("virtual", "cli-thread", [M.status.frame_id, M.heartbeat.frame_id])
+    emu = EmulatorThread(BesEmulator.from_config(cfg, M),
+                         open_link("virtual", "cli-thread", [M.setpoint.frame_id]), 0.05)
+    try:
+        beats = 0
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end:
+            frame = link.recv(end - time.monotonic())
+            beats += frame is not None and frame[0] == M.heartbeat.frame_id
+        assert 5 <= beats <= 12  # every 50 ms
+    finally:
+        emu.stop()
+        link.close()
+
+
+def test_tick_log_drops_a_partial_line_and_checks_columns(tmp_path):
+    path = tmp_path / "t.csv"
+    columns = ("tick", "x", "mode")
+    log, last = open_log(path, columns, resume=False)
+    log.write((0, 0.1, "regulate"))
+    log.write((1, 1 / 3, "standby"))
+    log.close()
+    with path.open("a") as f:
+        f.write("2,0.5")
+    log, last = open_log(path, columns, resume=True)
+    log.close()
+    assert last == {"tick": 1, "x": 1 / 3, "mode": "standby"}
+    assert path.read_text().endswith("standby\n")
+    assert parse_row(columns, "3,abc,regulate\n") is None
+    with pytest.raises(Exception, match="columns .* differ"):
+        open_log(path, ("tick", "y", "mode"), resume=True)
