@@ -23,7 +23,6 @@ import numpy as np
 from agcctl.errors import AgcctlError
 from agcctl.system import Plant
 
-
 UNBOUNDED = np.inf
 """The parametric bound of a free RegA or cut (OSQP and Clarabel take ±∞ as no bound)."""
 
