@@ -269,7 +269,6 @@ def cmd_emulator(args: argparse.Namespace) -> int:
     interface, channel, dbc = bus_settings(cfg, args)
     messages = BesMessages(dbc)
     emulator = BesEmulator.from_config(cfg, messages)
-    emulator.warm_up()
     link = open_link(interface, channel, [messages.setpoint.frame_id])
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set())

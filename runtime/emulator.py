@@ -24,6 +24,7 @@ from collections.abc import Callable, Sequence
 from agcctl.config import Config
 from agcctl.plant import BesParams, bes_params, bes_step, clip
 from runtime.bus import FrameLink
+from runtime.fastcall import entry_point
 from runtime.messages import (
     MODE_REGULATE,
     STATE_REGULATING,
@@ -31,7 +32,6 @@ from runtime.messages import (
     BesMessages,
     FrameError,
     Heartbeat,
-    Status,
 )
 
 POLL_S = 0.1
@@ -57,6 +57,8 @@ class BesEmulator:
                          "rejected_length": 0, "rejected_checksum": 0, "rejected_range": 0,
                          "rejected_stale": 0, "send_errors": 0}
         self._setpoint_id = messages.setpoint.frame_id
+        self._bes_step = entry_point(bes_step, soc, 0.0, bes)
+        self._clip = entry_point(clip, 0.0, bes.power_mw)
         self._last_sequence: int | None = None
         self._last_frame = b""
         self._last_status = b""
@@ -73,11 +75,6 @@ class BesEmulator:
         bes = bes_params(cfg.bes, cfg.simulation.dt_s)
         messages.check_covers(bes)
         return cls(messages, bes, cfg.bes.initial_soc_fraction * bes.energy_mwh)
-
-    def warm_up(self) -> None:
-        """Load the compiled BES model now rather than at the first setpoint."""
-        bes_step(self.soc, 0.0, self.bes)
-        clip(0.0, 1.0)
 
     def on_frame(self, can_id: int, data: bytes) -> bytes | None:
         """Handle one received frame.
@@ -108,12 +105,13 @@ class BesEmulator:
                 self.counters["rejected_stale"] += 1
                 return None
         regd = setpoint.regd if setpoint.mode == MODE_REGULATE else 0.0
-        power, soc = bes_step(self.soc, regd, self.bes)
-        wanted = clip(regd, self.bes.power_mw)
-        status = self.messages.encode_status(Status(
-            pe=power, soc=soc, power_limit=int(abs(regd) > self.bes.power_mw),
-            soc_low_limit=int(power < wanted), soc_high_limit=int(power > wanted), fault=0,
-            mode=setpoint.mode, sequence=setpoint.sequence))
+        power, soc = self._bes_step(self.soc, regd, self.bes)
+        wanted = self._clip(regd, self.bes.power_mw)
+        # Status fields: pe, soc, power_limit, soc_low_limit, soc_high_limit, fault, mode,
+        # sequence (a plain tuple: cheaper than the NamedTuple in this hot path)
+        status = self.messages.status.encode((
+            power, soc, abs(regd) > self.bes.power_mw, power < wanted, power > wanted, 0,
+            setpoint.mode, setpoint.sequence))
         self.soc, self.mode = soc, setpoint.mode
         self._last_sequence, self._last_frame, self._last_status = (
             setpoint.sequence, data, status)
@@ -186,7 +184,6 @@ class EmulatorThread:
         self.emulator = emulator
         self.link = link
         self._stop = threading.Event()
-        emulator.warm_up()
         self._thread = threading.Thread(
             target=serve, args=(link, emulator, heartbeat_interval_s, self._stop.is_set),
             name="bes-emulator", daemon=True)

@@ -5,7 +5,8 @@ Per tick k (the order of DESIGN.md §2, as in :func:`agcctl.simulate.simulate_re
 1. wait until the tick is due (paced modes) while handling heartbeats;
 2. observe P_ace[k] = w[k] + Pg[k] + Pe[k], I[k] and S[k] (Pe and S from the last status);
 3. the controller gives RegA[k], RegD[k]; RegD goes out in a setpoint frame (sequence
-   k mod 256) and the generators advance in this process (``generator_step``);
+   k mod 256) and the generators advance in this process (``generator_step``, called
+   through its compiled entry point, see :mod:`runtime.fastcall`);
 4. wait for the status answering the setpoint: it gives Pe[k+1] and S[k+1];
 5. the integrator advances (``integrator_step``) and the tick is logged and flushed.
 
@@ -33,6 +34,7 @@ from agcctl.kernel import COLUMNS
 from agcctl.plant import generator_step
 from agcctl.system import Plant, PlantState
 from runtime.bus import FrameLink
+from runtime.fastcall import entry_point
 from runtime.messages import (
     MODE_REGULATE,
     MODE_STANDBY,
@@ -142,17 +144,18 @@ class Replay:
         self._soc_range = (q.soc(bes.soc_min_mwh), q.soc(bes.soc_max_mwh))
         self._ids = (messages.setpoint.frame_id, messages.status.frame_id,
                      messages.heartbeat.frame_id)
+        self._generator_step = entry_point(generator_step, 0.0, 0.0, 0.0, plant.gen)
+        self._integrator_step = entry_point(integrator_step, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                                            plant.agc)
 
     def warm_up(self) -> None:
-        """Load the compiled controller and plant functions now, not in the first tick.
+        """Load the controller's compiled functions now, not in the first tick.
 
         The controller is stepped once and reset to the state it had.
         """
         saved = self.controller.state()
         self.controller.step(Observation(0.0, 0.0, self.plant.bes.energy_mwh / 2, 0.0, 0.0))
         self.controller.reset(saved)
-        generator_step(0.0, 0.0, 0.0, self.plant.gen)
-        integrator_step(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, self.plant.agc)
 
     # ----------------------------------------------------------------- receiving
     def _reject(self, reason: str, frame: str) -> None:
@@ -259,6 +262,7 @@ class Replay:
         paced = not cfg.lockstep
         period = self.plant.dt_s / cfg.speed
         gen, agc = self.plant.gen, self.plant.agc
+        generator, integrator = self._generator_step, self._integrator_step
         controller, messages, link = self.controller, self.messages, self.link
         clock, wall, w, quantize = self.clock, self.wall, self.w, self.quantize.regd
         setpoint_id = self._ids[0]
@@ -288,7 +292,7 @@ class Replay:
                 min(sent + cfg.status_timeout_s, due + period / 2) if paced
                 else sent + cfg.status_timeout_s, (sequence, mode))
             got = clock()
-            pg_next, setpoint = generator_step(pg, setpoint, rega, gen)
+            pg_next, setpoint = generator(pg, setpoint, rega, gen)
             if status is None:
                 outcome, regd, pe_next, soc_next = "missing", 0.0, 0.0, soc
                 self.counters["missing"] += 1
@@ -302,7 +306,7 @@ class Replay:
                 if not self.bes_ok and got - self.last_heartbeat <= cfg.heartbeat_timeout_s:
                     self._recover()
             self.counters["standby_ticks"] += mode == MODE_STANDBY
-            integral_next = integrator_step(integral, p_ace, rega, regd, pg_next, pe_next, agc)
+            integral_next = integrator(integral, p_ace, rega, regd, pg_next, pe_next, agc)
             late = start - due if paced else math.nan
             rtt = got - sent if status is not None else math.nan
             self.log.write((k, wall(), w[k], p_ace, rega, regd, pg, pe, soc, integral, regd_law,

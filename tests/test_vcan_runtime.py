@@ -70,7 +70,7 @@ def setup(tmp_path_factory, channel):
     config = folder / "vcan.toml"
     config.write_text(CONFIG)
     cfg = load_config(config)
-    BesEmulator.from_config(cfg, M).warm_up()
+    BesEmulator.from_config(cfg, M)  # loads the compiled BES model before any fork
     for name in ("lookup", "pjm"):
         offline_replay(cfg, name, ace_signal(5), M)
     return folder, config, cfg
