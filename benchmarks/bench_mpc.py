@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+import warnings
 from collections import Counter
 
 import cvxpy as cp
@@ -85,9 +86,12 @@ def compare_solvers(cfg, model, samples):
         for p in model.problem.parameters():
             p.value = values[p.id].copy()
         t0 = time.perf_counter()
-        model.problem.solve(solver=cp.OSQP, warm_start=True, **opts)
+        with warnings.catch_warnings():  # an inaccurate status is reported below
+            warnings.simplefilter("ignore", UserWarning)
+            model.problem.solve(solver=cp.OSQP, warm_start=True, **opts)
         cvx_wall = time.perf_counter() - t0
         cvx_solver = model.problem.solver_stats.solve_time
+        cvx_status = model.problem.status
         t0 = time.perf_counter()
         model.problem.solve(solver=cp.CLARABEL)
         cla_wall = time.perf_counter() - t0
@@ -97,6 +101,7 @@ def compare_solvers(cfg, model, samples):
                      "cold_solver_s": cold.solver_s, "cold_it": cold.iterations,
                      "cold_status": cold.status, "cold_obj": cold.objective,
                      "cvx_wall_s": cvx_wall, "cvx_solver_s": cvx_solver,
+                     "cvx_status": cvx_status,
                      "cla_wall_s": cla_wall,
                      "cla_solver_s": model.problem.solver_stats.solve_time, "cla_obj": ref,
                      "cla_it": model.problem.solver_stats.num_iters})
@@ -185,8 +190,9 @@ def main() -> None:
     print(f"  Clarabel iterations        {stats(col['cla_it'], 1)}")
     print(f"  |J_osqp − J_clarabel| / J_clarabel: warm max {gaps.max():.2e} median "
           f"{np.median(gaps):.2e}; cold max {cold_gaps.max():.2e}")
-    print(f"  statuses warm {dict(Counter(col['warm_status']))} cold "
-          f"{dict(Counter(col['cold_status']))}")
+    print("  statuses: " + "; ".join(
+        f"{label} {dict(Counter(str(v) for v in col[key]))}" for label, key in (
+            ("warm", "warm_status"), ("cold", "cold_status"), ("cvxpy OSQP", "cvx_status"))))
     tight = relaxation_tightness(controller_model, samples)
     loose = [t for t in tight if t[0] > 0]
     print(f"  relaxation (both directions open): {len(loose)}/{len(tight)} problems charge and "

@@ -4,8 +4,9 @@ A plan made at tick k chooses RegD[k … k+N−1]; stage t of a predicted series
 k + 1 + t. Everything the loop makes known at tick k enters as a cvxpy
 :class:`~cvxpy.Parameter` (the uncorrected ACE over the horizon, Pg[k+1], I[k+1], RegA[k],
 S[k]), and so do the two patterns that stand in for the plant's non-convex parts: the
-charge/discharge direction of each stage and what the RegA and generator clips take off
-the linear updates. Every parameter enters only the right-hand sides of the constraints,
+charge/discharge direction of each stage, and the clip pattern (the stages where RegA is
+pinned at ±C_a, and what the generator's ramp clip takes off its linear update). Every
+parameter enters only the right-hand sides of the constraints,
 so the problem is DPP with constant matrices: compiled once, re-solved with new values
 (see ``docs/mpc.md`` for the formulation and :mod:`agcctl.mpc.qp` for the fast path).
 
@@ -22,7 +23,6 @@ import numpy as np
 
 from agcctl.errors import AgcctlError
 from agcctl.system import Plant
-
 
 UNBOUNDED = np.inf
 """The parametric bound of a free RegA or cut (OSQP and Clarabel take ±∞ as no bound)."""
@@ -66,6 +66,8 @@ class MpcModel:
         problem: The cvxpy problem (DPP).
         horizon: N.
         soc_weight: w_e.
+        decisions: The decision variables (discharge and charge parts); the others are
+            determined by them through the equalities and the pinning bounds.
         values: The parameter values (per unit) by parameter id. The setters write here;
             :class:`~agcctl.mpc.qp.CompiledQp` reads them directly, and :meth:`sync`
             copies them into the cvxpy parameters for a solve through cvxpy.

@@ -198,7 +198,6 @@ class CompiledQp:
             (tensor.data[in_b], (tensor.row[in_b] - n * m, tensor.col[in_b])),
             shape=(m, const_col + 1))
         P, q, _, AF, _ = pp.apply_parameters(quad_obj=True)
-        self._P, self._q = sp.csr_array(P), q
         self._offset = float(sp.coo_array(pp.q).tocsr()[[n], :].toarray()[0, -1])
         rows = _merge_rows(AF, pp.cone_dims.zero)
         self._rows = rows
@@ -258,10 +257,6 @@ class CompiledQp:
         col, v = self._columns[variable.id]
         x = self.x if x is None else x
         return x[col:col + v.size].reshape(v.shape, order="F")
-
-    def objective(self, x: np.ndarray) -> float:
-        """The cvxpy problem's objective at a stacked point ``x``."""
-        return float(0.5 * x @ (self._P @ x) + self._q @ x + self._offset)
 
     def complete(self, decisions: list[cp.Variable], x: np.ndarray | None = None,
                  values: Mapping[int, np.ndarray] | None = None) -> np.ndarray:
