@@ -31,7 +31,9 @@ def w():
 
 @pytest.fixture(scope="module")
 def run(w):
-    return simulate_mpc(mpc_cfg(), w, TICKS)
+    # a budget no solve reaches even on a loaded machine: the counters then depend on the
+    # solver alone (the budget itself is tested below)
+    return simulate_mpc(mpc_cfg(time_budget_s=60.0), w, TICKS)
 
 
 def test_follows_the_controller_protocol(w):
