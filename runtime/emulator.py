@@ -122,7 +122,7 @@ class BesEmulator:
         """The next heartbeat frame (advances the alive counter)."""
         frame = self.messages.encode_heartbeat(Heartbeat(
             soc=self.soc, state=STATE_REGULATING if self.mode == MODE_REGULATE
-            else STATE_STANDBY, counter=self._beat))
+            else STATE_STANDBY, last_sequence=self._last_sequence or 0, counter=self._beat))
         self._beat = (self._beat + 1) % self.messages.sequence_modulus
         self.counters["heartbeats"] += 1
         return frame

@@ -59,6 +59,7 @@ class Heartbeat(NamedTuple):
 
     soc: float
     state: int
+    last_sequence: int
     counter: int
 
 
@@ -66,7 +67,7 @@ SIGNALS: dict[str, tuple[str, ...]] = {
     SETPOINT: ("RegD", "Mode", "Sequence"),
     STATUS: ("DeliveredPower", "SoC", "PowerLimit", "SocLowLimit", "SocHighLimit", "Fault",
              "Mode", "Sequence"),
-    HEARTBEAT: ("SoC", "State", "Counter"),
+    HEARTBEAT: ("SoC", "State", "LastSequence", "Counter"),
 }
 """The DBC signals of each message, in the field order of :class:`Setpoint`,
 :class:`Status` and :class:`Heartbeat`."""
@@ -92,10 +93,10 @@ class BesMessages:
         self.heartbeat: FrameCodec = codecs[HEARTBEAT]
         sequences = {(s.raw_min, s.raw_max) for s in (
             self.setpoint.signal("Sequence"), self.status.signal("Sequence"),
-            self.heartbeat.signal("Counter"))}
+            self.heartbeat.signal("LastSequence"), self.heartbeat.signal("Counter"))}
         if len(sequences) != 1 or next(iter(sequences))[0] != 0:
-            raise ConfigError(f"{self.path}: the Sequence and Counter signals must all "
-                              "count from 0 over the same range")
+            raise ConfigError(f"{self.path}: the Sequence, LastSequence and Counter signals "
+                              "must all count from 0 over the same range")
         self.sequence_modulus = next(iter(sequences))[1] + 1
         soc_scalings = {(c.signal("SoC").scale, c.signal("SoC").offset)
                         for c in (self.status, self.heartbeat)}
@@ -128,9 +129,9 @@ class BesMessages:
                     f"{s.raw_max * s.scale:g}] {s.unit} does not cover [{lo:g}, {hi:g}] "
                     "of this BES; use a DBC with a coarser scale")
 
-    def sequence(self, tick: int) -> int:
-        """Sequence number of the setpoint of tick ``tick``."""
-        return tick % self.sequence_modulus
+    def sequence(self, tick: int, base: int = 0) -> int:
+        """Sequence number of the setpoint of tick ``tick`` of a replay numbered from ``base``."""
+        return (base + tick) % self.sequence_modulus
 
     def encode_setpoint(self, regd: float, mode: int, sequence: int) -> bytes:
         """Encode a RegD setpoint frame."""

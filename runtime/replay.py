@@ -5,8 +5,9 @@ Per tick k (the order of DESIGN.md §2, as in :func:`agcctl.simulate.simulate_re
 1. wait until the tick is due (paced modes) while handling heartbeats;
 2. observe P_ace[k] = w[k] + Pg[k] + Pe[k], I[k] and S[k] (Pe and S from the last status);
 3. the controller gives RegA[k], RegD[k]; RegD goes out in a setpoint frame (sequence
-   k mod 256) and the generators advance in this process (``generator_step``, called
-   through its compiled entry point, see :mod:`runtime.fastcall`);
+   (base + k) mod 256, the base continuing the BES's last sequence) and the generators
+   advance in this process (``generator_step``, called through its compiled entry point,
+   see :mod:`runtime.fastcall`);
 4. wait for the status answering the setpoint: it gives Pe[k+1] and S[k+1];
 5. the integrator advances (``integrator_step``) and the tick is logged and flushed.
 
@@ -243,13 +244,14 @@ class Replay:
         self.events.write(event="recovered", tick=self.tick, time=self.wall())
 
     # ----------------------------------------------------------------- the loop
-    def run(self, first_tick: int, state: PlantState, stop_after: int | None = None
-            ) -> dict[str, float]:
+    def run(self, first_tick: int, state: PlantState, sequence_base: int = 0,
+            stop_after: int | None = None) -> dict[str, float]:
         """Run ticks ``first_tick`` … end of the ACE series (or ``stop_after`` ticks).
 
         Args:
             first_tick: Index of the first tick to run.
             state: Loop state at the start of that tick (Pe and S as last reported).
+            sequence_base: Sequence of tick 0's setpoint (tick k sends base + k).
             stop_after: Run at most this many ticks.
 
         Returns:
@@ -282,7 +284,7 @@ class Replay:
             rega, regd_law = controller.step(Observation(p_ace, integral, soc, pg, pe))
             mode = MODE_REGULATE if self.bes_ok else MODE_STANDBY
             regd = quantize(regd_law) if mode == MODE_REGULATE else 0.0
-            sequence = messages.sequence(k)
+            sequence = messages.sequence(k, sequence_base)
             sent = clock()
             try:
                 link.send(setpoint_id, messages.encode_setpoint(regd, mode, sequence))

@@ -5,7 +5,8 @@ the benchmark call it directly.
 
 The output folder holds ``ticks.csv`` (one line per tick, see
 :func:`runtime.replay.log_columns`), ``events.jsonl`` (faults, recoveries, rejected
-frames), ``run.json`` (what is replayed: a resume must match it) and ``summary.json``
+frames), ``run.json`` (what is replayed: a resume must match it; and the initial state
+and the first sequence number) and ``summary.json``
 (timing and counters of the last session that ran ticks).
 """
 
@@ -61,7 +62,7 @@ def run_identity(cfg: Config, controller: str, w: np.ndarray, source: str, dbc: 
             "dt_s": cfg.simulation.dt_s, "dbc": str(dbc)}
 
 
-def _check_resume(path: Path, identity: dict) -> None:
+def _check_resume(path: Path, identity: dict) -> dict:
     try:
         logged = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
@@ -70,6 +71,7 @@ def _check_resume(path: Path, identity: dict) -> None:
         if logged.get(key) != identity[key]:
             raise AgcctlError(f"{path}: the logged replay has {key} = {logged.get(key)!r}, "
                               f"this one {identity[key]!r}; resume with the same options")
+    return logged
 
 
 def _json_safe(value):
@@ -118,8 +120,7 @@ def run_replay(cfg: Config, controller_name: str, w: np.ndarray, source: str, ou
     messages.check_covers(plant.bes)
     controller = build_controller(cfg, controller_name)
     identity = run_identity(cfg, controller_name, w, source, dbc)
-    if resume:
-        _check_resume(out / RUN_FILE, identity)
+    logged = _check_resume(out / RUN_FILE, identity) if resume else identity
     log, last = open_log(out / LOG_FILE, log_columns(controller), resume)
     first = 0 if last is None else last["tick"] + 1
     if not resume:
@@ -139,13 +140,23 @@ def run_replay(cfg: Config, controller_name: str, w: np.ndarray, source: str, ou
         if first < len(w):
             replay.warm_up()
             beat = replay.connect()
-        state = (dataclasses.replace(PlantState.from_config(cfg), soc=beat.soc) if last is None
-                 else state_from_row(last, controller))
+        if last is not None and "initial_state" not in logged:
+            raise AgcctlError(f"{out / RUN_FILE}: no initial_state and sequence_base; cannot "
+                              "resume this log")
+        if "initial_state" not in logged:
+            # A fresh replay: S[0] is what the BES reports, and the sequence numbers go on
+            # from the BES's last one; both are recorded before the first setpoint goes out.
+            logged = {**identity, "sequence_base": messages.sequence(beat.last_sequence + 1),
+                      "initial_state": dataclasses.asdict(dataclasses.replace(
+                          PlantState.from_config(cfg), soc=beat.soc))}
+            write_text_atomic(out / RUN_FILE, json.dumps(logged, indent=2) + "\n")
+        state = (state_from_row(last, controller) if last is not None
+                 else PlantState(**logged["initial_state"]))
         if on_start is not None:
             on_start(replay, first)
         previous = signal.signal(signal.SIGTERM, _interrupt)
         try:
-            summary = replay.run(first, state)
+            summary = replay.run(first, state, logged["sequence_base"])
         except KeyboardInterrupt:
             interrupted = True
             summary = {**replay.times.summary(), **replay.counters}

@@ -4,6 +4,7 @@ offline run a replay must equal, and reading the replay's output."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import heapq
 import math
 from collections.abc import Callable
@@ -94,11 +95,16 @@ class LoopbackBes:
         pass
 
 
-def offline_replay(cfg: Config, controller: str, w: np.ndarray, messages: BesMessages):
-    """The simulator run that a lock-step replay of ``w`` must equal to the last bit."""
+def offline_replay(cfg: Config, controller: str, w: np.ndarray, messages: BesMessages,
+                   soc0: float | None = None):
+    """The simulator run that a lock-step replay of ``w`` must equal to the last bit
+    (from the BES's initial SoC, or ``soc0``)."""
     plant = Plant.from_config(cfg)
-    return simulate_reference(build_controller(cfg, controller), w, plant,
-                              PlantState.from_config(cfg), quantize=FrameQuantization(messages))
+    state = PlantState.from_config(cfg)
+    if soc0 is not None:
+        state = dataclasses.replace(state, soc=soc0)
+    return simulate_reference(build_controller(cfg, controller), w, plant, state,
+                              quantize=FrameQuantization(messages))
 
 
 def read_log(path: Path) -> list[dict[str, str]]:

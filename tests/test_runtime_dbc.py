@@ -118,13 +118,14 @@ def test_quantization_is_the_codec_round_trip():
         got = MESSAGES.decode_status(MESSAGES.encode_status(Status(pe, soc, 0, 0, 0, 0, 1, 0)))
         assert (got.pe, got.soc) == (q.pe(pe), q.soc(soc))
         assert abs(got.pe - pe) <= 0.5e-3 + 1e-12 and abs(got.soc - soc) <= 1e-4 + 1e-12
-        beat = MESSAGES.decode_heartbeat(MESSAGES.encode_heartbeat(Heartbeat(soc, 1, 3)))
+        beat = MESSAGES.decode_heartbeat(MESSAGES.encode_heartbeat(Heartbeat(soc, 1, 200, 3)))
         assert beat.soc == q.soc(soc)
 
 
 def test_sequence_wraps_at_the_dbc_range():
     assert MESSAGES.sequence_modulus == 256
     assert MESSAGES.sequence(255) == 255 and MESSAGES.sequence(256) == 0
+    assert MESSAGES.sequence(3, base=254) == 1
 
 
 def test_covers_the_six_sizes_and_refuses_a_bigger_bes():

@@ -66,12 +66,13 @@ def test_quantization_changes_the_series_only_slightly(tmp_path):
     assert np.max(np.abs(quantized["regd"] - plain["regd"])) < 0.05
 
 
-@pytest.mark.parametrize("crash_after_send", [False, True])
-def test_resume_after_a_crash_loses_and_doubles_no_tick(tmp_path, crash_after_send):
+@pytest.mark.parametrize("crash_tick, crash_after_send", [(700, False), (700, True),
+                                                          (0, True)])
+def test_resume_after_a_crash_loses_and_doubles_no_tick(tmp_path, crash_tick, crash_after_send):
     cfg = Config()
     w = ace_signal(1500, seed=3)
     emulator = BesEmulator.from_config(cfg, M)
-    crash_tick = 700
+    emulator.soc = 27.123456  # S[0] comes from the BES, before the first setpoint
 
     def crash_on_tick(r):
         if r.tick == crash_tick and not crash_after_send:
@@ -88,11 +89,12 @@ def test_resume_after_a_crash_loses_and_doubles_no_tick(tmp_path, crash_after_se
         replay(tmp_path, w, emulator=emulator, on_tick=crash_on_tick,
                setup=crash_in_send if crash_after_send else None)
     with (tmp_path / "ticks.csv").open("a") as f:
-        f.write("701,1.0,2.0,3")  # a line cut short by the kill
+        f.write(f"{crash_tick + 1},1.0,2.0,3")  # a line cut short by the kill
     summary, _ = replay(tmp_path, w, emulator=emulator, resume=True)
     rows = read_log(tmp_path / "ticks.csv")
     assert [int(r["tick"]) for r in rows] == list(range(len(w)))
-    assert np.array_equal(series(rows), offline_replay(cfg, "lookup", w, M).data)
+    expected = offline_replay(cfg, "lookup", w, M, soc0=27.123456)
+    assert np.array_equal(series(rows), expected.data)
     assert summary["first_tick"] == (crash_tick if crash_after_send else crash_tick + 1)
     assert emulator.counters["repeated"] == int(crash_after_send)
     assert emulator.counters["accepted"] == len(w)
@@ -247,3 +249,34 @@ def test_fresh_replay_starts_from_the_bes_reported_soc(tmp_path):
     replay(tmp_path, ace_signal(5), emulator=emulator)
     first = read_log(tmp_path / "ticks.csv")[0]
     assert float(first["soc"]) == FrameQuantization(M).soc(31.23456789) == 31.2346
+
+
+def test_quantized_simulation_continues_from_its_final_state():
+    from agcctl.simulate import simulate, simulate_reference
+    from agcctl.system import Plant, PlantState, build_controller
+
+    cfg = Config()
+    plant, q = Plant.from_config(cfg), FrameQuantization(M)
+    w = ace_signal(3000, seed=8)
+    whole = offline_replay(cfg, "pjm", w, M)
+    c = build_controller(cfg, "pjm")
+    first = simulate(c, w[:1234], plant, PlantState.from_config(cfg), quantize=q)
+    second = simulate_reference(c, w[1234:], plant, first.final, quantize=q)
+    assert np.array_equal(np.hstack([first.data, second.data]), whole.data)
+    assert first.final.soc != q.soc(first.final.soc)  # final holds the BES's own SoC
+
+
+def test_a_new_replay_numbers_on_from_the_bes_last_sequence(tmp_path):
+    cfg = Config()
+    emulator = BesEmulator.from_config(cfg, M)
+    w = ace_signal(300, seed=9)
+    # a BES that applied nothing reports LastSequence 0: the first replay sends 1 … 100
+    replay(tmp_path / "first", w[:100], emulator=emulator)
+    soc = emulator.soc
+    summary, link = replay(tmp_path / "second", w, emulator=emulator)
+    sequences = [M.decode_setpoint(d).sequence for _, i, d in link.sent
+                 if i == M.setpoint.frame_id]
+    assert sequences[:3] == [101, 102, 103] and sequences[-1] == (101 + 299) % 256
+    assert summary["faults"] == 0 and emulator.counters["rejected_stale"] == 0
+    rows = read_log(tmp_path / "second" / "ticks.csv")
+    assert np.array_equal(series(rows), offline_replay(cfg, "lookup", w, M, soc0=soc).data)

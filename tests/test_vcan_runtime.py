@@ -109,6 +109,13 @@ def stop(proc, expect=0):
     assert proc.exitcode == expect, f"exit code {proc.exitcode}"
 
 
+def scenario(folder, name, ticks, seed):
+    """ACE of ``ticks`` ticks saved as ``<name>.npy``, and the replay's output folder."""
+    w = ace_signal(ticks, seed=seed)
+    np.save(folder / f"{name}.npy", w)
+    return w, folder / f"{name}.npy", folder / name
+
+
 def replay_argv(config, channel, ace, out, *extra):
     return ["--config", str(config), "--channel", channel, "--data", str(ace), "--out",
             str(out), "--no-progress", *extra]
@@ -116,10 +123,8 @@ def replay_argv(config, channel, ace, out, *extra):
 
 def test_fresh_processes_lockstep_replay_equals_the_simulation(setup, channel):
     folder, config, cfg = setup
-    w = ace_signal(400, seed=11)
-    ace = folder / "fresh.npy"
-    np.save(ace, w)
-    out, stats = folder / "fresh", folder / "fresh-emulator.json"
+    w, ace, out = scenario(folder, "fresh", 400, seed=11)
+    stats = folder / "fresh-emulator.json"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     emulator = subprocess.Popen(
         [sys.executable, "-m", "runtime.emulator", "--config", str(config), "--channel",
@@ -146,10 +151,8 @@ def test_fresh_processes_lockstep_replay_equals_the_simulation(setup, channel):
 
 def test_replay_killed_with_sigkill_resumes_without_losing_or_doubling_a_tick(setup, channel):
     folder, config, cfg = setup
-    w = ace_signal(1500, seed=12)
-    ace = folder / "killed.npy"
-    np.save(ace, w)
-    out, stats = folder / "killed", folder / "killed-emulator.json"
+    w, ace, out = scenario(folder, "killed", 1500, seed=12)
+    stats = folder / "killed-emulator.json"
     emulator = start_emulator(config, channel, stats)
     try:
         argv = replay_argv(config, channel, ace, out, "--lockstep", "--controller", "pjm")
@@ -176,10 +179,7 @@ def test_replay_killed_with_sigkill_resumes_without_losing_or_doubling_a_tick(se
 
 def test_emulator_killed_and_restarted_mid_replay(setup, channel):
     folder, config, cfg = setup
-    w = ace_signal(70, seed=13)
-    ace = folder / "outage.npy"
-    np.save(ace, w)
-    out = folder / "outage"
+    w, ace, out = scenario(folder, "outage", 70, seed=13)
     speed = 10.0  # a tick every 0.2 s
     emulator = start_emulator(config, channel)
     replay = forked(replay_module.main, replay_argv(config, channel, ace, out, "--speed",
@@ -267,10 +267,7 @@ def emulator_soc_after(cfg, regds):
 def test_bad_status_frames_are_rejected_counted_and_never_applied(setup, channel):
     """This process plays the BES: before every 10th answer it sends four bad twins."""
     folder, config, cfg = setup
-    w = ace_signal(300, seed=14)
-    ace = folder / "bad-status.npy"
-    np.save(ace, w)
-    out = folder / "bad-status"
+    w, ace, out = scenario(folder, "bad-status", 300, seed=14)
     link = open_link("socketcan", channel, [M.setpoint.frame_id])
     bes = BesEmulator.from_config(cfg, M)
     replay = forked(replay_module.main, replay_argv(config, channel, ace, out, "--lockstep"))
