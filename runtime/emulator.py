@@ -51,13 +51,13 @@ class BesEmulator:
     def __init__(self, messages: BesMessages, bes: BesParams, soc: float) -> None:
         self.messages = messages
         self.bes = bes
-        self.soc = soc
+        self.soc = float(soc)
         self.mode = 0
         self.counters = {"accepted": 0, "repeated": 0, "heartbeats": 0, "ignored": 0,
                          "rejected_length": 0, "rejected_checksum": 0, "rejected_range": 0,
                          "rejected_stale": 0, "send_errors": 0}
         self._setpoint_id = messages.setpoint.frame_id
-        self._bes_step = entry_point(bes_step, soc, 0.0, bes)
+        self._bes_step = entry_point(bes_step, self.soc, 0.0, bes)
         self._clip = entry_point(clip, 0.0, bes.power_mw)
         self._last_sequence: int | None = None
         self._last_frame = b""

@@ -194,3 +194,23 @@ def test_tick_log_drops_a_partial_line_and_checks_columns(tmp_path):
     assert parse_row(columns, "3,abc,regulate\n") is None
     with pytest.raises(Exception, match="columns .* differ"):
         open_log(path, ("tick", "y", "mode"), resume=True)
+
+
+def test_live_status_line_shows_the_replay_state(capsys):
+    from types import SimpleNamespace
+
+    from runtime.commands import _StatusLine
+    from runtime.timing import TickTimes
+
+    times = TickTimes(5)
+    line = _StatusLine(0, 5)
+    replay = SimpleNamespace(counters={"faults": 1, "rejected_checksum": 2, "rejected_stale": 1},
+                             times=times, bes_ok=False, regd=-12.5, soc=24.75)
+    for late in (0.001, 0.003):
+        times.record(late, 0.0002, False)
+        line(replay)
+    line.close()
+    err = capsys.readouterr().err
+    assert "BES STANDBY" in err and "RegD   -12.50 MW" in err
+    assert "late 1.00 ms" in err  # the text is refreshed every 0.5 s
+    assert "faults 1 rejected 3" in err
