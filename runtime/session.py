@@ -121,62 +121,82 @@ def run_replay(cfg: Config, controller_name: str, w: np.ndarray, source: str, ou
     controller = build_controller(cfg, controller_name)
     identity = run_identity(cfg, controller_name, w, source, dbc)
     logged = _check_resume(out / RUN_FILE, identity) if resume else identity
-    log, last = open_log(out / LOG_FILE, log_columns(controller), resume)
-    first = 0 if last is None else last["tick"] + 1
-    if not resume:
-        write_text_atomic(out / RUN_FILE, json.dumps(identity, indent=2) + "\n")
-    events = EventLog(out / EVENTS_FILE)
-    local = None
-    interrupted = False
+    link = link or open_link(interface, channel,
+                             [messages.status.frame_id, messages.heartbeat.frame_id])
+    local = log = events = None
+    started = False
     try:
-        link = link or open_link(interface, channel,
-                                 [messages.status.frame_id, messages.heartbeat.frame_id])
         if local_emulator:
             local = EmulatorThread(BesEmulator.from_config(cfg, messages),
                                    open_link(interface, channel, [messages.setpoint.frame_id]),
                                    cfg.emulator.heartbeat_interval_s)
+        log, last = open_log(out / LOG_FILE, log_columns(controller), resume)
+        events = EventLog(out / EVENTS_FILE)
         replay = Replay(controller, plant, w, messages, link, settings, log, events,
                         clock=clock, sleep=sleep, on_tick=on_tick)
-        if first < len(w):
-            replay.warm_up()
-            beat = replay.connect()
-        if last is not None and "initial_state" not in logged:
-            raise AgcctlError(f"{out / RUN_FILE}: no initial_state and sequence_base; cannot "
-                              "resume this log")
-        if "initial_state" not in logged:
-            # A fresh replay: S[0] is what the BES reports, and the sequence numbers go on
-            # from the BES's last one; both are recorded before the first setpoint goes out.
-            logged = {**identity, "sequence_base": messages.sequence(beat.last_sequence + 1),
-                      "initial_state": dataclasses.asdict(dataclasses.replace(
-                          PlantState.from_config(cfg), soc=beat.soc))}
-            write_text_atomic(out / RUN_FILE, json.dumps(logged, indent=2) + "\n")
-        state = (state_from_row(last, controller) if last is not None
-                 else PlantState(**logged["initial_state"]))
+        first = 0 if last is None else last["tick"] + 1
+        logged, state = _start(replay, cfg, out, logged, last)
+        started = True
         if on_start is not None:
             on_start(replay, first)
-        previous = signal.signal(signal.SIGTERM, _interrupt)
-        try:
-            summary = replay.run(first, state, logged["sequence_base"])
-        except KeyboardInterrupt:
-            interrupted = True
-            summary = {**replay.times.summary(), **replay.counters}
-        finally:
-            signal.signal(signal.SIGTERM, previous)
+        summary = _run(replay, first, state, logged["sequence_base"])
+    except BaseException:
+        if not started and not resume:  # a fresh replay that never started leaves nothing
+            for handle in (log, events):
+                if handle is not None:
+                    handle.close()
+            for name in (LOG_FILE, EVENTS_FILE, RUN_FILE):
+                (out / name).unlink(missing_ok=True)
+        raise
     finally:
+        for handle in (log, events):
+            if handle is not None:
+                handle.close()
         if local is not None:
             local.stop()
-        if link is not None:
-            link.close()
-        log.close()
-        events.close()
+        link.close()
     summary.update(first_tick=first, last_tick=first + summary["ticks"] - 1,
                    mode="lock-step" if settings.lockstep else f"{settings.speed:g}x",
-                   interrupted=interrupted,
                    emulator=None if local is None else dict(local.emulator.counters))
     summary = {k: _json_safe(v) for k, v in summary.items()}
     if summary["ticks"]:  # a session with nothing left to run keeps the last summary
         write_text_atomic(out / SUMMARY_FILE, json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+def _start(replay: Replay, cfg: Config, out: Path, logged: dict, last: dict | None
+           ) -> tuple[dict, PlantState]:
+    """Warm up, wait for the BES, and find the state the first tick starts from.
+
+    A fresh replay takes S[0] from the BES's heartbeat and numbers its setpoints on from
+    the BES's last sequence; both go into ``run.json`` before the first setpoint is sent,
+    so a replay that dies in its first tick resumes exactly too.
+    """
+    if last is None or last["tick"] + 1 < len(replay.w):
+        replay.warm_up()
+        beat = replay.connect()
+    if last is not None:
+        if "initial_state" not in logged:
+            raise AgcctlError(f"{out / RUN_FILE}: no initial_state and sequence_base; cannot "
+                              "resume this log")
+        return logged, state_from_row(last, replay.controller)
+    if "initial_state" not in logged:
+        initial = dataclasses.replace(PlantState.from_config(cfg), soc=beat.soc)
+        logged = {**logged, "sequence_base": replay.messages.sequence(beat.last_sequence + 1),
+                  "initial_state": dataclasses.asdict(initial)}
+        write_text_atomic(out / RUN_FILE, json.dumps(logged, indent=2) + "\n")
+    return logged, PlantState(**logged["initial_state"])
+
+
+def _run(replay: Replay, first: int, state: PlantState, sequence_base: int) -> dict:
+    """Run the loop; SIGINT or SIGTERM end it early (the log keeps every complete tick)."""
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        return {**replay.run(first, state, sequence_base), "interrupted": False}
+    except KeyboardInterrupt:
+        return {**replay.times.summary(), **replay.counters, "interrupted": True}
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _interrupt(*_) -> None:

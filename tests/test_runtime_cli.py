@@ -88,6 +88,7 @@ def test_replay_errors_are_one_line(tmp_path, ace, capsys):
                      "--no-progress", *extra]) == 2
         err = capsys.readouterr().err
         assert message in err and err.count("\n") == 1, err
+        assert not (tmp_path / "e" / "ticks.csv").exists()
 
 
 def test_replay_without_a_bes_says_so(tmp_path, ace, capsys):
@@ -98,6 +99,7 @@ def test_replay_without_a_bes_says_so(tmp_path, ace, capsys):
                  "virtual", "--channel", "cli-nobody", "--out", str(tmp_path / "x"),
                  "--no-progress"]) == 2
     assert "no BES heartbeat within 0.3 s" in capsys.readouterr().err
+    assert not list((tmp_path / "x").glob("*")), "a replay that never started left files"
 
 
 def test_npy_input_is_validated(tmp_path, capsys):
