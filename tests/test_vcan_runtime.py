@@ -179,17 +179,17 @@ def test_replay_killed_with_sigkill_resumes_without_losing_or_doubling_a_tick(se
 
 def test_emulator_killed_and_restarted_mid_replay(setup, channel):
     folder, config, cfg = setup
-    w, ace, out = scenario(folder, "outage", 70, seed=13)
-    speed = 10.0  # a tick every 0.2 s
+    w, ace, out = scenario(folder, "outage", 50, seed=13)
+    speed = 5.0  # a tick every 0.4 s; a status may take up to 0.2 s (the slow guest)
     emulator = start_emulator(config, channel)
     replay = forked(replay_module.main, replay_argv(config, channel, ace, out, "--speed",
                                                     str(speed)))
     try:
-        wait_for(lambda: log_length(out / "ticks.csv") >= 20, 300, "20 logged ticks")
+        wait_for(lambda: log_length(out / "ticks.csv") >= 15, 300, "15 logged ticks")
         os.kill(emulator.pid, signal.SIGKILL)
         emulator.join(30)
         logged_at_kill = log_length(out / "ticks.csv")
-        time.sleep(2.0)  # ~10 ticks without a BES
+        time.sleep(2.0)  # ~5 ticks without a BES
         emulator = start_emulator(config, channel)
         replay.join(300)
         assert replay.exitcode == 0
