@@ -88,6 +88,7 @@ def test_replay_errors_are_one_line(tmp_path, ace, capsys):
                      "--no-progress", *extra]) == 2
         err = capsys.readouterr().err
         assert message in err and err.count("\n") == 1, err
+        assert not (tmp_path / "e" / "ticks.csv").exists()
 
 
 def test_replay_without_a_bes_says_so(tmp_path, ace, capsys):
@@ -98,6 +99,7 @@ def test_replay_without_a_bes_says_so(tmp_path, ace, capsys):
                  "virtual", "--channel", "cli-nobody", "--out", str(tmp_path / "x"),
                  "--no-progress"]) == 2
     assert "no BES heartbeat within 0.3 s" in capsys.readouterr().err
+    assert not list((tmp_path / "x").glob("*")), "a replay that never started left files"
 
 
 def test_npy_input_is_validated(tmp_path, capsys):
@@ -194,3 +196,23 @@ def test_tick_log_drops_a_partial_line_and_checks_columns(tmp_path):
     assert parse_row(columns, "3,abc,regulate\n") is None
     with pytest.raises(Exception, match="columns .* differ"):
         open_log(path, ("tick", "y", "mode"), resume=True)
+
+
+def test_live_status_line_shows_the_replay_state(capsys):
+    from types import SimpleNamespace
+
+    from runtime.commands import _StatusLine
+    from runtime.timing import TickTimes
+
+    times = TickTimes(5)
+    line = _StatusLine(0, 5)
+    replay = SimpleNamespace(counters={"faults": 1, "rejected_checksum": 2, "rejected_stale": 1},
+                             times=times, bes_ok=False, regd=-12.5, soc=24.75)
+    for late in (0.001, 0.003):
+        times.record(late, 0.0002, False)
+        line(replay)
+    line.close()
+    err = capsys.readouterr().err
+    assert "BES STANDBY" in err and "RegD   -12.50 MW" in err
+    assert "late 1.00 ms" in err  # the text is refreshed every 0.5 s
+    assert "faults 1 rejected 3" in err
