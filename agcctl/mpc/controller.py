@@ -45,6 +45,9 @@ ALIGNMENT_TOL_MW = 1e-6
 CLIP_SETTLED_MW = 0.01
 """A clip pattern that moves by less than this (MW) between passes counts as settled."""
 
+COST_SETTLED_RTOL = 1e-5
+"""A plan whose predicted J moves by less than this (relative) between passes is settled."""
+
 
 def soc_weight_of(cfg: Config) -> float:
     """w_e of the MPC objective: ``training.soc_weight`` or ``mpc.soc_weight`` (per source)."""
@@ -267,7 +270,7 @@ class MpcController:
             passes = mpc.passes
         discharging = (regd_guess >= 0.0 if first
                        else _shifted(self._discharging, self._plan_age))
-        clips = None
+        clips, cost = None, None
         made = False
         for _ in range(passes):
             if made and time.perf_counter() - start >= mpc.time_budget_s:
@@ -280,9 +283,11 @@ class MpcController:
                 break
             made = True
             flipped = self._flip_directions(discharging, plan)
-            settled = clips is not None and max(
-                np.max(np.abs(a - b)) for a, b in zip(clips, new_clips)) < CLIP_SETTLED_MW
-            clips, regd_guess = new_clips, plan.regd
+            new_cost = model.cost(plan)
+            settled = clips is not None and (
+                max(np.max(np.abs(a - b)) for a, b in zip(clips, new_clips)) < CLIP_SETTLED_MW
+                or abs(new_cost - cost) <= COST_SETTLED_RTOL * abs(cost))
+            clips, cost, regd_guess = new_clips, new_cost, plan.regd
             self._plan, self._plan_age, self._discharging = plan, 0, discharging
             stats.max_simultaneous_mw = max(stats.max_simultaneous_mw,
                                             float(np.max(np.minimum(plan.discharge,

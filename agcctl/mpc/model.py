@@ -102,8 +102,9 @@ class MpcModel:
         # direction pattern: upper bounds of the discharge and charge parts (1 or 0)
         self.discharge_cap = cp.Parameter(n, name="discharge_cap")
         self.charge_cap = cp.Parameter(n, name="charge_cap")
-        # clip pattern: bounds that pin RegA[k+1 … k+N−1] at ±C_a where it saturates (and
-        # free its cut there), and what the ramp clip takes off the generator's update
+        # clip pattern: bounds that pin RegA[k+1 … k+N−1] at ±C_a where it saturates, the
+        # range of the RegA update's residual (0 where RegA is free, any where it is
+        # pinned), and what the ramp clip takes off the generator's update
         self.rega_lower = cp.Parameter(n - 1, name="rega_lower")
         self.rega_upper = cp.Parameter(n - 1, name="rega_upper")
         self.cut_lower = cp.Parameter(n - 1, name="cut_lower")
@@ -118,9 +119,11 @@ class MpcModel:
         self.pg = cp.Variable(n, name="pg")                  # Pg[k+1 … k+N]
         self.rega = cp.Variable(n - 1, name="rega")          # RegA[k+1 … k+N−1]
         self.integral = cp.Variable(n - 1, name="integral")  # I[k+1 … k+N−1]
-        self.rega_cut = cp.Variable(n - 1, name="rega_cut")  # what RegA's clip takes off
 
         rega_prev = cp.hstack([self.rega0, self.rega[:-1]])
+        # what the RegA clip takes off its linear update: the linear update minus RegA
+        rega_cut = rega_prev + agc.rega_beta * (
+            -agc.kp * self.ace[:n - 1] - agc.ki * self.integral - rega_prev) - self.rega
         constraints = [
             # BES: charge/discharge split with efficiencies, power and SoC bounds
             self.e == cp.hstack([self.e0, self.e[:-1]])
@@ -139,12 +142,10 @@ class MpcModel:
             self.integral[0] == self.i1,
             self.integral[1:] == self.integral[:-1] + agc.integral_step
             * (self.ace[:n - 2] + self.rega[:-1] - self.pg[1:n - 1]),
-            # shared RegA path: low-pass of P_agc = −K_p·P_ace − K_i·I, less its clip
-            self.rega == rega_prev + agc.rega_beta
-            * (-agc.kp * self.ace[:n - 1] - agc.ki * self.integral - rega_prev)
-            - self.rega_cut,
+            # shared RegA path: low-pass of P_agc = −K_p·P_ace − K_i·I, less its clip: the
+            # cut is 0 where RegA is free; where it saturates RegA is pinned, the cut free
+            rega_cut >= self.cut_lower, rega_cut <= self.cut_upper,
             self.rega >= self.rega_lower, self.rega <= self.rega_upper,
-            self.rega_cut >= self.cut_lower, self.rega_cut <= self.cut_upper,
         ]
         soc_weight_pu = self.soc_weight * (bes.energy_mwh / bes.power_mw) ** 2
         objective = (cp.sum_squares(self.ace) + soc_weight_pu * cp.sum_squares(self.e)) * (
@@ -207,8 +208,8 @@ class MpcModel:
 
         Args:
             rega_clip_mw: For RegA[k+1 … k+N−1]: > 0 where RegA saturates at +C_a, < 0 at
-                −C_a, 0 where it is free. A saturated stage pins RegA at the bound (its cut
-                is free); a free stage has no cut and no bound.
+                −C_a, 0 where it is free. A saturated stage pins RegA at the bound and
+                leaves its update's cut free; a free stage has no cut and no bound.
             pg_clip_mw: What the ramp and capacity clips take off the linear generator
                 updates of Pg[k+2 … k+N] (subtracted as is).
         """
