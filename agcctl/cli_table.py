@@ -9,7 +9,7 @@ import argparse
 import contextlib
 import json
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +19,7 @@ from agcctl.config import SIZE_NAMES, Config, load_config
 from agcctl.errors import ConfigError
 from agcctl.fsoc_file import save_table
 from agcctl.parallel import Executor, make_executor, progress_enabled
+from agcctl.perftable.mpc_column import mpc_column, mpc_ticks
 from agcctl.perftable.profiles import PROFILES, Profile, SplitData, load_split, load_training
 from agcctl.perftable.regress import (
     DEFAULT_RTOL,
@@ -28,7 +29,7 @@ from agcctl.perftable.regress import (
     load_baseline,
 )
 from agcctl.perftable.report import format_text, run_document, to_json, write_reports
-from agcctl.perftable.run import TableRun, default_cache_dir, run_table
+from agcctl.perftable.run import ColumnFn, TableRun, default_cache_dir, run_table
 from agcctl.training.initial import window_starts
 from agcctl.training.train import evaluations_per_window, search_params, train
 from agcctl.training.tuning import check_grid, tune_soc_weight
@@ -124,6 +125,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     tb.add_argument("--no-cache", action="store_true", help="recompute everything")
     tb.add_argument("--out", metavar="DIR", type=Path, default=None,
                     help="output folder (default out/table-<profile>)")
+    tb.add_argument("--with-mpc", action="store_true",
+                    help="add the hindsight MPC column and each controller's regret "
+                    "(J - J_mpc)/J_mpc on the MPC's ticks (docs/mpc.md; minutes per size)")
+    tb.add_argument("--mpc-days", type=float, default=None,
+                    help="test days the MPC replays, from the start of the test split "
+                    "(default each size's mpc.table_days)")
     tb.add_argument("--trace-size", default=None,
                     help="size of the ACE/SoC trace figure (default: the first size)")
     tb.add_argument("--trace-day", type=int, default=0,
@@ -227,7 +234,8 @@ def _configs(sizes: str | None) -> list[Config]:
 
 def _table_run(args: argparse.Namespace, profile: Profile, configs: list[Config],
                cache_dir: Path | None, tune: bool, grid: list[float] | None,
-               check: Callable[[SplitData], None] | None = None) -> TableRun:
+               check: Callable[[SplitData], None] | None = None,
+               extra_columns: Mapping[str, ColumnFn] | None = None) -> TableRun:
     """Connect, load and check the data (every size must fit its window), then run."""
     with _executing(args) as executor:
         data = load_split(profile, args.data, args.train_days)
@@ -236,7 +244,32 @@ def _table_run(args: argparse.Namespace, profile: Profile, configs: list[Config]
         if check is not None:
             check(data)
         return run_table(configs, data, profile, cache_dir=cache_dir, executor=executor,
-                         tune=tune, grid=grid, progress=progress_enabled(not args.no_progress))
+                         tune=tune, grid=grid, extra_columns=extra_columns,
+                         progress=progress_enabled(not args.no_progress))
+
+
+def _mpc_columns(args: argparse.Namespace, configs: list[Config]
+                 ) -> tuple[dict[str, ColumnFn], Callable[[SplitData], None]]:
+    """The MPC column of ``--with-mpc`` and a check that the test split can hold it."""
+    if not args.with_mpc:
+        if args.mpc_days is not None:
+            raise ConfigError("--mpc-days: only with --with-mpc")
+        return {}, lambda data: None
+
+    def check(data: SplitData) -> None:
+        for cfg in configs:
+            need = mpc_ticks(cfg, args.mpc_days) + cfg.mpc.horizon_ticks
+            if need > data.test.values.size:
+                raise ConfigError(
+                    f"--with-mpc: {cfg.name} replays {mpc_ticks(cfg, args.mpc_days):,} ticks "
+                    f"with a {cfg.mpc.horizon_ticks}-tick horizon, which needs {need:,} test "
+                    f"ticks, but the test split has {data.test.values.size:,}; lower "
+                    "--mpc-days")
+
+    for cfg in configs:
+        mpc_ticks(cfg, args.mpc_days)
+    column = mpc_column(args.mpc_days, progress_enabled(not args.no_progress))
+    return {"mpc": column}, check
 
 
 def cmd_table(args: argparse.Namespace) -> int:
@@ -256,8 +289,13 @@ def cmd_table(args: argparse.Namespace) -> int:
         raise ConfigError(f"--trace-size {args.trace_size}: not one of the table's sizes")
     cache_dir = None if args.no_cache else (args.cache or default_cache_dir())
     started = time.perf_counter()
-    run = _table_run(args, profile, configs, cache_dir, not args.no_tune, grid,
-                     lambda data: check_trace_day(data.test.values.size, args.trace_day))
+    mpc, check_mpc = _mpc_columns(args, configs)
+
+    def check(data: SplitData) -> None:
+        check_trace_day(data.test.values.size, args.trace_day)
+        check_mpc(data)
+
+    run = _table_run(args, profile, configs, cache_dir, not args.no_tune, grid, check, mpc)
     seconds = time.perf_counter() - started
     out = args.out or Path("out") / f"table-{profile.name}"
     trace_size = next(s for s in run.sizes if s.cfg.name == trace_cfg.name)

@@ -327,6 +327,10 @@ class MpcConfig:
         30, "", "solves at most for the full-horizon oracle, while directions or clips "
         "change", _positive, "a positive integer",
     )
+    table_days: float = _param(
+        1.0, "d", "days of the test split (from its start) that the MPC column of "
+        "`agcctl table --with-mpc` replays", *POSITIVE,
+    )
 
 
 def _non_empty(value: str) -> bool:

@@ -140,14 +140,15 @@ def test_an_extra_column_joins_the_table(ace_file):
 
     calls = []
 
-    def bound(cfg, w_test):
-        calls.append((cfg.name, w_test.size))
+    def bound(cfg, w_test, soc_weight, f_soc):
+        calls.append((cfg.name, w_test.size, soc_weight, f_soc.shape))
         return {"ace2_mean": 1000.0, "e2_mean": 2.0}
 
     data = load_split(PROFILES["quick"], ace_file, 1.0)
     run = run_table([load_config("size-200mw-15min")], data, PROFILES["quick"], tune=False,
                     extra_columns={"mpc": bound})
-    assert calls == [("size-200mw-15min", 21_600)]
+    cfg = load_config("size-200mw-15min")
+    assert calls == [(cfg.name, 21_600, cfg.training.soc_weight, (cfg.lookup.bins,))]
     rows = table_rows(run)
     assert columns(rows) == ["proposed", "lqr", "pjm", "mpc"]
     assert rows[0]["metrics"]["mpc"] == {"ace2_mean": 1000.0, "e2_mean": 2.0}
@@ -199,6 +200,37 @@ def test_table_bad_input(ace_file, tmp_path, capsys):
     assert main(["table", *small_run(ace_file, "--out", str(out), "--no-cache",
                                      "--trace-day", "3")]) == 2
     assert "--trace-day 3" in one_error_line(capsys)
+    assert not out.exists()
+
+
+def test_table_with_mpc_adds_the_bound_and_the_regrets(ace_file, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["table", *small_run(ace_file, "--out", str(out), "--no-cache",
+                                     "--sizes", "size-200mw-15min", "--with-mpc",
+                                     "--mpc-days", "0.005")]) == 0
+    text = capsys.readouterr().out
+    assert "regret" in text and "hindsight MPC" in text
+    row = json.loads((out / "table.json").read_text())["rows"][0]
+    mpc = row["metrics"]["mpc"]
+    assert mpc["ticks"] == 216 and mpc["solves"] >= 216
+    for column in ("proposed", "lqr", "pjm"):
+        j = mpc[f"objective_{column}"]
+        assert mpc[f"regret_{column}"] == pytest.approx((j - mpc["objective"]) / mpc["objective"])
+    # the bound is a bound: over 216 ticks no causal controller beats the hindsight MPC
+    assert min(mpc[f"regret_{c}"] for c in ("proposed", "lqr", "pjm")) > 0
+    assert " | regret proposed | " in (out / "table.md").read_text()
+    assert "mpc regret_proposed" in (out / "table.csv").read_text().splitlines()[0]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--with-mpc", "--mpc-days", "0"], "--mpc-days 0.0: expected a positive"),
+    (["--with-mpc", "--mpc-days", "2"], "lower --mpc-days"),
+    (["--mpc-days", "0.1"], "--mpc-days: only with --with-mpc"),
+])
+def test_table_with_mpc_bad_input(ace_file, tmp_path, capsys, args, message):
+    out = tmp_path / "out"
+    assert main(["table", *small_run(ace_file, "--out", str(out), "--no-cache", *args)]) == 2
+    assert message in one_error_line(capsys)
     assert not out.exists()
 
 

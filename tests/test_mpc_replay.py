@@ -11,7 +11,9 @@ from conftest import synthetic_w
 from agcctl.cli import main
 from agcctl.config import Config
 from agcctl.mpc.oracle import solve_oracle
-from agcctl.mpc.replay import mpc_table_column, simulate_mpc
+from agcctl.mpc.replay import mpc_table_column, objective, simulate_mpc
+from agcctl.simulate import simulate
+from agcctl.system import Plant, PlantState, build_controller
 
 N = 30
 TICKS = 120
@@ -43,12 +45,24 @@ def test_oracle_bounds_the_receding_horizon_mpc(w):
         np.mean(oracle.plan.p_ace ** 2) + 60.0 * oracle.e2_mean)
 
 
-def test_table_column_reports_means_ticks_and_counters(w):
-    col = mpc_table_column(small_cfg(), w[:TICKS + N], 60.0)
-    assert col["ticks"] == TICKS
+def test_table_column_reports_means_ticks_counters_and_regrets(w):
+    cfg = small_cfg()
+    col = mpc_table_column(cfg, w, 60.0, n_ticks=TICKS - 10)
+    assert col["ticks"] == TICKS - 10
     assert col["objective"] == pytest.approx(col["ace2_mean"] + 60.0 * col["e2_mean"])
-    assert col["solves"] >= TICKS and col.get("solve_failures", 0.0) == 0.0
+    assert col["solves"] >= TICKS - 10 and col.get("solve_failures", 0.0) == 0.0
     assert all(isinstance(v, float) for v in col.values())
+    # each causal controller on the same ticks from the same state, with the given table
+    table = np.full(cfg.lookup.bins, 30.0)
+    pjm = simulate(build_controller(cfg, "pjm"), w[:TICKS - 10], Plant.from_config(cfg),
+                   PlantState.from_config(cfg))
+    j_pjm = objective(pjm, 60.0, cfg.bes.energy_mwh)
+    assert col["objective_pjm"] == pytest.approx(j_pjm, rel=1e-12)
+    assert col["regret_pjm"] == pytest.approx((j_pjm - col["objective"]) / col["objective"])
+    other = mpc_table_column(cfg, w, 60.0, n_ticks=TICKS - 10, table=table)
+    assert other["objective_lookup"] != col["objective_lookup"]
+    assert other["objective_pjm"] == col["objective_pjm"]
+    assert {f"regret_{c}" for c in ("lookup", "lqr", "pjm")} <= set(col)
 
 
 def write_inputs(tmp_path, n, nan_at=None):

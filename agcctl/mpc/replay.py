@@ -135,7 +135,8 @@ def simulate_mpc(cfg: Config, w: np.ndarray, n_ticks: int | None = None, *,
 
 
 def regrets(cfg: Config, w: np.ndarray, run: MpcRun,
-            controllers: tuple[str, ...] = BASELINES) -> dict[str, dict[str, float]]:
+            controllers: tuple[str, ...] = BASELINES,
+            table: np.ndarray | None = None) -> dict[str, dict[str, float]]:
     """Run causal controllers on the same ticks and state; their J and regret vs the MPC.
 
     Args:
@@ -145,6 +146,7 @@ def regrets(cfg: Config, w: np.ndarray, run: MpcRun,
             are used).
         run: The MPC run.
         controllers: Controller names.
+        table: f_SoC table of the lookup controller; None means its configured source.
 
     Returns:
         Per controller: ``ace2_mean``, ``e2_mean``, ``objective`` J and
@@ -155,7 +157,8 @@ def regrets(cfg: Config, w: np.ndarray, run: MpcRun,
     j_mpc = run.objective
     out = {}
     for name in controllers:
-        result = simulate(build_controller(cfg, name), np.asarray(w)[:n], plant, run.state)
+        controller = build_controller(cfg, name, table if name == "lookup" else None)
+        result = simulate(controller, np.asarray(w)[:n], plant, run.state)
         j = objective(result, run.soc_weight, run.energy_mwh)
         out[name] = {"ace2_mean": ace2_mean(result["p_ace"]),
                      "e2_mean": e2_mean(result["soc"], run.energy_mwh), "objective": j,
@@ -163,30 +166,42 @@ def regrets(cfg: Config, w: np.ndarray, run: MpcRun,
     return out
 
 
-def mpc_table_column(cfg: Config, w_test: np.ndarray, w_e: float) -> dict[str, float]:
-    """The MPC column of the performance table for one storage size.
+def mpc_table_column(cfg: Config, w_test: np.ndarray, w_e: float, *,
+                     table: np.ndarray | None = None, n_ticks: int | None = None,
+                     progress: bool = False) -> dict[str, float]:
+    """The MPC column of the performance table for one storage size, with the regrets.
 
-    Replays the MPC with w_e on ``w_test`` from the config's initial state. The run covers
-    the first ``len(w_test) − N`` ticks (the last N ticks are only read ahead), reported as
-    ``ticks``; compare the causal controllers on the same ticks.
+    Replays the MPC with w_e on ``w_test`` from the config's initial state for ``n_ticks``
+    ticks (reading N ticks further ahead), then runs PJM, LQR and the lookup controller
+    (with ``table``) on the same ticks from the same state.
 
-    Cost: one OSQP solve per tick (``replan_ticks`` = 1), about 5 ms per tick on a busy
-    2-core machine, so about 55 min for 15 test days (648,000 ticks) per storage size;
-    ``docs/mpc.md`` has the measured figures.
+    Cost: one OSQP solve per tick (``replan_ticks`` = 1), a few ms each (``docs/mpc.md``
+    has the measured figures), so minutes per simulated day.
 
     Args:
         cfg: Configuration of the storage size.
         w_test: Uncorrected ACE of the test period (MW).
         w_e: SoC weight of the objective (≥ 0).
+        table: The lookup controller's f_SoC table; None means its configured source.
+        n_ticks: Ticks to replay; None means ``len(w_test) − N``.
+        progress: Show a progress bar on stderr.
 
     Returns:
-        ``ace2_mean`` (MW²), ``e2_mean`` (MWh²), ``objective`` (MW²), ``ticks``, and the
+        ``ace2_mean`` (MW²), ``e2_mean`` (MWh²), ``objective`` J (MW²), ``ticks``, the
         controller's counters (``solves``, ``solve_failures``, ``time_limit``,
-        ``fallback_plan_moves``, ``fallback_pjm_moves``, ...).
+        ``fallback_plan_moves``, ``fallback_pjm_moves``, ...), and for each causal
+        controller c ``objective_<c>`` and ``regret_<c>`` = (J_c − J_mpc) / J_mpc.
+
+    Raises:
+        AgcctlError: If ``w_test`` cannot cover ``n_ticks`` plus the horizon, or on the
+            bad input :func:`simulate_mpc` rejects.
     """
-    run = simulate_mpc(cfg, w_test, soc_weight=w_e)
+    run = simulate_mpc(cfg, w_test, n_ticks, soc_weight=w_e, progress=progress)
     out = {"ace2_mean": ace2_mean(run.result["p_ace"]),
            "e2_mean": e2_mean(run.result["soc"], run.energy_mwh), "objective": run.objective,
            "ticks": float(len(run.result))}
     out.update({k: float(v) for k, v in sorted(run.stats.counts.items())})
+    for name, row in regrets(cfg, w_test, run, table=table).items():
+        out[f"objective_{name}"] = row["objective"]
+        out[f"regret_{name}"] = row["regret"]
     return out

@@ -109,7 +109,45 @@ def format_text(rows: list[dict[str, Any]]) -> str:
                 theirs = "–" if paper is None else f"{paper[index][other]:+.1f}"
                 cells.append(f"{ours:+.1f} [{theirs}]")
         lines.append(f"{row['label']:13s} " + " ".join(f"{c:>{width}s}" for c in cells))
+    if has_regrets(rows):
+        lines += ["", MPC_NOTE, REGRET_HEADING]
+        lines.append(" ".join(f"{h:>{w}s}" if i else f"{h:13s}"
+                              for i, (h, w) in enumerate(zip(regret_heads(), REGRET_WIDTHS))))
+        for row in rows:
+            cells = regret_cells(row)
+            lines.append(" ".join(f"{c:>{w}s}" if i else f"{c:13s}"
+                                  for i, (c, w) in enumerate(zip(cells, REGRET_WIDTHS))))
     return "\n".join(lines) + "\n"
+
+
+MPC_NOTE = ("mpc: the hindsight MPC (perfect forecast) runs on the first ticks of the test "
+            "split only (column ticks below); its ACE² and e² are over those ticks.")
+REGRET_HEADING = ("J = mean P_ace² + w_e·mean e² (10³ MW²) on the MPC's ticks, and regret "
+                  "(J − J_mpc)/J_mpc, %")
+REGRET_WIDTHS = (13, 8, 9, 11, 9, 9, 16, 11, 11, 10)
+
+
+def has_regrets(rows: list[dict[str, Any]]) -> bool:
+    """Whether the rows carry the MPC column with regrets (``agcctl table --with-mpc``)."""
+    return any("regret_proposed" in row["metrics"].get("mpc", {}) for row in rows)
+
+
+def regret_heads() -> list[str]:
+    """Headings of the regret table."""
+    return (["BES", "ticks", "J mpc"] + [f"J {c}" for c in BUILTIN_COLUMNS]
+            + [f"regret {c}" for c in BUILTIN_COLUMNS] + ["fallbacks"])
+
+
+def regret_cells(row: dict[str, Any]) -> list[str]:
+    """One size's regret-table cells (empty when the size has no MPC column)."""
+    mpc = row["metrics"].get("mpc", {})
+    if "regret_proposed" not in mpc:
+        return [row["label"]] + [""] * (len(REGRET_WIDTHS) - 1)
+    fallbacks = mpc.get("fallback_plan_moves", 0.0) + mpc.get("fallback_pjm_moves", 0.0)
+    return ([row["label"], f"{mpc['ticks']:,.0f}", f"{mpc['objective'] * 1e-3:.2f}"]
+            + [f"{mpc[f'objective_{c}'] * 1e-3:.2f}" for c in BUILTIN_COLUMNS]
+            + [f"{100 * mpc[f'regret_{c}']:+.1f}" for c in BUILTIN_COLUMNS]
+            + [f"{fallbacks:,.0f}"])
 
 
 def _flat_columns(rows: list[dict[str, Any]]) -> list[tuple[str, str, str]]:
@@ -119,12 +157,18 @@ def _flat_columns(rows: list[dict[str, Any]]) -> list[tuple[str, str, str]]:
         out += [(f"{index} {n}", "metrics", n) for n in columns(rows)]
         out += [(f"{index} {n} paper", "paper", n) for n in BUILTIN_COLUMNS]
         out += [(f"{index} improvement vs {o} %", "improvement_pct", o) for o in BASELINES]
+    if has_regrets(rows):
+        out += [(f"mpc {key}_{c}", "mpc", f"{key}_{c}") for key in ("objective", "regret")
+                for c in BUILTIN_COLUMNS]
+        out += [("mpc objective", "mpc", "objective"), ("mpc ticks", "mpc", "ticks")]
     return out
 
 
 def _flat_value(row: dict[str, Any], index: str, source: str, key: str) -> float | None:
     if source == "improvement_pct":
         return row["improvement_pct"][index][key]
+    if source == "mpc":
+        return row["metrics"].get("mpc", {}).get(key)
     block = row[source] or {}
     return block.get(key, {}).get(index)
 
@@ -165,6 +209,11 @@ def to_markdown(rows: list[dict[str, Any]]) -> str:
         lines.append(f"| {row['label']} | " + " | ".join(cells) + " |")
     lines += ["", "Improvement = 100·(other − Proposed)/other: positive when Proposed is "
               "smaller."]
+    if has_regrets(rows):
+        heads = regret_heads()
+        lines += ["", MPC_NOTE, "", REGRET_HEADING + ":", "",
+                  "| " + " | ".join(heads) + " |", "|---|" + "---:|" * (len(heads) - 1)]
+        lines += ["| " + " | ".join(regret_cells(row)) + " |" for row in rows]
     return "\n".join(lines) + "\n"
 
 

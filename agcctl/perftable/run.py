@@ -44,9 +44,10 @@ from agcctl.training.train import (
 )
 from agcctl.training.tuning import TuningResult, check_grid, tune_soc_weight
 
-ColumnFn = Callable[[Config, np.ndarray], Mapping[str, float]]
-"""An extra table column: ``fn(cfg, test_ace) -> metrics`` with at least ``ace2_mean``
-(MW²) and ``e2_mean`` (MWh²), run on the test split from the config's initial state."""
+ColumnFn = Callable[[Config, np.ndarray, float, np.ndarray], Mapping[str, float]]
+"""An extra table column: ``fn(cfg, test_ace, soc_weight, f_soc) -> metrics`` with at least
+``ace2_mean`` (MW²) and ``e2_mean`` (MWh²), run on the test split from the config's initial
+state; ``soc_weight`` is the size's w_e and ``f_soc`` its trained table."""
 
 BUILTIN_COLUMNS = {"proposed": "lookup", "lqr": "lqr", "pjm": "pjm"}
 """Table columns of the built-in controllers: column name -> controller name."""
@@ -204,7 +205,8 @@ def run_size(cfg: Config, data: SplitData, profile: Profile, cache: TableCache,
                                     table.f_soc if controller == "lookup" else None)
                for column, controller in BUILTIN_COLUMNS.items()}
     for column, fn in (extra_columns or {}).items():
-        metrics[column] = {k: float(v) for k, v in fn(cfg, w_test).items()}
+        metrics[column] = {k: float(v) for k, v in
+                           fn(cfg, w_test, float(soc_weight), table.f_soc).items()}
     return SizeResult(cfg, float(soc_weight), tuning, table, metrics, cached,
                       time.perf_counter() - started)
 

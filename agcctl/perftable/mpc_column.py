@@ -1,0 +1,54 @@
+"""The hindsight-MPC column of the performance table and the regret of each controller.
+
+The MPC replays the first ``mpc.table_days`` days of the test split (one OSQP solve per
+tick, so minutes per day; the full 15 test days would take hours per size). The causal
+controllers are run again on exactly those ticks from the same initial state, with the
+size's w_e and trained table, so that J = mean P_ace² + w_e·mean e² and the regret
+(J − J_mpc)/J_mpc compare like with like.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agcctl.config import Config
+from agcctl.errors import ConfigError
+from agcctl.perftable.run import BUILTIN_COLUMNS, ColumnFn
+
+SECONDS_PER_DAY = 86_400.0
+
+
+def mpc_ticks(cfg: Config, days: float | None = None) -> int:
+    """Ticks the MPC column replays: ``days`` (default ``mpc.table_days``) at the tick."""
+    days = cfg.mpc.table_days if days is None else days
+    if not (np.isfinite(days) and days > 0):
+        raise ConfigError(f"--mpc-days {days}: expected a positive number of days")
+    return max(1, round(days * SECONDS_PER_DAY / cfg.simulation.dt_s))
+
+
+def mpc_column(days: float | None = None, progress: bool = False) -> ColumnFn:
+    """A :data:`~agcctl.perftable.run.ColumnFn` for the MPC column.
+
+    Args:
+        days: Test days to replay from the start of the test split; None means each
+            size's ``mpc.table_days``.
+        progress: Show a progress bar per size.
+
+    Returns:
+        The column function. Its metrics are those of
+        :func:`agcctl.mpc.replay.mpc_table_column`, with the causal controllers named by
+        their table column (``regret_proposed``, ``regret_lqr``, ``regret_pjm``, and
+        ``objective_…``).
+    """
+    from agcctl.mpc.replay import mpc_table_column  # cvxpy/OSQP only when asked for
+
+    def column(cfg: Config, w_test: np.ndarray, soc_weight: float,
+               f_soc: np.ndarray) -> dict[str, float]:
+        metrics = mpc_table_column(cfg, w_test, soc_weight, table=f_soc,
+                                   n_ticks=mpc_ticks(cfg, days), progress=progress)
+        for name, controller in BUILTIN_COLUMNS.items():
+            for key in ("objective", "regret"):
+                metrics[f"{key}_{name}"] = metrics.pop(f"{key}_{controller}")
+        return metrics
+
+    return column
