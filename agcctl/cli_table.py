@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import tempfile
 import time
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
@@ -20,7 +21,14 @@ from agcctl.errors import ConfigError
 from agcctl.fsoc_file import save_table
 from agcctl.parallel import Executor, make_executor, progress_enabled
 from agcctl.perftable.mpc_column import mpc_column, mpc_ticks
-from agcctl.perftable.profiles import PROFILES, Profile, SplitData, load_split, load_training
+from agcctl.perftable.profiles import (
+    PROFILES,
+    Profile,
+    SplitData,
+    load_real_splits,
+    load_split,
+    load_training,
+)
 from agcctl.perftable.regress import (
     DEFAULT_RTOL,
     baseline_document,
@@ -125,6 +133,13 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     tb.add_argument("--no-cache", action="store_true", help="recompute everything")
     tb.add_argument("--out", metavar="DIR", type=Path, default=None,
                     help="output folder (default out/table-<profile>)")
+    tb.add_argument("--real-data", action="store_true",
+                    help="the real-data table: train on the real-RegD ACE of 2016-03-01..05, "
+                    "test on 2016-03-06..07 and on the July 2020 days, one report folder "
+                    "each (docs/real-data.md); needs the real PJM files")
+    tb.add_argument("--pjm-dir", type=Path, default=None,
+                    help="folder of the real PJM files for --real-data (default "
+                    "../shared/data/pjm or $AGCCTL_PJM_DATA)")
     tb.add_argument("--with-mpc", action="store_true",
                     help="add the hindsight MPC column and each controller's regret "
                     "(J - J_mpc)/J_mpc on the MPC's ticks (docs/mpc.md; minutes per size)")
@@ -234,18 +249,26 @@ def _configs(sizes: str | None) -> list[Config]:
 
 def _table_run(args: argparse.Namespace, profile: Profile, configs: list[Config],
                cache_dir: Path | None, tune: bool, grid: list[float] | None,
-               check: Callable[[SplitData], None] | None = None,
-               extra_columns: Mapping[str, ColumnFn] | None = None) -> TableRun:
-    """Connect, load and check the data (every size must fit its window), then run."""
+               data: SplitData, extra_columns: Mapping[str, ColumnFn] | None = None
+               ) -> TableRun:
+    """Connect, check that every size fits its window, then run."""
     with _executing(args) as executor:
-        data = load_split(profile, args.data, args.train_days)
         for cfg in configs:
             window_starts(data.train.values.size, cfg.training.window_ticks, 1)
-        if check is not None:
-            check(data)
         return run_table(configs, data, profile, cache_dir=cache_dir, executor=executor,
                          tune=tune, grid=grid, extra_columns=extra_columns,
                          progress=progress_enabled(not args.no_progress))
+
+
+def _table_data(args: argparse.Namespace, profile: Profile) -> dict[str, SplitData]:
+    """The data of ``agcctl table``: one split, or the real-data track's two test splits."""
+    if not args.real_data:
+        if args.pjm_dir is not None:
+            raise ConfigError("--pjm-dir: only with --real-data")
+        return {"": load_split(profile, args.data, args.train_days)}
+    if args.data is not None or args.train_days is not None:
+        raise ConfigError("--real-data: its splits are fixed; drop --data and --train-days")
+    return load_real_splits(args.pjm_dir)
 
 
 def _mpc_columns(args: argparse.Namespace, configs: list[Config]
@@ -257,13 +280,14 @@ def _mpc_columns(args: argparse.Namespace, configs: list[Config]
         return {}, lambda data: None
 
     def check(data: SplitData) -> None:
+        size = data.test.pieces()[0].size
         for cfg in configs:
             need = mpc_ticks(cfg, args.mpc_days) + cfg.mpc.horizon_ticks
-            if need > data.test.values.size:
+            if need > size:
                 raise ConfigError(
                     f"--with-mpc: {cfg.name} replays {mpc_ticks(cfg, args.mpc_days):,} ticks "
-                    f"with a {cfg.mpc.horizon_ticks}-tick horizon, which needs {need:,} test "
-                    f"ticks, but the test split has {data.test.values.size:,}; lower "
+                    f"with a {cfg.mpc.horizon_ticks}-tick horizon, which needs {need:,} "
+                    f"contiguous test ticks, but {data.test.split} has {size:,}; lower "
                     "--mpc-days")
 
     for cfg in configs:
@@ -274,12 +298,7 @@ def _mpc_columns(args: argparse.Namespace, configs: list[Config]
 
 def cmd_table(args: argparse.Namespace) -> int:
     """Run ``agcctl table``."""
-    from agcctl.perftable.figures import (  # matplotlib: only when plotting
-        check_trace_day,
-        plot_fsoc,
-        plot_pareto,
-        plot_trace,
-    )
+    from agcctl.perftable.figures import check_trace_day  # matplotlib: only when plotting
 
     profile = PROFILES[args.profile]
     configs = _configs(args.sizes)
@@ -287,20 +306,33 @@ def cmd_table(args: argparse.Namespace) -> int:
     trace_cfg = configs[0] if args.trace_size is None else load_config(args.trace_size)
     if trace_cfg.name not in [c.name for c in configs]:
         raise ConfigError(f"--trace-size {args.trace_size}: not one of the table's sizes")
-    cache_dir = None if args.no_cache else (args.cache or default_cache_dir())
-    started = time.perf_counter()
     mpc, check_mpc = _mpc_columns(args, configs)
-
-    def check(data: SplitData) -> None:
-        check_trace_day(data.test.values.size, args.trace_day)
+    datasets = _table_data(args, profile)
+    for data in datasets.values():
+        check_trace_day(data.test.pieces()[0].size, args.trace_day)
         check_mpc(data)
+    out = args.out or Path("out") / ("table-real" if args.real_data else f"table-{profile.name}")
+    with contextlib.ExitStack() as stack:
+        cache_dir = None if args.no_cache else (args.cache or default_cache_dir())
+        if cache_dir is None and len(datasets) > 1:  # train once for all test splits
+            cache_dir = Path(stack.enter_context(tempfile.TemporaryDirectory()))
+        for name, data in datasets.items():
+            started = time.perf_counter()
+            run = _table_run(args, profile, configs, cache_dir, not args.no_tune, grid, data,
+                             mpc)
+            _report_table(args, run, trace_cfg, out / name, time.perf_counter() - started,
+                          None if args.no_cache else cache_dir)
+    return 0
 
-    run = _table_run(args, profile, configs, cache_dir, not args.no_tune, grid, check, mpc)
-    seconds = time.perf_counter() - started
-    out = args.out or Path("out") / f"table-{profile.name}"
+
+def _report_table(args: argparse.Namespace, run: TableRun, trace_cfg: Config, out: Path,
+                  seconds: float, cache_dir: Path | None) -> None:
+    """Write the tables, reports and figures of one table run and print the table."""
+    from agcctl.perftable.figures import plot_fsoc, plot_pareto, plot_trace
+
     trace_size = next(s for s in run.sizes if s.cfg.name == trace_cfg.name)
-    figures = [plot_trace(trace_size.cfg, trace_size.table.f_soc, run.data.test.values,
-                          args.trace_day, out / "trace.png"),
+    figures = [plot_trace(trace_size.cfg, trace_size.table.f_soc,
+                          run.data.test.pieces()[0], args.trace_day, out / "trace.png"),
                plot_fsoc(run.sizes, out / "fsoc.png")]
     figures += [plot_pareto(s.cfg, s.tuning, out / f"pareto-{s.cfg.name}.png")
                 for s in run.sizes if s.tuning is not None]
@@ -309,15 +341,16 @@ def cmd_table(args: argparse.Namespace) -> int:
     document = run_document(run)
     paths = write_reports(document, out)
     train_split, test_split = run.data.train, run.data.test
-    print(f"profile {profile.name} · {train_split.source} · train {train_split.values.size:,}"
-          f" ticks from {train_split.start} · test {test_split.values.size:,} ticks from "
-          f"{test_split.start} · {seconds:.0f} s")
+    pieces = len(test_split.breaks) + 1
+    print(f"profile {run.profile.name} · {train_split.source} · train "
+          f"{train_split.values.size:,} ticks from {train_split.start} · {test_split.split} "
+          f"{test_split.values.size:,} ticks from {test_split.start}"
+          + (f" in {pieces} pieces" if pieces > 1 else "") + f" · {seconds:.0f} s")
     print(format_text(document["rows"]), end="")
     cached = [s.cfg.name for s in run.sizes if s.cached]
-    if cached:
+    if cached and cache_dir is not None:
         print(f"tables from the cache ({cache_dir}): {', '.join(cached)}")
     print("wrote " + ", ".join(str(p) for p in paths + figures))
-    return 0
 
 
 def cmd_regress(args: argparse.Namespace) -> int:
@@ -330,7 +363,8 @@ def cmd_regress(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     grid = parse_weights(args.soc_weights) if args.soc_weights is not None else None
     configs = _configs(args.sizes)
-    run = _table_run(args, profile, configs, None, True, grid)
+    run = _table_run(args, profile, configs, None, True, grid,
+                     load_split(profile, args.data, args.train_days))
     current = baseline_document(run_document(run))
     seconds = time.perf_counter() - started
     if args.out is not None:

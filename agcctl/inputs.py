@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from agcctl.data.readers import read_signals
+from agcctl.data.readers import read_signals, segment_starts
 from agcctl.data.synthetic import default_dataset, train_test_split
 from agcctl.errors import DataError
 
@@ -21,34 +21,49 @@ TRAIN_DAYS = 30.0
 
 @dataclass(frozen=True)
 class AceSeries:
-    """A contiguous uncorrected-ACE series at the 2-s tick.
+    """An uncorrected-ACE series at the 2-s tick: one contiguous piece, or several.
 
     Attributes:
-        values: ACE per tick (MW), float64.
+        values: ACE per tick (MW), float64, the pieces one after the other.
         start: Timestamp of the first tick.
         source: Human-readable origin (file name or "synthetic default").
-        split: The part of the data it is (``train``, ``test`` or ``all``).
+        split: The part of the data it is (``train``, ``test``, ``all`` or a named split).
+        breaks: Positions in ``values`` where a new contiguous piece starts (after a gap in
+            time); empty for one contiguous series.
     """
 
     values: np.ndarray
     start: pd.Timestamp
     source: str
     split: str
+    breaks: tuple[int, ...] = ()
+
+    @classmethod
+    def from_frame(cls, frame: pd.DataFrame, source: str, split: str) -> AceSeries:
+        """The series of a frame with column ``ace_mw`` on a DatetimeIndex (gaps = breaks)."""
+        return cls(frame["ace_mw"].to_numpy(dtype=np.float64), frame.index[0], source, split,
+                   tuple(int(b) for b in segment_starts(frame.index)))
+
+    def pieces(self) -> list[np.ndarray]:
+        """The contiguous pieces of ``values``, in time order."""
+        return np.split(self.values, list(self.breaks))
 
 
-def load_ace_frame(data: str | Path | None) -> tuple[pd.DataFrame, str]:
+def load_ace_frame(data: str | Path | None, allow_segments: bool = False
+                   ) -> tuple[pd.DataFrame, str]:
     """Load an ACE frame: the synthetic default dataset, or a validated file with ``ace_mw``.
 
     Args:
         data: Path of a canonical long file (CSV or parquet with ``timestamp`` and
             ``ace_mw``), or None for the embedded synthetic dataset.
+        allow_segments: Accept a file with gaps in time (several contiguous pieces).
 
     Returns:
         ``(frame, source)``: a frame with a 2-s DatetimeIndex and column ``ace_mw``.
 
     Raises:
         DataError: If the file is unreadable, fails validation, has no ``ace_mw`` column or
-            is not one contiguous series.
+            is not one contiguous series (unless ``allow_segments``).
     """
     if data is None:
         return default_dataset(), "synthetic default"
@@ -59,7 +74,7 @@ def load_ace_frame(data: str | Path | None) -> tuple[pd.DataFrame, str]:
             "simulation needs uncorrected ACE in MW"
         )
     segments = signals.segments()
-    if len(segments) > 1:
+    if len(segments) > 1 and not allow_segments:
         raise DataError(f"{data}: ACE has {len(segments)} separate segments; a run needs "
                         "one contiguous series")
     return signals.frame[["ace_mw"]], Path(data).name
@@ -92,4 +107,4 @@ def load_ace(data: str | Path | None, split: str | None = None,
             raise DataError(f"{source}: cannot split {train_days:g} training days: {exc}; "
                             "use --split all") from None
         frame = train if split == "train" else test
-    return AceSeries(frame["ace_mw"].to_numpy(dtype=np.float64), frame.index[0], source, split)
+    return AceSeries.from_frame(frame, source, split)

@@ -110,14 +110,25 @@ class SignalData:
         Returns:
             The pieces in time order (one piece when the data has no breaks).
         """
-        t = self.frame.index.to_numpy()
-        cuts = np.flatnonzero(np.diff(t) != np.timedelta64(STEP_S, "s")) + 1
-        bounds = np.r_[0, cuts, len(t)]
+        bounds = np.r_[0, segment_starts(self.frame.index), len(self.frame)]
         return [self.frame.iloc[a:b] for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
 
     def days(self) -> list[dt.date]:
         """Return the calendar days that have at least one sample, in order."""
         return [d.date() for d in self.frame.index.normalize().unique()]
+
+
+def segment_starts(index: pd.DatetimeIndex) -> np.ndarray:
+    """Positions where a new contiguous piece starts (the step is not exactly 2 s).
+
+    Args:
+        index: Timestamps in time order.
+
+    Returns:
+        Positions > 0, ascending; empty when the series is one contiguous piece.
+    """
+    t = index.to_numpy()
+    return np.flatnonzero(np.diff(t) != np.timedelta64(STEP_S, "s")) + 1
 
 
 @dataclass

@@ -5,9 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-import pandas as pd
-
 from agcctl.data.synthetic import default_dataset, train_test_split
 from agcctl.errors import DataError
 from agcctl.inputs import AceSeries, load_ace_frame
@@ -63,16 +60,19 @@ def load_split(profile: Profile, data: str | Path | None = None,
         train_days: Days of the training split; None means the profile's.
 
     Returns:
-        The two contiguous series.
+        The two series: the training split contiguous, the test split contiguous or in
+        several pieces where the file has gaps in time (each piece is run from the initial
+        state, see :func:`agcctl.perftable.run.test_metrics`).
 
     Raises:
-        DataError: If the data cannot be read or split into two non-empty parts.
+        DataError: If the data cannot be read or split into two non-empty parts, or the
+            training split has a gap.
 
     """
     if data is None:
         frame, source = default_dataset(n_days=profile.days), "synthetic default"
     else:
-        frame, source = load_ace_frame(data)
+        frame, source = load_ace_frame(data, allow_segments=True)
     days = profile.train_days if train_days is None else train_days
     try:
         train, test = train_test_split(frame, days)
@@ -80,7 +80,13 @@ def load_split(profile: Profile, data: str | Path | None = None,
         raise DataError(f"{source}: cannot split {days:g} training days: {exc}") from None
     if len(train) == 0:
         raise DataError(f"{source}: the training split is empty")
-    return SplitData(_series(train, source, "train"), _series(test, source, "test"))
+    split = SplitData(AceSeries.from_frame(train, source, "train"),
+                      AceSeries.from_frame(test, source, "test"))
+    if split.train.breaks:
+        at = train.index[split.train.breaks[0]]
+        raise DataError(f"{source}: the {days:g} training days have a gap in time before "
+                        f"{at}; training needs one contiguous series")
+    return split
 
 
 def load_training(data: str | Path | None = None, train_days: float | None = None
@@ -101,9 +107,33 @@ def load_training(data: str | Path | None = None, train_days: float | None = Non
     """
     if data is not None and train_days is None:
         frame, source = load_ace_frame(data)
-        return _series(frame, source, "all")
+        return AceSeries.from_frame(frame, source, "all")
     return load_split(PROFILES["full"], data, train_days).train
 
 
-def _series(frame: pd.DataFrame, source: str, split: str) -> AceSeries:
-    return AceSeries(frame["ace_mw"].to_numpy(dtype=np.float64), frame.index[0], source, split)
+REAL_TESTS = ("test_2016", "test_2020")
+"""Test splits of the real-data table (docs/real-data.md)."""
+
+
+def load_real_splits(data_dir: str | Path | None = None) -> dict[str, SplitData]:
+    """The real-data table's data: train on March 2016, test on 2016 and on July 2020.
+
+    Args:
+        data_dir: Folder of the real PJM files; default
+            :func:`agcctl.data.pjm_files.pjm_dir`.
+
+    Returns:
+        ``{"test_2016": …, "test_2020": …}``, both with the same training split
+        (2016-03-01 … 05); ``test_2020`` has two pieces (07-16 … 17 and 07-22).
+
+    Raises:
+        DataError: If a real file is missing or invalid.
+
+    """
+    from agcctl.data.real_ace import real_data_splits  # the real files: only when asked for
+
+    frames = real_data_splits(data_dir=data_dir)
+    source = "real-RegD ACE"
+    train = AceSeries.from_frame(frames["train"], source, "train")
+    return {name: SplitData(train, AceSeries.from_frame(frames[name], source, name))
+            for name in REAL_TESTS}

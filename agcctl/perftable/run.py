@@ -46,8 +46,9 @@ from agcctl.training.tuning import TuningResult, check_grid, tune_soc_weight
 
 ColumnFn = Callable[[Config, np.ndarray, float, np.ndarray], Mapping[str, float]]
 """An extra table column: ``fn(cfg, test_ace, soc_weight, f_soc) -> metrics`` with at least
-``ace2_mean`` (MW²) and ``e2_mean`` (MWh²), run on the test split from the config's initial
-state; ``soc_weight`` is the size's w_e and ``f_soc`` its trained table."""
+``ace2_mean`` (MW²) and ``e2_mean`` (MWh²), run on the test split (its first contiguous
+piece) from the config's initial state; ``soc_weight`` is the size's w_e and ``f_soc`` its
+trained table."""
 
 BUILTIN_COLUMNS = {"proposed": "lookup", "lqr": "lqr", "pjm": "pjm"}
 """Table columns of the built-in controllers: column name -> controller name."""
@@ -94,18 +95,34 @@ class TableRun:
         """Source, start, ticks and fingerprint of both splits (JSON-ready)."""
         return {split.split: {"source": split.source, "start": str(split.start),
                               "ticks": int(split.values.size),
+                              "pieces": len(split.breaks) + 1,
                               "fingerprint": data_fingerprint(split.values)}
                 for split in (self.data.train, self.data.test)}
 
 
-def test_metrics(cfg: Config, w: np.ndarray, controller: str,
+def test_metrics(cfg: Config, pieces: Sequence[np.ndarray], controller: str,
                  table: np.ndarray | None = None) -> dict[str, float]:
-    """Every metric of :func:`agcctl.metrics.compute_metrics` for one controller over ``w``."""
-    result = simulate_fast(build_controller(cfg, controller, table), w, Plant.from_config(cfg),
-                           PlantState.from_config(cfg))
+    """Every metric of :func:`agcctl.metrics.compute_metrics` for one controller.
+
+    Each contiguous piece of the test series is run from the config's initial state (the
+    loop state cannot be carried across a gap in time); the metrics are over all ticks of
+    all pieces, so a piece counts by its length.
+
+    Args:
+        cfg: The size's configuration.
+        pieces: Uncorrected ACE (MW) of each contiguous piece.
+        controller: Controller name.
+        table: f_SoC table of the lookup controller.
+
+    Returns:
+        The metrics by name.
+    """
+    plant, state = Plant.from_config(cfg), PlantState.from_config(cfg)
+    runs = [simulate_fast(build_controller(cfg, controller, table), w, plant, state)
+            for w in pieces]
     bes = cfg.bes
     return compute_metrics(
-        {name: result[name] for name in ("p_ace", "regd", "pe", "soc")},
+        {name: np.concatenate([r[name] for r in runs]) for name in ("p_ace", "regd", "pe", "soc")},
         energy_mwh=bes.energy_mwh, power_mw=bes.power_mw,
         soc_min_mwh=bes.soc_min_fraction * bes.energy_mwh,
         soc_max_mwh=bes.soc_max_fraction * bes.energy_mwh, dt_s=cfg.simulation.dt_s)
@@ -186,7 +203,7 @@ def run_size(cfg: Config, data: SplitData, profile: Profile, cache: TableCache,
 
     """
     started = time.perf_counter()
-    w_train, w_test = data.train.values, data.test.values
+    w_train, test_pieces = data.train.values, data.test.pieces()
     tuning = None
     soc_weight = cfg.training.soc_weight
     if tune:
@@ -201,12 +218,12 @@ def run_size(cfg: Config, data: SplitData, profile: Profile, cache: TableCache,
     table, cached = cache.table(cfg, settings, w_train, lambda: train(
         cfg, w_train, soc_weight=soc_weight, stride=profile.stride, executor=executor,
         progress=progress, data_source=data.train.source))
-    metrics = {column: test_metrics(cfg, w_test, controller,
+    metrics = {column: test_metrics(cfg, test_pieces, controller,
                                     table.f_soc if controller == "lookup" else None)
                for column, controller in BUILTIN_COLUMNS.items()}
     for column, fn in (extra_columns or {}).items():
         metrics[column] = {k: float(v) for k, v in
-                           fn(cfg, w_test, float(soc_weight), table.f_soc).items()}
+                           fn(cfg, test_pieces[0], float(soc_weight), table.f_soc).items()}
     return SizeResult(cfg, float(soc_weight), tuning, table, metrics, cached,
                       time.perf_counter() - started)
 
