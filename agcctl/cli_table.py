@@ -328,7 +328,7 @@ def cmd_table(args: argparse.Namespace) -> int:
 def _report_table(args: argparse.Namespace, run: TableRun, trace_cfg: Config, out: Path,
                   seconds: float, cache_dir: Path | None) -> None:
     """Write the tables, reports and figures of one table run and print the table."""
-    from agcctl.perftable.figures import plot_fsoc, plot_pareto, plot_trace
+    from agcctl.perftable.figures import plot_fsoc, plot_pareto, plot_regret, plot_trace
 
     trace_size = next(s for s in run.sizes if s.cfg.name == trace_cfg.name)
     figures = [plot_trace(trace_size.cfg, trace_size.table.f_soc,
@@ -336,6 +336,8 @@ def _report_table(args: argparse.Namespace, run: TableRun, trace_cfg: Config, ou
                plot_fsoc(run.sizes, out / "fsoc.png")]
     figures += [plot_pareto(s.cfg, s.tuning, out / f"pareto-{s.cfg.name}.png")
                 for s in run.sizes if s.tuning is not None]
+    if "mpc" in run.sizes[0].metrics:
+        figures.append(plot_regret(run.sizes, out / "regret.png"))
     for size in run.sizes:
         save_table(out / "tables" / f"{size.cfg.name}.npz", size.table)
     document = run_document(run)

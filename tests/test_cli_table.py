@@ -220,6 +220,7 @@ def test_table_with_mpc_adds_the_bound_and_the_regrets(ace_file, tmp_path, capsy
     assert min(mpc[f"regret_{c}"] for c in ("proposed", "lqr", "pjm")) > 0
     assert " | regret proposed | " in (out / "table.md").read_text()
     assert "mpc regret_proposed" in (out / "table.csv").read_text().splitlines()[0]
+    assert (out / "regret.png").stat().st_size > 10_000
 
 
 @pytest.mark.parametrize("args, message", [

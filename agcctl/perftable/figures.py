@@ -3,7 +3,8 @@
 - f_SoC of every size over the SoC fraction (paper Fig. 4);
 - ACE (as a 5-minute moving RMS, which keeps the three controllers apart) and SoC of the
   three controllers over one test day (paper Fig. 5);
-- the w_e tuning grid in the (mean P_ace², mean e²) plane with its Pareto front, per size.
+- the w_e tuning grid in the (mean P_ace², mean e²) plane with its Pareto front, per size;
+- with the MPC column, the regret of each controller per size.
 """
 
 from __future__ import annotations
@@ -142,4 +143,24 @@ def plot_pareto(cfg: Config, tuning: TuningResult, path: Path) -> Path:
     ax.set_title(f"w_e tuning, {cfg.bes.power_mw:g} MW / {cfg.bes.duration_min:g} min")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
+    return _save(fig, path)
+
+
+def plot_regret(sizes: list[SizeResult], path: Path) -> Path:
+    """Regret (J − J_mpc)/J_mpc of each controller per size, on the MPC's ticks (bars)."""
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    x = np.arange(len(sizes))
+    width = 0.8 / len(BUILTIN_COLUMNS)
+    for i, column in enumerate(BUILTIN_COLUMNS):
+        values = [100.0 * s.metrics["mpc"][f"regret_{column}"] for s in sizes]
+        ax.bar(x + (i - (len(BUILTIN_COLUMNS) - 1) / 2) * width, values, width,
+               label=LABELS[column])
+    ax.set_xticks(x, [f"{s.cfg.bes.power_mw:g} MW/{s.cfg.bes.duration_min:g} min"
+                      for s in sizes], fontsize=8)
+    ax.set_ylabel("regret (J − J_mpc)/J_mpc, %")
+    ticks = sorted({int(s.metrics["mpc"]["ticks"]) for s in sizes})
+    ax.set_title("Distance from the hindsight MPC bound, J = mean P_ace² + w_e·mean e² "
+                 f"({', '.join(f'{t:,}' for t in ticks)} ticks)", fontsize=9)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8)
     return _save(fig, path)
