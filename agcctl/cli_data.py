@@ -78,7 +78,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
                      help="folder for psd.png, histogram.png, autocorrelation.png")
     cal.add_argument("--write-params", type=Path, default=None, metavar="TOML",
                      help="write the fitted values into this parameter file (keeps comments)")
-    _add_pjm_dir(cal)
+    add_pjm_dir(cal)
     cal.set_defaults(func=cmd_calibrate)
 
     real = sub.add_parser(
@@ -90,7 +90,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
                       help="output file (default <cache>/real/real-ace-<split>.parquet)")
     _add_config(real)
     real.add_argument("--seed", type=int, default=None, help="base seed of the surrogate part")
-    _add_pjm_dir(real)
+    add_pjm_dir(real)
     real.set_defaults(func=cmd_real_ace)
 
 
@@ -100,9 +100,11 @@ def _add_config(parser: argparse.ArgumentParser) -> None:
                         "(default size-200mw-15min)")
 
 
-def _add_pjm_dir(parser: argparse.ArgumentParser) -> None:
+def add_pjm_dir(parser: argparse.ArgumentParser) -> None:
+    """Add ``--pjm-dir``, the folder of the real PJM files, to a command."""
     parser.add_argument("--pjm-dir", type=Path, default=None,
-                        help="folder of the real PJM files (default ../shared/data/pjm)")
+                        help="folder of the real PJM files (default ../shared/data/pjm or "
+                        "$AGCCTL_PJM_DATA)")
 
 
 def _add_read_options(parser: argparse.ArgumentParser) -> None:

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from agcctl.atomic import write_text_atomic
+from agcctl.cli_data import add_pjm_dir
 from agcctl.config import SIZE_NAMES, Config, load_config
 from agcctl.errors import ConfigError
 from agcctl.fsoc_file import save_table
@@ -136,10 +137,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     tb.add_argument("--real-data", action="store_true",
                     help="the real-data table: train on the real-RegD ACE of 2016-03-01..05, "
                     "test on 2016-03-06..07 and on the July 2020 days, one report folder "
-                    "each (docs/real-data.md); needs the real PJM files")
-    tb.add_argument("--pjm-dir", type=Path, default=None,
-                    help="folder of the real PJM files for --real-data (default "
-                    "../shared/data/pjm or $AGCCTL_PJM_DATA)")
+                    "each (docs/real-data.md); needs the real PJM files (--pjm-dir)")
+    add_pjm_dir(tb)
     tb.add_argument("--with-mpc", action="store_true",
                     help="add the hindsight MPC column and each controller's regret "
                     "(J - J_mpc)/J_mpc on the MPC's ticks (docs/mpc.md; minutes per size)")
@@ -282,16 +281,14 @@ def _mpc_columns(args: argparse.Namespace, configs: list[Config]
     def check(data: SplitData) -> None:
         size = data.test.pieces()[0].size
         for cfg in configs:
-            need = mpc_ticks(cfg, args.mpc_days) + cfg.mpc.horizon_ticks
+            ticks = mpc_ticks(cfg, args.mpc_days)
+            need = ticks + cfg.mpc.horizon_ticks
             if need > size:
                 raise ConfigError(
-                    f"--with-mpc: {cfg.name} replays {mpc_ticks(cfg, args.mpc_days):,} ticks "
-                    f"with a {cfg.mpc.horizon_ticks}-tick horizon, which needs {need:,} "
-                    f"contiguous test ticks, but {data.test.split} has {size:,}; lower "
-                    "--mpc-days")
+                    f"--with-mpc: {cfg.name} replays {ticks:,} ticks with a "
+                    f"{cfg.mpc.horizon_ticks}-tick horizon, which needs {need:,} contiguous "
+                    f"test ticks, but {data.test.split} has {size:,}; lower --mpc-days")
 
-    for cfg in configs:
-        mpc_ticks(cfg, args.mpc_days)
     column = mpc_column(args.mpc_days, progress_enabled(not args.no_progress))
     return {"mpc": column}, check
 
