@@ -16,12 +16,12 @@ import numpy as np
 
 from agcctl import __version__, cli_data, cli_mpc, cli_runtime, cli_table
 from agcctl.atomic import atomic_path, write_text_atomic
-from agcctl.config import SIZE_NAMES, Config, describe_fields, load_config
+from agcctl.config import SIZE_NAMES, describe_fields, load_config
 from agcctl.controllers.lookup import load_table
 from agcctl.errors import run_command
 from agcctl.inputs import SPLITS, load_ace
 from agcctl.lqr_design import STATE_NAMES, controller_gain, design_gain
-from agcctl.metrics import compute_metrics
+from agcctl.metrics import config_metrics
 from agcctl.simulate import simulate
 from agcctl.system import CONTROLLERS, Plant, PlantState, build_controller
 
@@ -88,15 +88,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _metrics(cfg: Config, result) -> dict[str, float]:
-    bes = cfg.bes
-    return compute_metrics(
-        result.frame(), energy_mwh=bes.energy_mwh, power_mw=bes.power_mw,
-        soc_min_mwh=bes.soc_min_fraction * bes.energy_mwh,
-        soc_max_mwh=bes.soc_max_fraction * bes.energy_mwh, dt_s=cfg.simulation.dt_s,
-    )
-
-
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run ``agcctl simulate``."""
     cfg = load_config(args.config)
@@ -106,7 +97,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     plant = Plant.from_config(cfg)
     result = simulate(controller, ace.values, plant, PlantState.from_config(cfg),
                       fast=not args.reference)
-    metrics = _metrics(cfg, result)
+    metrics = config_metrics(cfg, result.frame())
     out = args.out or Path("out") / f"simulate-{cfg.name}-{args.controller}"
     with atomic_path(out / "series.parquet") as tmp:
         result.frame(start=ace.start).to_parquet(tmp)

@@ -69,8 +69,9 @@ def _compare_names(text: str) -> tuple[str, ...]:
 
 def cmd_mpc(args: argparse.Namespace) -> int:
     """Run ``agcctl mpc``."""
+    from agcctl.metrics import config_metrics
     from agcctl.mpc.oracle import solve_oracle
-    from agcctl.mpc.replay import regrets, run_metrics, simulate_mpc
+    from agcctl.mpc.replay import regrets, simulate_mpc
 
     cfg = load_config(args.config)
     compare = _compare_names(args.compare)
@@ -82,7 +83,7 @@ def cmd_mpc(args: argparse.Namespace) -> int:
     n = round(args.days * SECONDS_PER_DAY / cfg.simulation.dt_s)
     progress = not args.no_progress and sys.stderr.isatty()
     run = simulate_mpc(cfg, ace.values, n, soc_weight=args.soc_weight, progress=progress)
-    metrics = {**run_metrics(cfg, run.result), "objective": run.objective}
+    metrics = {**config_metrics(cfg, run.result.frame()), "objective": run.objective}
     summary = {"config": cfg.name, "data": ace.source, "split": ace.split, "ticks": n,
                "horizon_ticks": cfg.mpc.horizon_ticks, "replan_ticks": cfg.mpc.replan_ticks,
                "soc_weight": run.soc_weight, "metrics": metrics, "mpc": run.stats.summary(),

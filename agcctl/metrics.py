@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from agcctl.config import Config
 from agcctl.pjm_score import performance_score
 
 REQUIRED_SERIES = ("p_ace", "regd", "pe", "soc")
@@ -129,6 +130,23 @@ def compute_metrics(
     }
     metrics.update(pjm_metrics(regd, pe, power_mw, dt_s))
     return metrics
+
+
+def config_metrics(cfg: Config, series: Mapping[str, Any] | pd.DataFrame) -> dict[str, float]:
+    """:func:`compute_metrics` with the storage size and tick length of ``cfg``.
+
+    Args:
+        cfg: Configuration (``bes`` ratings and SoC bounds, ``simulation.dt_s``).
+        series: As for :func:`compute_metrics`.
+
+    Returns:
+        The metrics of :func:`compute_metrics`.
+    """
+    bes = cfg.bes
+    return compute_metrics(
+        series, energy_mwh=bes.energy_mwh, power_mw=bes.power_mw,
+        soc_min_mwh=bes.soc_min_fraction * bes.energy_mwh,
+        soc_max_mwh=bes.soc_max_fraction * bes.energy_mwh, dt_s=cfg.simulation.dt_s)
 
 
 def _check_positive(name: str, value: float) -> None:

@@ -10,7 +10,7 @@ from tqdm import tqdm
 from agcctl.config import Config
 from agcctl.controllers import Observation
 from agcctl.errors import AgcctlError
-from agcctl.metrics import ace2_mean, compute_metrics, e2_mean
+from agcctl.metrics import ace2_mean, e2_mean
 from agcctl.mpc.controller import MpcController, MpcStats
 from agcctl.mpc.forecast import HindsightForecast
 from agcctl.simulate import SimResult, simulate, simulate_reference
@@ -47,15 +47,6 @@ class MpcRun:
 def objective(result: SimResult, soc_weight: float, energy_mwh: float) -> float:
     """J = mean P_ace² + w_e · mean e² of a run (MW²), e = S − E/2."""
     return ace2_mean(result["p_ace"]) + soc_weight * e2_mean(result["soc"], energy_mwh)
-
-
-def run_metrics(cfg: Config, result: SimResult) -> dict[str, float]:
-    """:func:`agcctl.metrics.compute_metrics` of a run under the storage size of ``cfg``."""
-    bes = cfg.bes
-    return compute_metrics(
-        result.frame(), energy_mwh=bes.energy_mwh, power_mw=bes.power_mw,
-        soc_min_mwh=bes.soc_min_fraction * bes.energy_mwh,
-        soc_max_mwh=bes.soc_max_fraction * bes.energy_mwh, dt_s=cfg.simulation.dt_s)
 
 
 class _Progress:

@@ -30,7 +30,7 @@ from agcctl.fsoc_file import (
     fingerprint,
     read_table_file,
 )
-from agcctl.metrics import compute_metrics
+from agcctl.metrics import config_metrics
 from agcctl.parallel import Executor, LocalExecutor
 from agcctl.perftable.profiles import Profile, SplitData
 from agcctl.simulate import simulate_fast
@@ -120,12 +120,8 @@ def test_metrics(cfg: Config, pieces: Sequence[np.ndarray], controller: str,
     plant, state = Plant.from_config(cfg), PlantState.from_config(cfg)
     runs = [simulate_fast(build_controller(cfg, controller, table), w, plant, state)
             for w in pieces]
-    bes = cfg.bes
-    return compute_metrics(
-        {name: np.concatenate([r[name] for r in runs]) for name in ("p_ace", "regd", "pe", "soc")},
-        energy_mwh=bes.energy_mwh, power_mw=bes.power_mw,
-        soc_min_mwh=bes.soc_min_fraction * bes.energy_mwh,
-        soc_max_mwh=bes.soc_max_fraction * bes.energy_mwh, dt_s=cfg.simulation.dt_s)
+    return config_metrics(cfg, {name: np.concatenate([r[name] for r in runs])
+                                for name in ("p_ace", "regd", "pe", "soc")})
 
 
 class TableCache:
