@@ -110,14 +110,16 @@ def format_text(rows: list[dict[str, Any]]) -> str:
                 cells.append(f"{ours:+.1f} [{theirs}]")
         lines.append(f"{row['label']:13s} " + " ".join(f"{c:>{width}s}" for c in cells))
     if has_regrets(rows):
-        lines += ["", MPC_NOTE, REGRET_HEADING]
-        lines.append(" ".join(f"{h:>{w}s}" if i else f"{h:13s}"
-                              for i, (h, w) in enumerate(zip(regret_heads(), REGRET_WIDTHS))))
-        for row in rows:
-            cells = regret_cells(row)
-            lines.append(" ".join(f"{c:>{w}s}" if i else f"{c:13s}"
-                                  for i, (c, w) in enumerate(zip(cells, REGRET_WIDTHS))))
+        lines += ["", MPC_NOTE, REGRET_HEADING, _regret_line(regret_heads())]
+        lines += [_regret_line(regret_cells(row)) for row in rows]
     return "\n".join(lines) + "\n"
+
+
+def _regret_line(cells: list[str]) -> str:
+    """One line of the regret table for a terminal: the label left, numbers right-aligned."""
+    label, *numbers = cells
+    return " ".join([f"{label:{REGRET_WIDTHS[0]}s}"]
+                    + [f"{c:>{w}s}" for c, w in zip(numbers, REGRET_WIDTHS[1:])])
 
 
 MPC_NOTE = ("mpc: the hindsight MPC (perfect forecast) runs on the first ticks of the test "
