@@ -35,6 +35,24 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from agcctl.errors import OutputError, os_reason
+from agcctl.json_text import finite_json_text
+
+__all__ = [
+    "BACKUP_DIR",
+    "FAULT_ENV",
+    "JOURNAL_PATTERN",
+    "TEMP_PATTERN",
+    "atomic_path",
+    "check_output",
+    "check_outputs",
+    "output_error",
+    "output_set",
+    "pid_alive",
+    "recover",
+    "signals_held",
+    "sweep_orphans",
+    "write_text_atomic",
+]
 
 TEMP_PATTERN = re.compile(r"^\.(?P<base>.+)\.agcctl-(?P<pid>\d+)-[0-9a-f]{8}\.tmp$")
 """Names of temporary files, staging and probe folders: ``.NAME.agcctl-PID-XXXXXXXX.tmp``."""
@@ -460,7 +478,7 @@ def _write_journal(root: Path, entry: dict) -> Path:
     path = root / f".agcctl-journal-{os.getpid()}-{secrets.token_hex(4)}.json"
     tmp = _create_temp(root, path.name)
     try:
-        tmp.write_text(json.dumps(entry), encoding="utf-8")
+        tmp.write_text(finite_json_text(entry, str(path), indent=None), encoding="utf-8")
         _fsync_file(tmp)
         os.replace(tmp, path)
     finally:

@@ -15,22 +15,36 @@ from typing import NoReturn
 
 import numpy as np
 
-from agcctl import __version__, _startup, cli_data, cli_mpc, cli_table
+from agcctl import __version__, _startup, cli_analyze, cli_data, cli_mpc, cli_table
 from agcctl.atomic import atomic_path, check_outputs, output_set, write_text_atomic
-from agcctl.cli_options import add_ace_input, add_config
+from agcctl.cli_options import add_ace_input, add_config, add_renamed_option
 from agcctl.config import describe_fields, load_config
+from agcctl.controllers import build_controller
 from agcctl.controllers.lookup import load_table
+from agcctl.controllers.registry import LAWS
 from agcctl.errors import EXIT_USAGE, exit_now_if_interrupted, run_command
 from agcctl.inputs import load_ace
 from agcctl.json_text import json_text
 from agcctl.lqr_design import STATE_NAMES, controller_gain, design_gain
 from agcctl.metrics import NULL_REASONS, config_metrics
-from agcctl.simulate import simulate
-from agcctl.system import CONTROLLERS, Plant, PlantState, build_controller
+from agcctl.model.loop import Plant, PlantState
+from agcctl.sim.simulate import simulate
+
+__all__ = [
+    "COMMAND_GROUP",
+    "COMMAND_MODULES",
+    "build_parser",
+    "cmd_config_keys",
+    "cmd_lqr",
+    "cmd_simulate",
+    "main",
+    "plugin_commands",
+]
 
 _startup.done()  # Ctrl-C from here on: run_command (one line, exit 130)
 
-COMMAND_MODULES: tuple = (cli_data.add_commands, cli_table.add_commands, cli_mpc.add_commands)
+COMMAND_MODULES: tuple = (cli_data.add_commands, cli_table.add_commands, cli_mpc.add_commands,
+                          cli_analyze.add_commands)
 """``add_commands(subparsers)`` functions of the command modules (``agcctl/cli_*.py``)."""
 
 COMMAND_GROUP = "agcctl.commands"
@@ -75,13 +89,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_config(sim)
     sim.add_argument("--controller", default="lookup",
-                     help="one of: " + ", ".join(CONTROLLERS) + " (default lookup)")
+                     help="one of: " + ", ".join(LAWS) + " (default lookup)")
     add_ace_input(sim)
     sim.add_argument("--out", metavar="DIR", type=Path, default=None,
                      help="output folder (default out/simulate-<config>-<controller>)")
-    sim.add_argument("--table", metavar="FILE", default=None,
-                     help="f_SoC table of the lookup controller (.npz from agcctl train, or "
-                     ".csv); default: lookup.table of the config")
+    sim.add_argument("--fsoc", metavar="FILE", default=None,
+                     help="f_SoC file of the lookup controller (.npz from agcctl train, or "
+                     ".csv); default: lookup.fsoc_file of the config")
+    add_renamed_option(sim, "--table", "--fsoc")
     sim.add_argument("--reference", action="store_true",
                      help="use the tick-by-tick reference path instead of the compiled one")
     sim.set_defaults(func=cmd_simulate)
@@ -106,7 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run ``agcctl simulate``."""
     cfg = load_config(args.config)
-    table = None if args.table is None else load_table(args.table, cfg.lookup.bins, cfg)
+    table = None if args.fsoc is None else load_table(args.fsoc, cfg.lookup.bins, cfg)
     controller = build_controller(cfg, args.controller, table)
     ace = load_ace(args.data, args.split)
     out = args.out or Path("out") / f"simulate-{cfg.name}-{args.controller}"
@@ -156,7 +171,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
 
     def parse_and_run(_: argparse.Namespace) -> int:
-        # a numeric option's validator (agcctl.config.option_type) raises ConfigError while
+        # a numeric option's validator (agcctl.config.option_type) raises OptionError while
         # parsing, so a bad value ends in the same one line as any other user error
         args = parser.parse_args(argv)
         return args.func(args)

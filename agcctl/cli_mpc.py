@@ -12,14 +12,15 @@ from pathlib import Path
 from agcctl.atomic import atomic_path, check_outputs, output_set, write_text_atomic
 from agcctl.cli_options import add_ace_input, add_config, add_no_progress
 from agcctl.config import load_config, option_type
+from agcctl.controllers.registry import LAWS
 from agcctl.errors import AgcctlError
 from agcctl.inputs import load_ace
 from agcctl.json_text import json_text
-from agcctl.system import CONTROLLERS
+from agcctl.timebase import SECONDS_PER_DAY, day_ticks
 
-SECONDS_PER_DAY = 86400.0
+__all__ = ["BASELINES", "add_commands", "cmd_mpc"]
 
-BASELINES = tuple(CONTROLLERS)
+BASELINES = tuple(LAWS)
 """The causal controllers whose regret is reported by default."""
 
 
@@ -66,12 +67,12 @@ def cmd_mpc(args: argparse.Namespace) -> int:
     """Run ``agcctl mpc``."""
     from agcctl.metrics import NULL_REASONS, config_metrics
     from agcctl.mpc.oracle import solve_oracle
-    from agcctl.mpc.replay import regrets, simulate_mpc
+    from agcctl.mpc.run import regrets, simulate_mpc
 
     cfg = load_config(args.config)
     out = args.out or Path("out") / f"mpc-{cfg.name}"
     compare = _compare_names(args.compare)
-    n = round(args.days * SECONDS_PER_DAY / cfg.simulation.dt_s)
+    n = day_ticks(args.days, cfg.simulation.dt_s)
     if n < 1:
         raise AgcctlError(f"--days {args.days!r}: expected at least one tick of "
                           f"{cfg.simulation.dt_s:g} s ({cfg.simulation.dt_s / SECONDS_PER_DAY:.2g} "

@@ -11,9 +11,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from agcctl.config import DEFAULT_SIZE, SIZE_NAMES, SPLITS
+from agcctl.config import DEFAULT_SIZE, SIZE_NAMES, SPLITS, say_deprecated
 
-__all__ = ["add_ace_input", "add_config", "add_no_progress", "add_pjm_dir"]
+__all__ = ["add_ace_input", "add_config", "add_no_progress", "add_pjm_dir", "add_renamed_option"]
 
 
 def add_config(parser: argparse.ArgumentParser, what: str = "") -> None:
@@ -65,3 +65,22 @@ def add_pjm_dir(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pjm-dir", type=Path, default=None,
                         help="folder of the real PJM files (default ../shared/data/pjm or "
                         "$AGCCTL_PJM_DATA)")
+
+
+def add_renamed_option(parser: argparse.ArgumentParser, old: str, new: str) -> None:
+    """Accept the old name of a renamed option: it sets the new one, with a deprecation line.
+
+    Args:
+        parser: The command's parser, which already has ``new``.
+        old: The option's earlier name (hidden from ``--help``).
+        new: Its current name.
+
+    """
+    dest = new.lstrip("-").replace("-", "_")
+
+    class Renamed(argparse.Action):
+        def __call__(self, parser, namespace, values, option_string=None):
+            say_deprecated(old, new)
+            setattr(namespace, dest, values)
+
+    parser.add_argument(old, dest=dest, action=Renamed, help=argparse.SUPPRESS)

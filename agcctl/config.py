@@ -13,14 +13,76 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from agcctl.errors import ConfigError
+from agcctl.errors import ConfigError, OptionError
 from agcctl.resources import configs_dir
+
+__all__ = [
+    "AgcConfig",
+    "BesConfig",
+    "CONFIG_DIR",
+    "COUNT_MAX",
+    "CanConfig",
+    "Config",
+    "DATA_STEP_S",
+    "DAYS",
+    "DAYS_MAX",
+    "DEFAULT_SIZE",
+    "EFFICIENCY_RANGE",
+    "EmulatorConfig",
+    "FRACTION_RANGE",
+    "GAIN",
+    "GAIN_MAX",
+    "GAIN_SOURCES",
+    "GeneratorConfig",
+    "INITIAL_SOC_MODES",
+    "LQR_WEIGHT",
+    "LookupConfig",
+    "LqrConfig",
+    "MpcConfig",
+    "POWER",
+    "POWER_MAX_MW",
+    "PRESET_GAIN_ENTRY",
+    "PjmConfig",
+    "RENAMED_KEYS",
+    "REQUIRED_KEYS",
+    "Range",
+    "RuntimeConfig",
+    "SECTIONS",
+    "SIZE_NAMES",
+    "SOC_WEIGHT",
+    "SOC_WEIGHT_MAX",
+    "SOC_WEIGHT_SOURCES",
+    "SOLVER_PASSES",
+    "SPEED",
+    "SPLITS",
+    "STEP_MAX",
+    "STRIDE",
+    "SimulationConfig",
+    "TICK",
+    "TICKS",
+    "TICKS_MAX",
+    "TIMEOUT",
+    "TIME_CONSTANT",
+    "TrainingConfig",
+    "check_value",
+    "config_field",
+    "config_from_dict",
+    "config_to_dict",
+    "describe_fields",
+    "field_range",
+    "field_value",
+    "load_config",
+    "option_type",
+    "resolve_config_path",
+    "say_deprecated",
+]
 
 CONFIG_DIR = configs_dir()
 """The shipped ``configs/`` folder (:mod:`agcctl.resources`)."""
@@ -166,8 +228,12 @@ TICK = Range(DATA_STEP_S, DATA_STEP_S, text=f"{DATA_STEP_S}, the time step of th
              "docs/data-formats.md)")
 """``simulation.dt_s``: the tick must be the step of the data the loop runs on."""
 
-def _param(default: Any, unit: str, doc: str, check: Any = None, expected: str = "") -> Any:
+def config_field(default: Any, unit: str, doc: str, check: Any = None, expected: str = "") -> Any:
     """Declare a config field with its unit, meaning and accepted values.
+
+    The one schema machinery of the package's TOML files: the config's sections here, the
+    synthetic-ACE parameters (:mod:`agcctl.data.synthetic`) too; a value read from a file
+    is checked against its field by :func:`field_value`.
 
     Args:
         default: The default value.
@@ -188,22 +254,22 @@ def _param(default: Any, unit: str, doc: str, check: Any = None, expected: str =
 class SimulationConfig:
     """Time base of the discrete model."""
 
-    dt_s: float = _param(2.0, "s", "tick length Δ (the step of the ACE data)", TICK)
+    dt_s: float = config_field(2.0, "s", "tick length Δ (the step of the ACE data)", TICK)
 
 
 @dataclass(frozen=True)
 class GeneratorConfig:
     """Conventional generator fleet that follows RegA (docs/model.md, 'Generator fleet')."""
 
-    capacity_mw: float = _param(400.0, "MW", "RegA capacity C_a", POWER)
-    deadband_fraction: float = _param(
+    capacity_mw: float = config_field(400.0, "MW", "RegA capacity C_a", POWER)
+    deadband_fraction: float = config_field(
         0.005, "1", "command deadband db as a share of C_a", FRACTION_RANGE
     )
-    governor_time_constant_s: float = _param(30.0, "s", "governor lag T_g", TIME_CONSTANT)
-    full_ramp_time_s: float = _param(
+    governor_time_constant_s: float = config_field(30.0, "s", "governor lag T_g", TIME_CONSTANT)
+    full_ramp_time_s: float = config_field(
         300.0, "s", "time to ramp through C_a; ramp limit r = C_a / this", TIME_CONSTANT
     )
-    initial_mw: float = _param(0.0, "MW", "initial output Pg[0] and setpoint s[-1]",
+    initial_mw: float = config_field(0.0, "MW", "initial output Pg[0] and setpoint s[-1]",
                                Range(-POWER_MAX_MW, POWER_MAX_MW))
 
 
@@ -211,19 +277,19 @@ class GeneratorConfig:
 class BesConfig:
     """Battery energy storage that follows RegD (docs/model.md, 'BES')."""
 
-    power_mw: float = _param(200.0, "MW", "power rating C_d", POWER)
-    duration_min: float = _param(
+    power_mw: float = config_field(200.0, "MW", "power rating C_d", POWER)
+    duration_min: float = config_field(
         15.0, "min", "energy E = C_d × duration", Range(
             1e-3, 1e6, text="a positive number from 0.001 up to 1e6 min")
     )
-    soc_min_fraction: float = _param(0.0, "1", "lower SoC bound S_min / E", FRACTION_RANGE)
-    soc_max_fraction: float = _param(1.0, "1", "upper SoC bound S_max / E", FRACTION_RANGE)
-    initial_soc_fraction: float = _param(0.5, "1", "initial SoC S[0] / E", FRACTION_RANGE)
-    charge_efficiency: float = _param(
+    soc_min_fraction: float = config_field(0.0, "1", "lower SoC bound S_min / E", FRACTION_RANGE)
+    soc_max_fraction: float = config_field(1.0, "1", "upper SoC bound S_max / E", FRACTION_RANGE)
+    initial_soc_fraction: float = config_field(0.5, "1", "initial SoC S[0] / E", FRACTION_RANGE)
+    charge_efficiency: float = config_field(
         math.sqrt(0.85), "1", "one-way charge efficiency η_c (85 % round trip)",
         EFFICIENCY_RANGE,
     )
-    discharge_efficiency: float = _param(
+    discharge_efficiency: float = config_field(
         math.sqrt(0.85), "1", "one-way discharge efficiency η_d", EFFICIENCY_RANGE
     )
 
@@ -237,12 +303,12 @@ class BesConfig:
 class AgcConfig:
     """The RegA path shared by every controller and the anti-windup integrator."""
 
-    kp: float = _param(0.0, "1", "proportional gain K_p of the RegA PI law", GAIN)
-    ki_per_min: float = _param(
+    kp: float = config_field(0.0, "1", "proportional gain K_p of the RegA PI law", GAIN)
+    ki_per_min: float = config_field(
         0.4, "1/min", "integral gain K_i of the RegA PI law (I in MW·min)", GAIN
     )
-    integral_time_s: float = _param(60.0, "s", "integrator time unit τ_I", TIME_CONSTANT)
-    rega_time_constant_s: float = _param(
+    integral_time_s: float = config_field(60.0, "s", "integrator time unit τ_I", TIME_CONSTANT)
+    rega_time_constant_s: float = config_field(
         150.0, "s", "RegA low-pass time constant T_a", TIME_CONSTANT
     )
 
@@ -251,16 +317,16 @@ class AgcConfig:
 class PjmConfig:
     """PJM conditional-neutrality RegD law (paper §II-C)."""
 
-    regd_time_constant_s: float = _param(
+    regd_time_constant_s: float = config_field(
         10.0, "s", "RegD low-pass time constant T_d", TIME_CONSTANT
     )
-    neutrality_horizon_s: float = _param(
+    neutrality_horizon_s: float = config_field(
         1800.0, "s", "time constant of the neutrality feedback on RegD's energy", TIME_CONSTANT
     )
-    conditional: bool = _param(
+    conditional: bool = config_field(
         True, "", "apply neutrality only while RegA is unsaturated (post-2017 rule)"
     )
-    rega_saturation_fraction: float = _param(
+    rega_saturation_fraction: float = config_field(
         0.95, "1", "|RegA| / C_a at or above which RegA counts as saturated", FRACTION_RANGE
     )
 
@@ -284,28 +350,28 @@ def _four_numbers(value: list) -> bool:
 class LqrConfig:
     """LQR RegD law (paper §II-D) and the model it is designed on."""
 
-    gain_source: str = _param(
+    gain_source: str = config_field(
         "preset", "", "preset (paper's K), lqr (control.lqr) or dlqr (ZOH + control.dlqr)",
         _gain_source, "one of " + ", ".join(GAIN_SOURCES),
     )
-    preset_gain: tuple = _param(
+    preset_gain: tuple = config_field(
         (0.4309, -0.0339, 0.1210, -8.0), "1, 1, 1, MW/MWh",
         "K on x = [P_ace, RegA, K_i·I, e] (paper's K; e sign per docs/lqr.md)",
         _four_numbers, "a list of 4 numbers in [-1e6, 1e6]",
     )
-    inertia_s: float = _param(
+    inertia_s: float = config_field(
         0.5, "s", "normalized inertia M of the design model", TIME_CONSTANT
     )
-    design_rega_time_constant_s: float = _param(
+    design_rega_time_constant_s: float = config_field(
         150.0, "s", "T_a in the design model's A matrix", TIME_CONSTANT
     )
-    design_ki_per_s: float = _param(
+    design_ki_per_s: float = config_field(
         0.4, "1/s", "K_I in the design model's A matrix", GAIN
     )
-    rega_weight: float = _param(
+    q_rega: float = config_field(
         -1.0, "1", "Q(2,2); negative means (C_d / C_a)^2 as in the paper", LQR_WEIGHT
     )
-    soc_weight: float = _param(
+    q_soc: float = config_field(
         -1.0, "1/MWh^2", "Q(4,4); negative means (C_a / E)^2, the paper's 1/E^2 in p.u.",
         LQR_WEIGHT,
     )
@@ -315,14 +381,14 @@ class LqrConfig:
 class LookupConfig:
     """Proposed lookup RegD law (paper eq. 11)."""
 
-    kp: float = _param(1.0, "1", "RegD proportional gain K^D_p", GAIN)
-    ki_per_min: float = _param(0.8, "1/min", "RegD integral gain K^D_I", GAIN)
-    bins: int = _param(500, "", "number N of SoC bins of f_SoC",
+    kp: float = config_field(1.0, "1", "RegD proportional gain K^D_p", GAIN)
+    ki_per_min: float = config_field(0.8, "1/min", "RegD integral gain K^D_I", GAIN)
+    bins: int = config_field(500, "", "number N of SoC bins of f_SoC",
                        Range(1, COUNT_MAX, integer=True))
-    table: str = _param(
-        "", "", "f_SoC table file (.npz or .csv); empty means constant_gain"
+    fsoc_file: str = config_field(
+        "", "", "f_SoC file (.npz or .csv); empty means constant_gain"
     )
-    constant_gain: float = _param(
+    constant_gain: float = config_field(
         8.0, "MW/MWh", "f_SoC used for every bin when no table is given", GAIN
     )
 
@@ -342,53 +408,53 @@ def _weight_grid(value: list) -> bool:
 class TrainingConfig:
     """Best-hindsight training of the lookup table (paper §III, docs/training.md)."""
 
-    window_ticks: int = _param(
+    window_ticks: int = config_field(
         450, "ticks", "window length T (450 = 15 min at 2 s)", TICKS
     )
-    soc_weight: float = _param(
+    soc_weight: float = config_field(
         60.0, "1/MWh^2·MW^2", "w_e of J = Σ P_ace² + w_e·e² when not tuned", SOC_WEIGHT
     )
-    stride: int = _param(
+    stride: int = config_field(
         1, "ticks", "distance between window starts t0 of the final training", STRIDE
     )
-    gain_max: float = _param(
+    gain_max: float = config_field(
         100.0, "MW/MWh", "upper bound K_max of the K_e search (lower bound 0)",
         Range(0, GAIN_MAX, low_open=True),
     )
-    coarse_points: int = _param(
+    coarse_points: int = config_field(
         16, "", "points of the uniform coarse grid over [0, K_max]",
         Range(2, COUNT_MAX, integer=True)
     )
-    fine_points: int = _param(
+    fine_points: int = config_field(
         8, "", "points of each fine grid around the best point so far",
         Range(1, COUNT_MAX, integer=True)
     )
-    fine_levels: int = _param(
+    fine_levels: int = config_field(
         3, "", "number of successive fine grids", Range(0, COUNT_MAX, integer=True)
     )
-    golden_iterations: int = _param(
+    golden_iterations: int = config_field(
         4, "", "golden-section iterations after the fine grids",
         Range(0, COUNT_MAX, integer=True)
     )
-    initial_soc: str = _param(
+    initial_soc: str = config_field(
         "reference", "", "SoC at t0: reference (from the reference run) or stratified "
         "(bin centre i mod N for the i-th window)",
         _initial_soc_mode, "one of " + ", ".join(INITIAL_SOC_MODES),
     )
-    reference_gain: float = _param(
+    reference_gain: float = config_field(
         8.0, "MW/MWh", "constant recharge gain of the reference run that gives the states "
         "at t0", GAIN
     )
-    min_bin_windows: int = _param(
+    min_bin_windows: int = config_field(
         20, "", "bins with fewer windows are interpolated from their neighbours",
         Range(1, STEP_MAX, integer=True)
     )
-    soc_weight_grid: tuple = _param(
+    soc_weight_grid: tuple = config_field(
         (1.0, 3.0, 10.0, 30.0, 60.0, 100.0, 300.0, 1000.0), "1/MWh^2·MW^2",
         "w_e values of the exhaustive tuning search", _weight_grid,
         f"a non-empty list of numbers >= 0 up to {_show_number(SOC_WEIGHT_MAX)}",
     )
-    tune_stride: int = _param(
+    tune_stride: int = config_field(
         60, "ticks", "distance between window starts while tuning w_e", STRIDE
     )
 
@@ -408,52 +474,52 @@ SOLVER_PASSES = Range(1, 1000, integer=True)
 class MpcConfig:
     """Hindsight MPC reference (docs/mpc.md, 'Formulation')."""
 
-    horizon_ticks: int = _param(
+    horizon_ticks: int = config_field(
         450, "ticks", "prediction horizon N (450 = 15 min)", TICKS
     )
-    replan_ticks: int = _param(1, "ticks", "replan every m ticks", STRIDE)
-    time_budget_s: float = _param(
+    replan_ticks: int = config_field(1, "ticks", "replan every m ticks", STRIDE)
+    time_budget_s: float = config_field(
         1.0, "s", "solve-time budget per tick; past it the last good plan is followed",
         TIMEOUT,
     )
-    soc_weight_source: str = _param(
+    soc_weight_source: str = config_field(
         "training", "", "w_e: training (training.soc_weight, the lookup's) or mpc "
         "(mpc.soc_weight)", _soc_weight_source, "one of " + ", ".join(SOC_WEIGHT_SOURCES),
     )
-    soc_weight: float = _param(
+    soc_weight: float = config_field(
         60.0, "1/MWh^2·MW^2", "w_e of J = Σ P_ace² + w_e·e² when soc_weight_source = mpc",
         SOC_WEIGHT,
     )
-    cost_scale: float = _param(
+    cost_scale: float = config_field(
         3000.0, "1", "the objective is its per-unit mean over the horizon times this "
         "(balances it against the constraints for OSQP's step size)",
         Range(0, 1e12, low_open=True),
     )
-    eps_abs: float = _param(1e-5, "1", "OSQP absolute tolerance (per-unit problem)",
+    eps_abs: float = config_field(1e-5, "1", "OSQP absolute tolerance (per-unit problem)",
                             Range(0, 1, low_open=True))
-    eps_rel: float = _param(1e-5, "1", "OSQP relative tolerance", Range(0, 1, low_open=True))
-    max_iter: int = _param(
+    eps_rel: float = config_field(1e-5, "1", "OSQP relative tolerance", Range(0, 1, low_open=True))
+    max_iter: int = config_field(
         4000, "", "OSQP iteration limit per solve", STRIDE
     )
-    check_termination: int = _param(
+    check_termination: int = config_field(
         10, "", "OSQP checks convergence every this many iterations", STRIDE
     )
-    polishing: bool = _param(
+    polishing: bool = config_field(
         False, "", "OSQP polishing: solve the found active set exactly"
     )
-    passes: int = _param(
+    passes: int = config_field(
         2, "", "solves per replan at most; a pass repeats only if stage 0 changes direction",
         SOLVER_PASSES,
     )
-    initial_passes: int = _param(
+    initial_passes: int = config_field(
         5, "", "solves at most for the first plan, while directions or clips change",
         SOLVER_PASSES,
     )
-    oracle_passes: int = _param(
+    oracle_passes: int = config_field(
         30, "", "solves at most for the full-horizon oracle, while directions or clips "
         "change", SOLVER_PASSES,
     )
-    table_days: float = _param(
+    table_days: float = config_field(
         1.0, "d", "days of the test split (from its start) that the MPC column of "
         "`agcctl table --with-mpc` replays", DAYS,
     )
@@ -467,15 +533,15 @@ def _non_empty(value: str) -> bool:
 class CanConfig:
     """CAN bus shared by the real-time runtime and the BES emulator (python-can)."""
 
-    interface: str = _param(
+    interface: str = config_field(
         "socketcan", "", "python-can interface: socketcan, or virtual (in-process only)",
         _non_empty, "a python-can interface name",
     )
-    channel: str = _param(
+    channel: str = config_field(
         "vcan0", "", "python-can channel (the SocketCAN network interface)",
         _non_empty, "a channel name",
     )
-    dbc: str = _param("", "", "message-set DBC file; empty means configs/bes.dbc")
+    dbc: str = config_field("", "", "message-set DBC file; empty means configs/bes.dbc")
 
 
 SPEED = Range(1e-3, 1e6, text="a positive number from 0.001 up to 1e6")
@@ -486,20 +552,20 @@ SPEED = Range(1e-3, 1e6, text="a positive number from 0.001 up to 1e6")
 class RuntimeConfig:
     """Real-time replay loop (docs/runtime.md)."""
 
-    speed: float = _param(
+    speed: float = config_field(
         1.0, "1", "replay speed: 1 = real time (a tick every Δ), N = N times faster", SPEED
     )
-    lockstep: bool = _param(
+    lockstep: bool = config_field(
         False, "", "start each tick as soon as the previous status frame arrived (no clock)"
     )
-    status_timeout_s: float = _param(
+    status_timeout_s: float = config_field(
         0.5, "s", "longest wait for the status answering a setpoint (paced ticks: at most "
         "half the tick period)", TIMEOUT,
     )
-    heartbeat_timeout_s: float = _param(
+    heartbeat_timeout_s: float = config_field(
         2.5, "s", "the BES counts as lost after this long without a heartbeat", TIMEOUT
     )
-    connect_timeout_s: float = _param(
+    connect_timeout_s: float = config_field(
         10.0, "s", "wait at start-up for the first BES heartbeat", TIMEOUT
     )
 
@@ -508,7 +574,7 @@ class RuntimeConfig:
 class EmulatorConfig:
     """BES emulator process: runs the [bes] model behind the CAN message set."""
 
-    heartbeat_interval_s: float = _param(
+    heartbeat_interval_s: float = config_field(
         1.0, "s", "period of the BES heartbeat frame", TIMEOUT
     )
 
@@ -558,30 +624,87 @@ def _type_name(default: Any) -> str:
             tuple: "a list"}[type(default)]
 
 
+RENAMED_KEYS = {"lqr.rega_weight": "lqr.q_rega", "lqr.soc_weight": "lqr.q_soc",
+                "lookup.table": "lookup.fsoc_file"}
+"""Keys of earlier releases that are still read, under their new name, with one
+deprecation line on stderr the first time each is met in a process: ``soc_weight`` is w_e
+in ``[training]`` and ``[mpc]`` but was Q(4,4) in ``[lqr]``; "table" is the performance
+table of ``agcctl table``, the lookup law's gains are its f_SoC file."""
+
+_DEPRECATION_SAID: set[str] = set()
+
+
+def say_deprecated(old: str, new: str) -> None:
+    """Print ``agcctl: warning: OLD is deprecated, read as NEW; rename it`` once per process.
+
+    Args:
+        old: The old name where it was met (``FILE: section.key``, ``--option``).
+        new: Its current name.
+
+    """
+    if old not in _DEPRECATION_SAID:
+        _DEPRECATION_SAID.add(old)
+        print(f"agcctl: warning: {old} is deprecated, read as {new}; rename it",
+              file=sys.stderr)
+
+
+def _renamed(source: str, section: str, key: str, values: dict) -> str:
+    """The current name of ``section.key``; an old name is said once and must not be doubled."""
+    new = RENAMED_KEYS.get(f"{section}.{key}")
+    if new is None:
+        return key
+    new_key = new.split(".", 1)[1]
+    if new_key in values:
+        raise ConfigError(f"{source}: {section}.{key}: renamed {new}, which is set too; "
+                          "remove the old key")
+    say_deprecated(f"{source}: {section}.{key}", new)
+    return new_key
+
+
 def _build_section(source: str, section: str, cls: type, values: Any) -> Any:
     if not isinstance(values, dict):
         raise ConfigError(f"{source}: [{section}] must be a table, got {values!r}")
     known = {f.name: f for f in dataclasses.fields(cls)}
     kwargs: dict[str, Any] = {}
-    for key, value in values.items():
+    for old_key, value in values.items():
+        key = _renamed(source, section, old_key, values)
         where = f"{source}: {section}.{key}"
         if key not in known:
             raise ConfigError(
                 f"{where}: unknown key; expected one of {', '.join(sorted(known))}"
             )
-        meta = known[key].metadata
-        default = known[key].default
-        if not _type_ok(value, default):
-            raise ConfigError(f"{where} = {value!r}: expected {_type_name(default)}")
-        if isinstance(value, float) and not math.isfinite(value):
-            raise ConfigError(f"{where} = {value!r}: expected a finite number")
-        check = meta.get("check")
-        if check is not None and not check(value):
-            raise ConfigError(f"{where} = {value!r}: expected {meta['expected']}")
-        kwargs[key] = tuple(value) if isinstance(default, tuple) else (
-            float(value) if isinstance(default, float) else value
-        )
+        kwargs[key] = field_value(where, value, known[key])
     return cls(**kwargs)
+
+
+def field_value(where: str, value: Any, declared: dataclasses.Field) -> Any:
+    """Check a value read from a TOML file against its field (:func:`config_field`).
+
+    Args:
+        where: The file and key, for the message (``FILE: section.key``).
+        value: The value as TOML gave it.
+        declared: The field: its default gives the type, its metadata the accepted values.
+
+    Returns:
+        The value in the field's type (a list as a tuple, an integer as a float for a
+        float field).
+
+    Raises:
+        ConfigError: ``WHERE = VALUE: expected WHAT`` for a wrong type, a value that is
+            not finite or one outside the accepted values.
+
+    """
+    meta, default = declared.metadata, declared.default
+    if not _type_ok(value, default):
+        raise ConfigError(f"{where} = {value!r}: expected {_type_name(default)}")
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ConfigError(f"{where} = {value!r}: expected a finite number")
+    check = meta.get("check")
+    if check is not None and not check(value):
+        raise ConfigError(f"{where} = {value!r}: expected {meta['expected']}")
+    return tuple(value) if isinstance(default, tuple) else (
+        float(value) if isinstance(default, float) else value
+    )
 
 
 REQUIRED_KEYS = ("bes.power_mw", "bes.duration_min")
@@ -750,7 +873,7 @@ def option_type(flag: str, accepted: Range | str) -> Callable[[str], Any]:
 
     The shared validator of every numeric command-line option: an option that overrides a
     config key (``--stride``) takes that key's range, others one of the ranges above
-    (``--train-days``: :data:`DAYS`). It raises :class:`~agcctl.errors.ConfigError`, which
+    (``--train-days``: :data:`DAYS`). It raises :class:`~agcctl.errors.OptionError`, which
     argparse does not catch, so that :func:`agcctl.cli.main` reports it as the one line
     ``agcctl: error: --stride 0: expected a positive integer up to 1000000000``.
 
@@ -767,8 +890,11 @@ def option_type(flag: str, accepted: Range | str) -> Callable[[str], Any]:
         try:
             value = int(text) if rng.integer else float(text)
         except ValueError:
-            raise ConfigError(f"{flag} {text!r}: expected {rng.expected}") from None
-        return check_value(flag, value, rng)
+            raise OptionError(f"{flag} {text!r}: expected {rng.expected}") from None
+        try:
+            return check_value(flag, value, rng)
+        except ConfigError as exc:
+            raise OptionError(str(exc)) from None
 
     parse.__name__ = rng.expected  # argparse names the type in some of its own messages
     parse.accepted = rng  # type: ignore[attr-defined]  # for tests that enumerate the options

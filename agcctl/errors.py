@@ -1,5 +1,14 @@
 """Exception types that the CLI turns into one-line messages and exit code 2.
 
+The rule: every error raised for bad input (a file, a config value, data, an argument) is an
+:class:`AgcctlError`, and an ``AgcctlError`` is a ``ValueError``, so a caller catches "bad
+input" in one ``except ValueError`` (or ``except AgcctlError``) and still tells it from a
+failure of the operating system (``OSError``; :class:`OutputError` is both). Its message
+is one line naming the file, line, field or option and what was expected. The one
+exception is :class:`OptionError`, raised only by a command-line option's ``type`` while
+argparse parses: argparse replaces the message of any ``ValueError`` raised there by a
+generic one, so it is not a ``ValueError``; :func:`run_command` reports it like the others.
+
 :func:`run_command` is the one place where a command's failures become one line on stderr:
 a user error (:class:`AgcctlError`) or any operating-system error (``OSError``: a path that
 cannot be read or written) ends in exit code :data:`EXIT_USAGE`; Ctrl-C (SIGINT) or SIGTERM
@@ -17,6 +26,22 @@ import sys
 import threading
 from collections.abc import Callable, Iterator
 
+__all__ = [
+    "AgcctlError",
+    "ConfigError",
+    "DataError",
+    "EXIT_INTERRUPTED",
+    "EXIT_USAGE",
+    "OptionError",
+    "OutputError",
+    "Terminated",
+    "TrainingError",
+    "exit_now_if_interrupted",
+    "os_error_line",
+    "os_reason",
+    "run_command",
+]
+
 EXIT_USAGE = 2
 """Exit code of a command that ended on a user error."""
 
@@ -24,8 +49,15 @@ EXIT_INTERRUPTED = 128 + signal.SIGINT
 """Exit code of a command ended by Ctrl-C (SIGINT): 130. SIGTERM gives 128 + 15 = 143."""
 
 
-class AgcctlError(Exception):
+class AgcctlError(ValueError):
     """Base class of every user-facing error: bad input, bad config, bad data."""
+
+
+class OptionError(Exception):
+    """A command-line option's value is invalid (raised by its argparse ``type``).
+
+    Not a ``ValueError``: argparse would catch it and print a generic message instead.
+    """
 
 
 class ConfigError(AgcctlError):
@@ -107,7 +139,7 @@ def run_command(func: Callable[[argparse.Namespace], int], args: argparse.Namesp
     try:
         with _sigterm_raises():
             return func(args)
-    except AgcctlError as exc:
+    except (AgcctlError, OptionError) as exc:
         _say(" ".join(str(exc).splitlines()))
         return EXIT_USAGE
     except BrokenPipeError:  # output piped into a reader that stopped early (e.g. head)

@@ -13,6 +13,8 @@ from agcctl.data.readers import STEP_S, read_signals, segment_starts
 from agcctl.data.synthetic import default_dataset, train_test_split
 from agcctl.errors import DataError
 
+__all__ = ["AceSeries", "TRAIN_DAYS", "load_ace", "load_ace_frame"]
+
 TRAIN_DAYS = 30.0
 """Default training length (days): the paper trains on 30 days and tests on 15."""
 

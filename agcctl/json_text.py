@@ -3,9 +3,11 @@
 Python's :func:`json.dumps` writes ``NaN`` and ``Infinity`` by default, which no JSON parser
 has to accept. :func:`json_text` writes a number that is not finite as ``null`` and says why
 under the top-level key :data:`NULL_VALUES`; it serializes with ``allow_nan=False``, so a
-document it returns is always valid JSON (RFC 8259). Every JSON file of the project is
-written through it or with ``allow_nan=False`` (``tests/test_hostile_json.py`` checks the
-source).
+document it returns is always valid JSON (RFC 8259). :func:`finite_json_text` is for a
+document in which such a number can only be an error (a file that must be read back
+exactly): it refuses it with one line naming the file and the field. Every JSON file of the
+project is written through them or with ``allow_nan=False`` (``tests/test_hostile_json.py``
+checks the source).
 """
 
 from __future__ import annotations
@@ -15,6 +17,10 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+
+from agcctl.errors import AgcctlError
+
+__all__ = ["NULL_VALUES", "finite_document", "finite_json_text", "json_text"]
 
 NULL_VALUES = "null_values"
 """Top-level key of a document that had numbers that are not finite: ``{path: reason}``."""
@@ -69,4 +75,26 @@ def json_text(document: Any, reasons: Mapping[str, str] | None = None,
     clean, nulls = finite_document(document, reasons)
     if nulls and isinstance(clean, dict):
         clean[NULL_VALUES] = nulls
+    return json.dumps(clean, indent=indent, allow_nan=False) + "\n"
+
+
+def finite_json_text(document: Any, name: str, indent: int | None = 2) -> str:
+    """JSON text of ``document`` (with a final newline), which must hold only finite numbers.
+
+    Args:
+        document: The document (see :func:`finite_document`).
+        name: The file it goes to, for the message.
+        indent: Indentation of :func:`json.dumps`.
+
+    Returns:
+        Valid JSON text.
+
+    Raises:
+        AgcctlError: ``NAME: field 'PATH' is not a finite number (nan); not written`` for
+            the first such number.
+    """
+    clean, nulls = finite_document(document)
+    if nulls:
+        path, reason = next(iter(nulls.items()))
+        raise AgcctlError(f"{name}: field {path!r} is {reason}; not written")
     return json.dumps(clean, indent=indent, allow_nan=False) + "\n"

@@ -24,11 +24,13 @@ import numpy as np
 from agcctl.config import Config
 from agcctl.errors import ConfigError
 
+__all__ = ["DESIGN_KEYS", "STATE_NAMES", "controller_gain", "design_gain", "design_matrices"]
+
 STATE_NAMES = ("p_ace", "rega", "ki_integral", "e")
 """Names of the LQR state vector's entries."""
 
 DESIGN_KEYS = ("agc.kp", "lqr.inertia_s", "lqr.design_rega_time_constant_s",
-               "lqr.design_ki_per_s", "lqr.rega_weight", "lqr.soc_weight", "bes.power_mw",
+               "lqr.design_ki_per_s", "lqr.q_rega", "lqr.q_soc", "bes.power_mw",
                "bes.duration_min", "generator.capacity_mw")
 """The config keys the design model and its weights are made of (named by its errors)."""
 
@@ -56,9 +58,9 @@ def design_matrices(cfg: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
     )
     b = np.array([[1 / m], [0.0], [0.0], [-1 / 3600.0]])
     ratio = cfg.bes.power_mw / cfg.generator.capacity_mw
-    q_rega = ratio**2 if lqr.rega_weight < 0 else lqr.rega_weight
-    q_soc = (cfg.generator.capacity_mw / cfg.bes.energy_mwh) ** 2 if lqr.soc_weight < 0 \
-        else lqr.soc_weight
+    q_rega = ratio**2 if lqr.q_rega < 0 else lqr.q_rega
+    q_soc = (cfg.generator.capacity_mw / cfg.bes.energy_mwh) ** 2 if lqr.q_soc < 0 \
+        else lqr.q_soc
     return a, b, np.diag([1.0, q_rega, 0.0, q_soc]), np.eye(1)
 
 

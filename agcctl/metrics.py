@@ -18,6 +18,25 @@ import pandas as pd
 
 from agcctl.config import Config
 from agcctl.pjm_score import performance_score
+from agcctl.series import finite_series
+
+__all__ = [
+    "NULL_REASONS",
+    "REQUIRED_SERIES",
+    "SECONDS_PER_HOUR",
+    "SOC_LIMIT_TOL",
+    "ace2_mean",
+    "ace_p99_abs",
+    "ace_rms",
+    "compute_metrics",
+    "config_metrics",
+    "e2_mean",
+    "equivalent_full_cycles",
+    "pjm_metrics",
+    "share_at_soc_limits",
+    "soc_deviation",
+    "throughput_mwh",
+]
 
 REQUIRED_SERIES = ("p_ace", "regd", "pe", "soc")
 """Columns that :func:`compute_metrics` needs."""
@@ -184,13 +203,7 @@ def _required_arrays(series: Mapping[str, Any] | pd.DataFrame) -> dict[str, np.n
     arrays = {name: np.asarray(series[name], dtype=float) for name in REQUIRED_SERIES}
     lengths = {name: values.shape for name, values in arrays.items()}
     for name, values in arrays.items():
-        if values.ndim != 1:
-            raise ValueError(f"series {name!r} must be one-dimensional, got shape {values.shape}")
-        if values.size == 0:
-            raise ValueError(f"series {name!r} is empty")
-        if not np.all(np.isfinite(values)):
-            bad = int(np.flatnonzero(~np.isfinite(values))[0])
-            raise ValueError(f"series {name!r} has a non-finite value at tick {bad}")
+        finite_series(values, f"series {name!r}", allow_empty=False)
     if len(set(lengths.values())) > 1:
         detail = ", ".join(f"{name}={shape[0]}" for name, shape in lengths.items())
         raise ValueError(f"series differ in length: {detail}")

@@ -42,6 +42,14 @@ from typing import Literal
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
+__all__ = [
+    "CONSTANT_TOL",
+    "LOW_STD_THRESHOLD",
+    "PerformanceScore",
+    "SHIFT_RULES",
+    "performance_score",
+]
+
 CONSTANT_TOL = 1e-9
 """Tolerance (normalized units, fraction of C_d) under which a window is 'constant'."""
 

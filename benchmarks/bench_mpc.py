@@ -30,13 +30,13 @@ import numpy as np
 
 from agcctl.config import load_config
 from agcctl.inputs import load_ace
+from agcctl.model.loop import Plant, PlantState
 from agcctl.mpc import HindsightForecast, MpcController
 from agcctl.mpc.controller import osqp_settings
 from agcctl.mpc.oracle import solve_oracle
 from agcctl.mpc.qp import CompiledQp
-from agcctl.mpc.replay import MpcRun, regrets
-from agcctl.simulate import simulate_reference
-from agcctl.system import Plant, PlantState
+from agcctl.mpc.run import MpcRun, regrets
+from agcctl.sim.simulate import simulate_reference
 
 DAY = 43_200
 SIMULTANEOUS_MW = 1e-3

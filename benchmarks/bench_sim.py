@@ -19,9 +19,10 @@ import time
 import numpy as np
 
 from agcctl.config import load_config
+from agcctl.controllers import build_controller
 from agcctl.data.synthetic import default_dataset
-from agcctl.simulate import simulate_fast, simulate_reference
-from agcctl.system import Plant, PlantState, build_controller
+from agcctl.model.loop import Plant, PlantState
+from agcctl.sim.simulate import simulate_fast, simulate_reference
 
 DAYS = 15
 TICKS = DAYS * 43_200

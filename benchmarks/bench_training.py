@@ -28,13 +28,14 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from agcctl.config import load_config
+from agcctl.controllers import build_controller
 from agcctl.controllers.lookup import lookup_params
+from agcctl.model.loop import Plant, PlantState
 from agcctl.parallel import LocalExecutor
 from agcctl.perftable.profiles import PROFILES, load_split
-from agcctl.simulate import simulate_reference
-from agcctl.system import Plant, PlantState, build_controller
+from agcctl.sim.simulate import simulate_reference
 from agcctl.training.initial import initial_states, window_starts
-from agcctl.training.kernel import dense_grid_minimum
+from agcctl.training.search import dense_grid_minimum
 from agcctl.training.train import evaluations_per_window, search_params, solve, train
 
 SIZE = "size-200mw-15min"
@@ -142,7 +143,7 @@ def main() -> None:
     _, costs = solve(w, t0_g, st_g, cfg, search, executor)
     dense_gain, dense_cost = np.empty(n_grid), np.empty(n_grid)
     started = time.perf_counter()
-    dense_grid_minimum(w, t0_g, st_g, T, search, 2001, plant.gen, plant.bes, plant.agc, law,
+    dense_grid_minimum(w, t0_g, st_g, T, search, 2001, plant, law,
                        dense_gain, dense_cost)
     excess = (costs - dense_cost) / dense_cost
     agreement = float(np.mean(excess <= 1e-6))

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 import signal
 import sys
@@ -22,9 +21,27 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from agcctl.cli_options import add_ace_input, add_config, add_no_progress
-from agcctl.config import Config, load_config
+from agcctl.config import DATA_STEP_S, DAYS_MAX, Config, Range, load_config, option_type
+from agcctl.controllers.registry import LAWS
 from agcctl.errors import AgcctlError, DataError, run_command
-from agcctl.system import CONTROLLERS
+
+__all__ = [
+    "EMULATOR_DURATION",
+    "REPLAY_TICKS",
+    "RUNTIME_CONFIG",
+    "STATUS_LINE_INTERVAL_S",
+    "add_bus_options",
+    "add_commands",
+    "add_vcan_commands",
+    "build_emulator_parser",
+    "build_replay_parser",
+    "bus_settings",
+    "cmd_emulator",
+    "cmd_replay",
+    "cmd_vcan_up",
+    "load_ace_input",
+    "main",
+]
 
 STATUS_LINE_INTERVAL_S = 0.5
 """Refresh interval of the live status line (s)."""
@@ -32,6 +49,13 @@ STATUS_LINE_INTERVAL_S = 0.5
 
 RUNTIME_CONFIG = "BES, bus ([can]), runtime and emulator settings"
 """What the runtime's commands read from ``--config``."""
+
+REPLAY_TICKS = Range(1, int(DAYS_MAX * 86400 / DATA_STEP_S), integer=True)
+"""``replay --ticks``: up to the ticks of the longest series a command reads (DAYS_MAX days;
+the length of the series itself is checked once it is read)."""
+
+EMULATOR_DURATION = Range(0, DAYS_MAX * 86400, low_open=True)
+"""``emulator --duration`` (s): up to the real-time length of the longest replay."""
 
 
 def add_bus_options(parser: argparse.ArgumentParser) -> None:
@@ -91,21 +115,29 @@ def main(argv: Sequence[str] | None = None) -> int:
         prog="python -m runtime", description="The real-time runtime's commands without the "
         "rest of agcctl's command line (the same as agcctl replay|emulator|vcan).")
     add_commands(parser.add_subparsers(dest="command", required=True, metavar="COMMAND"))
-    args = parser.parse_args(argv)
-    return run_command(args.func, args)
+
+    def parse_and_run(_: argparse.Namespace) -> int:
+        # a numeric option's validator (agcctl.config.option_type) raises ConfigError while
+        # parsing: the same one line and exit code as any other user error
+        args = parser.parse_args(argv)
+        return args.func(args)
+
+    return run_command(parse_and_run, argparse.Namespace())
 
 
 # ---------------------------------------------------------------------- replay
 def build_replay_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add the replay options to ``parser``; returns it."""
     add_config(parser, RUNTIME_CONFIG)
-    parser.add_argument("--controller", default="lookup", choices=tuple(CONTROLLERS),
+    parser.add_argument("--controller", default="lookup", choices=tuple(LAWS),
                         help="controller (default lookup)")
     add_ace_input(parser, npy=True)
-    parser.add_argument("--ticks", type=int, default=None, metavar="N",
+    parser.add_argument("--ticks", type=option_type("--ticks", REPLAY_TICKS), default=None,
+                        metavar="N",
                         help="replay only the first N ticks of the series")
     pace = parser.add_mutually_exclusive_group()
-    pace.add_argument("--speed", type=float, default=None, metavar="X",
+    pace.add_argument("--speed", type=option_type("--speed", "runtime.speed"), default=None,
+                      metavar="X",
                       help="X times real time (default runtime.speed: 1)")
     pace.add_argument("--lockstep", action="store_true", default=None,
                       help="start each tick when the previous status arrived (no clock)")
@@ -192,15 +224,13 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from runtime.session import EVENTS_FILE, LOG_FILE, SUMMARY_FILE, run_replay
 
     cfg = load_config(args.config)
-    if args.speed is not None and not (math.isfinite(args.speed) and args.speed > 0):
-        raise AgcctlError(f"--speed {args.speed!r}: expected a positive number")
     overrides = {k: v for k, v in (("speed", args.speed), ("lockstep", args.lockstep))
                  if v is not None}
     settings = dataclasses.replace(cfg.runtime, **overrides)
     interface, channel, dbc = bus_settings(cfg, args)
     w, source = load_ace_input(args.data, args.split)
     if args.ticks is not None:
-        if not 0 < args.ticks <= len(w):
+        if args.ticks > len(w):
             raise AgcctlError(f"--ticks {args.ticks}: expected 1 … {len(w)} (the series length)")
         w = w[:args.ticks]
     out = args.out or Path("out") / f"replay-{cfg.name}-{args.controller}"
@@ -262,7 +292,8 @@ def build_emulator_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentP
     """Add the emulator options to ``parser``; returns it."""
     add_config(parser, RUNTIME_CONFIG)
     add_bus_options(parser)
-    parser.add_argument("--duration", type=float, default=None, metavar="S",
+    parser.add_argument("--duration", type=option_type("--duration", EMULATOR_DURATION),
+                        default=None, metavar="S",
                         help="stop after S seconds (default: run until SIGINT or SIGTERM)")
     parser.add_argument("--stats", type=Path, default=None, metavar="FILE",
                         help="write the final SoC and the frame counters to FILE (JSON)")
@@ -273,6 +304,7 @@ def build_emulator_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentP
 def cmd_emulator(args: argparse.Namespace) -> int:
     """Run ``agcctl emulator`` until SIGINT/SIGTERM (or ``--duration``)."""
     from agcctl.atomic import write_text_atomic
+    from agcctl.json_text import json_text
     from runtime.bus import open_link
     from runtime.emulator import BesEmulator, serve
     from runtime.messages import BesMessages
@@ -298,8 +330,8 @@ def cmd_emulator(args: argparse.Namespace) -> int:
             signal.signal(sig, handler)
     report = {"soc_mwh": emulator.soc, **emulator.counters}
     if args.stats:
-        write_text_atomic(args.stats, json.dumps(report, indent=2) + "\n")
-    print("emulator: stopped · " + json.dumps(report), flush=True)
+        write_text_atomic(args.stats, json_text(report))
+    print("emulator: stopped · " + json_text(report, indent=None), end="", flush=True)
     return 0
 
 

@@ -1,7 +1,7 @@
 """The BES emulator: the simulator's BES model behind the CAN message set, as its own process.
 
 Run it with ``agcctl emulator`` or ``python -m runtime emulator``. It applies each
-accepted RegD setpoint with :func:`agcctl.plant.bes_step` (the simulator's very function),
+accepted RegD setpoint with :func:`agcctl.model.plant.bes_step` (the simulator's very function),
 answers it with one status frame, and sends a heartbeat every
 ``emulator.heartbeat_interval_s``. Its own configuration file gives the BES (``[bes]``:
 C_d, E, SoC bounds, initial SoC, efficiencies; ``[simulation] dt_s``), the bus (``[can]``)
@@ -22,7 +22,7 @@ import time
 from collections.abc import Callable
 
 from agcctl.config import Config
-from agcctl.plant import BesParams, bes_params, bes_step, clip
+from agcctl.model.plant import BesParams, bes_params, bes_step, clip
 from runtime.bus import FrameLink
 from runtime.fastcall import entry_point
 from runtime.messages import (
@@ -33,6 +33,8 @@ from runtime.messages import (
     FrameError,
     Heartbeat,
 )
+
+__all__ = ["BesEmulator", "EmulatorThread", "POLL_S", "serve"]
 
 POLL_S = 0.1
 """Longest the serving loop blocks before it checks whether it should stop (s)."""

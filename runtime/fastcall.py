@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+__all__ = ["entry_point"]
+
 
 def entry_point(dispatcher, *args) -> Callable:
     """The compiled entry point of ``dispatcher`` for the argument types of ``args``.

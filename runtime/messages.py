@@ -3,7 +3,7 @@
 :class:`BesMessages` reads the DBC file (the one place the layout is written down) and
 gives typed encoders and decoders for the three frames, plus :class:`FrameQuantization`,
 the rounding those frames apply, for the offline simulator
-(:func:`agcctl.simulate.simulate_reference` with ``quantize=``).
+(:func:`agcctl.sim.simulate.simulate_reference` with ``quantize=``).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 from agcctl.config import CONFIG_DIR
 from agcctl.errors import ConfigError
-from agcctl.plant import BesParams
+from agcctl.model.plant import BesParams
 from runtime.dbc import FrameCodec, FrameError, load_codecs
 
 DEFAULT_DBC = CONFIG_DIR / "bes.dbc"

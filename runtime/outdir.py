@@ -17,6 +17,8 @@ from pathlib import Path
 
 from agcctl.errors import AgcctlError
 
+__all__ = ["FolderLock", "LOCK_FILE"]
+
 LOCK_FILE = ".replay.lock"
 """The lock file inside the output folder (present while a run owns it)."""
 

@@ -1,16 +1,16 @@
 """The real-time replay loop: ACE at 2-s ticks, a controller, RegD to the BES over CAN.
 
 Per tick k (the order of docs/model.md, 'Tick order', as in
-:func:`agcctl.simulate.simulate_reference`):
+:func:`agcctl.sim.simulate.simulate_reference`):
 
 1. wait until the tick is due (paced modes) while handling heartbeats;
 2. observe P_ace[k] = w[k] + Pg[k] + Pe[k], I[k] and S[k] (Pe and S from the last status);
 3. the controller gives RegA[k], RegD[k]; RegD goes out in a setpoint frame (sequence
-   (base + k) mod 256, the base continuing the BES's last sequence) and the generators
-   advance in this process (``generator_step``, called through its compiled entry point,
-   see :mod:`runtime.fastcall`);
+   (base + k) mod 256, the base continuing the BES's last sequence);
 4. wait for the status answering the setpoint: it gives Pe[k+1] and S[k+1];
-5. the integrator advances (``integrator_step``) and the tick is logged and flushed.
+5. the generators and the integrator advance in this process (:func:`agcctl.model.loop.settle`,
+   the second half of the simulator's tick without its BES, called through its compiled
+   entry point, see :mod:`runtime.fastcall`) and the tick is logged and flushed.
 
 Without a status by the deadline, with a status that reports a fault, or with no
 heartbeat for ``runtime.heartbeat_timeout_s``, the BES counts as lost: RegD is taken as 0
@@ -33,14 +33,12 @@ from collections.abc import Callable
 
 import numpy as np
 
-from agcctl.agc import integrator_step
 from agcctl.config import RuntimeConfig
 from agcctl.controllers import Observation
 from agcctl.controllers.base import AgcController
 from agcctl.errors import AgcctlError
-from agcctl.kernel import COLUMNS
-from agcctl.plant import generator_step
-from agcctl.system import Plant, PlantState
+from agcctl.model.loop import PLANT_STATE, Plant, PlantState, check_rega_path, settle
+from agcctl.sim.compiled import COLUMNS
 from runtime.bus import FrameLink
 from runtime.fastcall import entry_point
 from runtime.messages import (
@@ -55,8 +53,20 @@ from runtime.messages import (
 from runtime.ticklog import EventLog, TickLog
 from runtime.timing import TickTimes, wait_until
 
-STATE_COLUMNS = ("next_pg", "next_setpoint", "next_pe", "next_soc", "next_integral")
-"""Log columns holding the loop state after the tick (what a resume starts from)."""
+__all__ = [
+    "BES_COLUMN",
+    "MODE_NAMES",
+    "NAN_COLUMNS",
+    "REJECT_REASONS",
+    "Replay",
+    "STATE_COLUMNS",
+    "log_columns",
+    "state_from_row",
+]
+
+STATE_COLUMNS = tuple(f"next_{name}" for name in PLANT_STATE)
+"""Log columns holding the plant's state after the tick (what a resume starts from):
+``next_pg, next_setpoint, next_pe, next_soc, next_integral``."""
 
 BES_COLUMN = "bes_soc"
 """Log column of the BES's own (unrounded) SoC after the tick, as the local emulator holds
@@ -73,7 +83,7 @@ REJECT_REASONS = ("length", "checksum", "range", "stale")
 def log_columns(controller: AgcController) -> tuple[str, ...]:
     """The tick log's columns for this controller.
 
-    ``tick, wall_time``, the simulator's series (:data:`agcctl.kernel.COLUMNS`),
+    ``tick, wall_time``, the simulator's series (:data:`agcctl.sim.compiled.COLUMNS`),
     ``regd_law`` (the law's RegD before quantization and fault handling), ``mode``,
     ``status`` (``ok``, ``missing``, ``fault`` or ``jump``), ``late_ms``, ``rtt_ms``, the
     loop state after the tick (:data:`STATE_COLUMNS`), the BES's own SoC
@@ -168,9 +178,8 @@ class Replay:
         self.soc_slack_mwh = messages.status.signal("SoC").scale + 1e-9 * bes.energy_mwh
         self._ids = (messages.setpoint.frame_id, messages.status.frame_id,
                      messages.heartbeat.frame_id)
-        self._generator_step = entry_point(generator_step, 0.0, 0.0, 0.0, plant.gen)
-        self._integrator_step = entry_point(integrator_step, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                                            plant.agc)
+        check_rega_path(controller, plant)
+        self._settle = entry_point(settle, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, plant)
 
     def warm_up(self) -> None:
         """Load the controller's compiled functions now, not in the first tick.
@@ -296,8 +305,7 @@ class Replay:
         self.times = times = TickTimes(max(last - first_tick, 0))
         paced = not cfg.lockstep
         period = self.plant.dt_s / cfg.speed
-        gen, agc = self.plant.gen, self.plant.agc
-        generator, integrator = self._generator_step, self._integrator_step
+        plant, settle_tick = self.plant, self._settle
         controller, messages, link = self.controller, self.messages, self.link
         clock, wall, w, quantize = self.clock, self.wall, self.w, self.quantize.regd
         setpoint_id = self._ids[0]
@@ -330,7 +338,6 @@ class Replay:
                 min(sent + cfg.status_timeout_s, due + period / 2) if paced
                 else sent + cfg.status_timeout_s, (sequence, mode))
             got = clock()
-            pg_next, setpoint = generator(pg, setpoint, rega, gen)
             if status is None:
                 outcome, regd, pe_next, soc_next = "missing", 0.0, 0.0, soc
                 self.counters["missing"] += 1
@@ -352,7 +359,8 @@ class Replay:
                       and got - self.last_heartbeat <= cfg.heartbeat_timeout_s):
                     self._recover()
             self.counters["standby_ticks"] += mode == MODE_STANDBY
-            integral_next = integrator(integral, p_ace, rega, regd, pg_next, pe_next, agc)
+            pg_next, setpoint, integral_next = settle_tick(pg, setpoint, integral, p_ace, rega,
+                                                           regd, pe_next, plant)
             late = start - due if paced else math.nan
             rtt = got - sent if status is not None else math.nan
             self.log.write((k, wall(), w[k], p_ace, rega, regd, pg, pe, soc, integral, regd_law,

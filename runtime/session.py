@@ -34,14 +34,29 @@ import numpy as np
 
 from agcctl.atomic import atomic_path, write_text_atomic
 from agcctl.config import Config, RuntimeConfig
+from agcctl.controllers import build_controller
 from agcctl.errors import AgcctlError
-from agcctl.system import Plant, PlantState, build_controller
+from agcctl.json_text import finite_document, finite_json_text, json_text
+from agcctl.model.loop import Plant, PlantState
 from runtime.bus import FrameLink, open_link
 from runtime.emulator import BesEmulator, EmulatorThread
 from runtime.messages import BesMessages
 from runtime.outdir import FolderLock
 from runtime.replay import BES_COLUMN, NAN_COLUMNS, Replay, log_columns, state_from_row
 from runtime.ticklog import EventLog, LogTail, TickLog, scan_log
+
+__all__ = [
+    "EVENTS_FILE",
+    "KILL_ENV",
+    "LOG_FILE",
+    "PAUSE_ENV",
+    "RUN_FILE",
+    "RUN_IDENTITY",
+    "SUMMARY_FILE",
+    "SUMMARY_NULL_REASONS",
+    "run_identity",
+    "run_replay",
+]
 
 LOG_FILE = "ticks.csv"
 EVENTS_FILE = "events.jsonl"
@@ -50,6 +65,17 @@ SUMMARY_FILE = "summary.json"
 
 RUN_IDENTITY = ("config", "controller", "data", "ticks", "ace_sha256", "dt_s", "dbc")
 """Keys of ``run.json`` that a resumed replay must match."""
+
+_NOT_DUE = "not measured: in lock-step no tick is due"
+_NO_STATUS = "not measured: no status frame answered a setpoint"
+SUMMARY_NULL_REASONS = {
+    "late_median_ms": _NOT_DUE, "late_p99_ms": _NOT_DUE, "late_max_ms": _NOT_DUE,
+    "rtt_median_ms": _NO_STATUS, "rtt_p99_ms": _NO_STATUS, "rtt_max_ms": _NO_STATUS,
+    "period_s": "lock-step: the ticks have no period",
+    "ticks_per_s": "the session took no measurable time",
+}
+"""Why a number of ``summary.json`` can be undefined: it is written as null, with this
+reason under ``null_values`` (:func:`agcctl.json_text.json_text`)."""
 
 KILL_ENV = "AGCCTL_REPLAY_KILL_AT"
 PAUSE_ENV = "AGCCTL_REPLAY_PAUSE_AT"
@@ -243,10 +269,6 @@ def _tick_hooks(on_tick: Callable[[Replay], None] | None) -> Callable[[Replay], 
     return hooked
 
 
-def _json_safe(value):
-    return None if isinstance(value, float) and math.isnan(value) else value
-
-
 def _remove_temporaries(out: Path) -> None:
     """Temporary files of atomic writes that a killed run left (we own the folder now)."""
     for name in (RUN_FILE, SUMMARY_FILE):
@@ -287,12 +309,14 @@ def run_replay(cfg: Config, controller_name: str, w: np.ndarray, source: str, ou
         sleep: Sleep function (s).
 
     Returns:
-        The session summary (also written to ``summary.json`` when the session ran ticks);
+        The session summary (also written to ``summary.json`` when the session ran ticks),
+        with None for a number that was not measured (:data:`SUMMARY_NULL_REASONS`);
         ``interrupted`` is true when SIGINT or SIGTERM ended it early.
 
     Raises:
         AgcctlError: On a bad message set, an output folder owned by another run, a
-            mismatched or damaged resume, a bus that cannot be opened, or no BES heartbeat.
+            mismatched or damaged resume, a bus that cannot be opened, no BES heartbeat,
+            or an initial state that is not finite (``run.json`` is then not written).
 
     """
     settings = settings or cfg.runtime
@@ -314,10 +338,10 @@ def run_replay(cfg: Config, controller_name: str, w: np.ndarray, source: str, ou
                            clock=clock, sleep=sleep)
         if summary["ticks"]:  # a session with nothing left to run keeps the last summary
             with atomic_path(out / SUMMARY_FILE) as tmp:
-                tmp.write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+                tmp.write_text(json_text(summary, SUMMARY_NULL_REASONS), encoding="utf-8")
                 _checkpoint("summary")
         _checkpoint("end")
-        return summary
+        return finite_document(summary)[0]
     finally:
         lock.release()
 
@@ -358,7 +382,7 @@ def _session(cfg: Config, controller, w: np.ndarray, out: Path, plan: _Plan,
             logged = {**logged, "sequence_base": messages.sequence(beat.last_sequence + 1),
                       "initial_state": dataclasses.asdict(initial)}
             written.append(RUN_FILE)
-            write_text_atomic(out / RUN_FILE, json.dumps(logged, indent=2) + "\n")
+            write_text_atomic(out / RUN_FILE, finite_json_text(logged, str(out / RUN_FILE)))
             _checkpoint("run-file")
             written.append(LOG_FILE)
             log = TickLog.create(out / LOG_FILE, columns)
@@ -395,7 +419,7 @@ def _session(cfg: Config, controller, w: np.ndarray, out: Path, plan: _Plan,
     summary.update(first_tick=first, last_tick=first + summary["ticks"] - 1,
                    mode="lock-step" if settings.lockstep else f"{settings.speed:g}x",
                    emulator=None if local is None else dict(local.emulator.counters))
-    return {k: _json_safe(v) for k, v in summary.items()}
+    return summary
 
 
 def _run(replay: Replay, first: int, state: PlantState, sequence_base: int, heard: int) -> dict:

@@ -14,7 +14,8 @@ with the file name and line number, because cutting the log there would re-run t
 a real BES has already executed.
 
 Beside it, ``events.jsonl`` gets one JSON line per fault, recovery, rejected frame and log
-repair.
+repair; a number in an event that is not finite is written as ``null``, with the reason
+under ``null_values`` (:func:`agcctl.json_text.json_text`).
 """
 
 from __future__ import annotations
@@ -28,6 +29,18 @@ from pathlib import Path
 from typing import Any
 
 from agcctl.errors import AgcctlError
+from agcctl.json_text import json_text
+
+__all__ = [
+    "EventLog",
+    "LogTail",
+    "TEXT_COLUMNS",
+    "TEXT_VALUES",
+    "TickLog",
+    "parse_row",
+    "read_events",
+    "scan_log",
+]
 
 TEXT_VALUES = {"mode": frozenset({"regulate", "standby"}),
                "status": frozenset({"ok", "missing", "fault", "jump"})}
@@ -244,8 +257,8 @@ class EventLog:
         self._file = path.open("w" if truncate else "a", encoding="utf-8")
 
     def write(self, **event: Any) -> None:
-        """Append one event."""
-        self._file.write(json.dumps(event) + "\n")
+        """Append one event (as one line of valid JSON)."""
+        self._file.write(json_text(event, indent=None))
         self._file.flush()
 
     def close(self) -> None:

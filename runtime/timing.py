@@ -14,6 +14,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+__all__ = ["TickTimes", "WAKE_GUARD_S", "wait_until"]
+
 WAKE_GUARD_S = 0.002
 """The last part of a wait is a plain sleep rather than a receive with timeout (s): a
 socket timeout is rounded up to whole milliseconds, a sleep is not."""

@@ -9,6 +9,8 @@ from pathlib import Path
 
 from agcctl.errors import AgcctlError
 
+__all__ = ["ARPHRD_CAN", "is_can_interface", "kernel_has_vcan", "vcan_up"]
+
 ARPHRD_CAN = 280
 """Link type of CAN interfaces in ``/sys/class/net/<name>/type``."""
 

@@ -13,9 +13,10 @@ from pathlib import Path
 import numpy as np
 
 from agcctl.config import Config
-from agcctl.kernel import COLUMNS
-from agcctl.simulate import simulate_reference
-from agcctl.system import Plant, PlantState, build_controller
+from agcctl.controllers import build_controller
+from agcctl.model.loop import Plant, PlantState
+from agcctl.sim.compiled import COLUMNS
+from agcctl.sim.simulate import simulate_reference
 from runtime.emulator import BesEmulator
 from runtime.messages import BesMessages, FrameQuantization
 

@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from agcctl.agc import agc_params, integral_gain, integrator_step, pi_command, rega_step
 from agcctl.config import AgcConfig, GeneratorConfig
+from agcctl.model.agc import agc_params, integral_gain, integrator_step, pi_command, rega_step
 
 
 def params(**kw):

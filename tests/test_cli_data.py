@@ -9,9 +9,10 @@ from tests_support import real_pjm_dir
 
 from agcctl.cli import main
 from agcctl.config import Config
+from agcctl.controllers import build_controller
 from agcctl.data.readers import read_signals
-from agcctl.simulate import simulate
-from agcctl.system import Plant, PlantState, build_controller
+from agcctl.model.loop import Plant, PlantState
+from agcctl.sim.simulate import simulate
 
 DAY = pd.Timestamp("2016-03-01")
 

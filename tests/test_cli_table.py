@@ -116,11 +116,11 @@ def test_train_writes_a_table_file(ace_file, tmp_path, capsys):
     cfg = load_config(None)
     assert load_table(out, cfg.lookup.bins, cfg).shape == (cfg.lookup.bins,)
     # the lookup controller runs with it from the command line; another size refuses it
-    assert main(["simulate", "--data", str(ace_file), "--table", str(out), "--out",
+    assert main(["simulate", "--data", str(ace_file), "--fsoc", str(out), "--out",
                  str(tmp_path / "sim")]) == 0
     capsys.readouterr()
     assert main(["simulate", "--config", "size-300mw-15min", "--data", str(ace_file),
-                 "--table", str(out), "--out", str(tmp_path / "sim2")]) == 2
+                 "--fsoc", str(out), "--out", str(tmp_path / "sim2")]) == 2
     assert "bes.power_mw" in one_error_line(capsys)
     assert not (tmp_path / "sim2").exists()
 
@@ -184,7 +184,7 @@ def test_train_bad_input_is_one_line_exit_2_and_writes_nothing(ace_file, tmp_pat
 def test_corrupted_table_file_is_one_line_exit_2(ace_file, tmp_path, capsys):
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"PK\x03\x04 broken")
-    assert main(["simulate", "--data", str(ace_file), "--table", str(bad), "--out",
+    assert main(["simulate", "--data", str(ace_file), "--fsoc", str(bad), "--out",
                  str(tmp_path / "sim")]) == 2
     assert "cannot read f_SoC table" in one_error_line(capsys)
 

@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from agcctl.config import Config, LookupConfig, LqrConfig, PjmConfig
-from agcctl.controllers import Controller, Observation
-from agcctl.system import build_controller
+from agcctl.controllers import Controller, Observation, build_controller
 
 BETA_A = 1 - math.exp(-2 / 150)
 
@@ -91,12 +90,12 @@ def test_regd_is_clipped_to_power_rating(cfg):
 def test_lookup_constant_gain_and_table_file(tmp_path):
     path = tmp_path / "f.csv"
     np.savetxt(path, np.full(500, 3.0), delimiter=",")
-    cfg = Config(lookup=LookupConfig(table=str(path)))
+    cfg = Config(lookup=LookupConfig(fsoc_file=str(path)))
     c = build_controller(cfg, "lookup")
     assert np.all(c.table == 3.0)
     npz = tmp_path / "f.npz"
     np.savez(npz, f_soc=np.full(500, 2.0))
-    c = build_controller(Config(lookup=LookupConfig(table=str(npz))), "lookup")
+    c = build_controller(Config(lookup=LookupConfig(fsoc_file=str(npz))), "lookup")
     assert np.all(c.table == 2.0)
     c = build_controller(Config(lookup=LookupConfig(constant_gain=4.5)), "lookup")
     assert np.all(c.table == 4.5)

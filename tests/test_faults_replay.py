@@ -1,11 +1,12 @@
 """Crash, concurrency and damage cases of ``agcctl replay``, each on the real command line.
 
-Every case runs the command in a subprocess: python-can's ``virtual`` bus, the emulator in a
-thread (``--local-emulator``), lock-step, 300 ticks. Kills are SIGKILLs at deterministic
-points: the replay's test hook (``AGCCTL_REPLAY_KILL_AT`` / ``AGCCTL_REPLAY_PAUSE_AT``, see
-docs/runtime.md) kills or stops the process exactly there. A refusal must exit 2 with
-exactly one line on stderr, no traceback, and leave the output folder as it was; a run
-that goes on must leave no temporary files, and say only what is true.
+Every case runs the command in a subprocess (section 6 partly in this process): python-can's
+``virtual`` bus, the emulator in a thread (``--local-emulator``), lock-step, 300 ticks.
+Kills are SIGKILLs at deterministic points: the replay's test hook
+(``AGCCTL_REPLAY_KILL_AT`` / ``AGCCTL_REPLAY_PAUSE_AT``, see docs/runtime.md) kills or
+stops the process exactly there. A refusal must exit 2 with exactly one line on stderr, no
+traceback, and leave the output folder as it was; a run that goes on must leave no
+temporary files, and say only what is true.
 
 The classes (one section each):
 
@@ -18,21 +19,27 @@ The classes (one section each):
 4. a run killed anywhere in its start-up leaves a folder that a fresh run and ``--resume``
    both take up;
 5. a kill after the last tick leaves no temporary file behind the next run, and that run's
-   messages are true.
-
-The kill-and-resume case also runs over a real SocketCAN vcan0 in the QEMU guest (marker
-``vcan``; ``tests/test_vcan_in_guest.py`` picks up this file; each process start takes
-about a minute there, so only that case).
+   messages are true;
+6. the same over a real SocketCAN vcan0 in the QEMU guest (marker ``vcan``;
+   ``tests/test_vcan_in_guest.py`` picks up this file): one folder goes through a start-up
+   kill, two resumes at once, a kill mid-run, a cut middle line (in a copy) and a kill
+   after the last tick. Interpreter starts are slow there, so the kills get three
+   processes and the refusals and the last resume run in the test's own process.
+   The damaged-file cases other than the cut line are not repeated there: they are
+   refused before the bus is opened, which the cut line checks (nothing is sent).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
 import select
 import shutil
 import signal
+import socket
+import struct
 import subprocess
 import sys
 import time
@@ -43,6 +50,7 @@ import pytest
 from runtime_support import ace_signal, generous_config, offline_replay, read_log, series
 
 from agcctl.config import load_config
+from runtime.commands import main as runtime_main
 from runtime.messages import BesMessages
 from runtime.outdir import LOCK_FILE
 from runtime.ticklog import read_events
@@ -51,6 +59,7 @@ ROOT = Path(__file__).resolve().parents[1]
 TICKS = 300
 KILLED_AT = 150
 KILL, PAUSE = "AGCCTL_REPLAY_KILL_AT", "AGCCTL_REPLAY_PAUSE_AT"
+CAN_FRAME = struct.Struct("=IB3x8s")  # struct can_frame (linux/can.h)
 REPLAY = [sys.executable, "-m", "runtime", "replay"]     # the same parser as agcctl replay
 AGCCTL = [str(Path(sys.executable).with_name("agcctl")), "replay"]
 CONFIG = generous_config(60.0)
@@ -179,17 +188,6 @@ def test_killed_local_emulator_replay_resumes_bit_for_bit(setup, reference, tmp_
     assert summary["emulator"]["accepted"] == TICKS - done
 
 
-@pytest.mark.parametrize("bus", [VCAN])
-def test_killed_local_emulator_replay_resumes_bit_for_bit_on_vcan(setup, tmp_path, bus):
-    folder, config, w = setup
-    out = tmp_path / "run"
-    killed(setup, out, f"tick:{KILLED_AT}", bus=bus)
-    ok(replay(setup, out, "--resume", bus=bus))
-    rows = read_log(out / "ticks.csv")
-    assert np.array_equal(series(rows), offline_replay(load_config(config), "pjm", w, M).data)
-    assert read_events(out / "events.jsonl") == []
-    clean(out)
-
 
 def edit_line(path: Path, number: int, **fields) -> None:
     """Set fields of line ``number`` (1 = the header) of the tick log."""
@@ -248,12 +246,12 @@ def wait_paused(proc, point, timeout=120.0):
     pytest.fail(f"the replay did not pause at {point}: {proc.communicate()}")
 
 
-def run_paused_owner(setup, out, point, *extra):
+def run_paused_owner(setup, out, point, *extra, bus=("virtual", "faults"), timeout=120.0):
     env = {**os.environ, PAUSE: point, "PYTHONUNBUFFERED": "1"}
     env.pop(KILL, None)
-    owner = subprocess.Popen(argv(setup, out, *extra), cwd=ROOT, env=env,
+    owner = subprocess.Popen(argv(setup, out, *extra, bus=bus), cwd=ROOT, env=env,
                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    wait_paused(owner, point)
+    wait_paused(owner, point, timeout)
     return owner
 
 
@@ -310,14 +308,18 @@ def test_a_damaged_log_line_is_refused(setup, damaged, line, fields, message):
     assert snapshot(damaged) == before
 
 
-def test_a_cut_middle_line_is_refused(setup, damaged):
-    log = damaged / "ticks.csv"
+def cut_line_60(log: Path) -> str:
+    """Cut the tail off line 60 of a tick log; the start of the refusal it must cause."""
     lines = log.read_text().splitlines(keepends=True)
-    lines[59] = lines[59][:40] + "\n"  # line 60 lost its tail
+    lines[59] = lines[59][:40] + "\n"
     log.write_text("".join(lines))
+    return f"ticks.csv: line 60: {lines[59].count(',') + 1} fields, expected"
+
+
+def test_a_cut_middle_line_is_refused(setup, damaged):
+    message = cut_line_60(damaged / "ticks.csv")
     before = snapshot(damaged)
-    fields = lines[59].count(",") + 1
-    refused(replay(setup, damaged, "--resume"), f"ticks.csv: line 60: {fields} fields, expected")
+    refused(replay(setup, damaged, "--resume"), message)
     assert snapshot(damaged) == before
 
 
@@ -393,3 +395,95 @@ def test_a_kill_after_the_last_tick_leaves_nothing_stray_and_messages_are_true(
     assert ("no summary.json" in text) == (not has_summary), text
     assert "wrote" not in text
     same_as_uninterrupted(out, reference)
+
+
+# ------------------------------------------------------------ 6. over real SocketCAN
+def in_process(setup, out, *extra, bus, capsys):
+    """The replay command (``python -m runtime replay``) run in this process.
+
+    The same parser, command and error handling as in a subprocess, without starting an
+    interpreter (slow in the QEMU guest). Returns what a subprocess would.
+    """
+    args = argv(setup, out, *extra, bus=bus, command=["replay"])
+    capsys.readouterr()
+    code = runtime_main(args)
+    captured = capsys.readouterr()
+    return subprocess.CompletedProcess(args, code, captured.out, captured.err)
+
+
+PROBE_ID = 0x7FF
+"""A CAN id outside the message set: :func:`bus_silent` checks with it that it hears the bus."""
+
+
+@contextlib.contextmanager
+def bus_silent(channel: str):
+    """Fail if any frame is sent on the SocketCAN ``channel`` during the block."""
+    with (socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW) as listener,
+          socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW) as probe):
+        listener.bind((channel,))
+        probe.bind((channel,))
+        listener.settimeout(5.0)
+        probe.send(CAN_FRAME.pack(PROBE_ID, 0, b""))
+        assert CAN_FRAME.unpack(listener.recv(16))[0] == PROBE_ID, "the listener is deaf"
+        yield
+        listener.settimeout(0.2)
+        try:
+            frame = listener.recv(16)
+        except TimeoutError:
+            return
+        pytest.fail(f"a frame was sent on {channel} (id 0x{CAN_FRAME.unpack(frame)[0]:03x})")
+
+
+@pytest.mark.parametrize("bus", [VCAN])
+def test_killed_in_start_up_mid_run_and_after_the_last_tick_and_two_resumes_on_vcan(
+        setup, tmp_path, capsys, bus):
+    """Classes 1, 2, 4 and 5 and the cut middle line of 3 on one folder, over a real vcan0.
+
+    Three replay processes: one killed in its start-up (after creating ``ticks.csv``), a
+    ``--resume`` of it paused after tick KILLED_AT while a second run on the folder is
+    refused (then SIGKILLed: killed mid-run), and a ``--resume`` of that killed after the
+    last tick, with its summary not yet renamed. The refusals and the last ``--resume``
+    run in this process (:func:`in_process`). A refused run sends nothing on the bus; the
+    log must equal the simulation to the last bit.
+    """
+    folder, config, w = setup
+    out = tmp_path / "run"
+    killed(setup, out, "log-created", bus=bus)
+    assert (out / "ticks.csv").read_text().count("\n") == 1 and (out / "run.json").is_file()
+
+    owner = run_paused_owner(setup, out, f"tick:{KILLED_AT}", "--resume", bus=bus,
+                             timeout=300.0)
+    try:
+        before = snapshot(out)
+        for extra in (["--resume"], []):
+            refused(in_process(setup, out, *extra, bus=bus, capsys=capsys),
+                    f"{out}: in use by another replay (PID {owner.pid})")
+        assert snapshot(out) == before
+    finally:
+        os.kill(owner.pid, signal.SIGKILL)
+        owner.wait(30)
+    assert [int(r["tick"]) for r in read_log(out / "ticks.csv")] == list(range(KILLED_AT + 1))
+
+    cut = tmp_path / "cut"
+    shutil.copytree(out, cut)
+    message = cut_line_60(cut / "ticks.csv")
+    before = snapshot(cut)
+    with bus_silent(bus[1]):
+        refused(in_process(setup, cut, "--resume", bus=bus, capsys=capsys), message)
+    assert snapshot(cut) == before
+
+    killed(setup, out, "summary", "--resume", bus=bus)
+    assert list(out.glob(".summary.json.*.tmp")), "the kill should leave the temporary"
+    before = snapshot(out)
+    with bus_silent(bus[1]):
+        refused(in_process(setup, out, bus=bus, capsys=capsys),
+                "a replay log is already there; continue it with --resume")
+    assert snapshot(out) == before
+    text = ok(in_process(setup, out, "--resume", bus=bus, capsys=capsys)).stdout
+    assert f"all {TICKS} ticks are already logged" in text and "no summary.json" in text, text
+    assert "wrote" not in text and not (out / "summary.json").exists()
+    rows = read_log(out / "ticks.csv")
+    assert [int(r["tick"]) for r in rows] == list(range(TICKS))
+    assert np.array_equal(series(rows), offline_replay(load_config(config), "pjm", w, M).data)
+    assert read_events(out / "events.jsonl") == []
+    clean(out)

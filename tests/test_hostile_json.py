@@ -5,8 +5,10 @@ written as ``null`` with the reason under ``null_values`` (agcctl.json_text), an
 writer serializes with ``allow_nan=False``. ACE beyond the physical range (±1e6 MW) made
 ``ace2_mean`` overflow: the readers refuse it, naming the row. The members: data files of 1
 and 100 rows (valid JSON, exit 0), ACE values beyond the range in CSV and parquet for each
-command that reads them (exit 2, one line, output folder unchanged), and the source of every
-JSON writer.
+command that reads them (exit 2, one line, output folder unchanged), the runtime's JSON
+files (``summary.json`` with unmeasured timings as ``null``, ``run.json``, ``events.jsonl``,
+``emulator --stats``), a document whose numbers must all be finite (refused, naming the
+field), and the source of every JSON writer.
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ from __future__ import annotations
 import ast
 import json
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -21,23 +25,16 @@ import pandas as pd
 import pytest
 from hostile_support import assert_one_line, run_cli, snapshot
 
-from agcctl.json_text import NULL_VALUES, json_text
+from agcctl.errors import AgcctlError
+from agcctl.json_text import NULL_VALUES, finite_json_text, json_text
 from agcctl.metrics import NULL_REASONS
+from runtime.session import SUMMARY_NULL_REASONS
+from runtime.ticklog import EventLog, read_events
 
 ROOT = Path(__file__).resolve().parents[1]
 
 HASHING = {("agcctl/fsoc_file.py", "fingerprint"), ("agcctl/data/cache.py", "cache_key")}
 """json.dumps calls whose text is hashed, never written."""
-
-PENDING = {
-    ("agcctl/atomic.py", "_write_journal"),  # paths and names only (output-writing owner)
-    ("runtime/commands.py", "cmd_emulator"),  # runtime/ owner
-    ("runtime/ticklog.py", "*"),
-    ("runtime/session.py", "*"),
-}
-"""Writers in files other sessions own, not yet on ``allow_nan=False``; no new one may appear."""
-
-
 
 
 def strict_json(path: Path):
@@ -133,6 +130,64 @@ def test_json_text_writes_null_and_the_reason_for_every_number_that_is_not_finit
     assert NULL_VALUES not in json.loads(json_text({"a": 1.0}))
 
 
+def test_finite_json_text_refuses_a_number_that_is_not_finite_naming_the_field():
+    doc = {"ticks": 3, "initial_state": {"pg": 0.0, "soc": float("nan")}, "x": [1.0, np.inf]}
+    with pytest.raises(AgcctlError) as refused:
+        finite_json_text(doc, "out/run.json")
+    message = str(refused.value)
+    assert message == ("out/run.json: field 'initial_state.soc' is not a finite number (nan); "
+                       "not written")
+    doc["initial_state"]["soc"] = 1.5
+    with pytest.raises(AgcctlError, match=r"field 'x\[1\]' is not a finite number \(inf\)"):
+        finite_json_text(doc, "out/run.json")
+    doc["x"] = [1.0, np.float64(2.0)]
+    assert json.loads(finite_json_text(doc, "out/run.json")) == {
+        "ticks": 3, "initial_state": {"pg": 0.0, "soc": 1.5}, "x": [1.0, 2.0]}
+
+
+def test_an_event_with_a_number_that_is_not_finite_is_a_valid_json_line(tmp_path):
+    events = EventLog(tmp_path / "events.jsonl", truncate=True)
+    events.write(event="fault", reason="SoC jump", tick=4, soc_from=float("nan"), soc_to=2.0)
+    events.write(event="recovered", tick=5, time=1.25)
+    events.close()
+    lines = (tmp_path / "events.jsonl").read_text(encoding="utf-8").splitlines()
+    assert len(lines) == 2
+    back = [json.loads(line, parse_constant=lambda c: pytest.fail(c)) for line in lines]
+    assert back == read_events(tmp_path / "events.jsonl")
+    assert back[0]["soc_from"] is None and back[0]["soc_to"] == 2.0
+    assert back[0][NULL_VALUES] == {"soc_from": "not a finite number (nan)"}
+    assert back[1] == {"event": "recovered", "tick": 5, "time": 1.25}
+
+
+def test_runtime_files_are_valid_json_with_the_reason_of_each_null(tmp_path):
+    np.save(tmp_path / "ace.npy", 30.0 * np.sin(np.arange(40) / 5.0))
+    out = tmp_path / "run"
+    done = subprocess.run(
+        [sys.executable, "-m", "runtime", "replay", "--lockstep", "--controller", "pjm",
+         "--data", str(tmp_path / "ace.npy"), "--interface", "virtual", "--channel", "json",
+         "--local-emulator", "--no-progress", "--out", str(out)],
+        capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    summary = strict_json(out / "summary.json")
+    assert summary["ticks"] == 40 and summary["rtt_median_ms"] > 0
+    nulls = {k for k, v in summary.items() if v is None and k != "emulator"}
+    assert nulls == {"late_median_ms", "late_p99_ms", "late_max_ms", "period_s"}  # lock-step
+    assert summary[NULL_VALUES] == {k: SUMMARY_NULL_REASONS[k] for k in nulls}
+    run = strict_json(out / "run.json")
+    assert NULL_VALUES not in run and all(math.isfinite(v) for v in run["initial_state"].values())
+    assert (out / "events.jsonl").read_text(encoding="utf-8") == ""
+    stats = tmp_path / "stats.json"
+    done = subprocess.run(
+        [sys.executable, "-m", "runtime", "emulator", "--interface", "virtual", "--channel",
+         "json", "--duration", "0.2", "--stats", str(stats)],
+        capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    report = strict_json(stats)
+    assert math.isfinite(report["soc_mwh"]) and report["accepted"] == 0
+    line = done.stdout.splitlines()[-1]
+    assert json.loads(line.removeprefix("emulator: stopped · ")) == report
+
+
 def json_writers():
     """(file, enclosing function, has allow_nan=False) of every json.dump/json.dumps call."""
     found = []
@@ -159,8 +214,6 @@ def json_writers():
 
 def test_every_json_writer_refuses_nan_and_infinity():
     loose = {(f, fn) for f, fn, strict in json_writers() if not strict} - HASHING
-    new = {(f, fn) for f, fn in loose
-           if (f, fn) not in PENDING and (f, "*") not in PENDING}
-    assert not new, f"json.dump(s) without allow_nan=False (use agcctl.json_text): {new}"
+    assert not loose, f"json.dump(s) without allow_nan=False (use agcctl.json_text): {loose}"
     writers = {(f, fn) for f, fn, _ in json_writers()}
     assert ("agcctl/json_text.py", "json_text") in writers

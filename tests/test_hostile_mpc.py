@@ -19,8 +19,9 @@ from conftest import synthetic_w
 
 import agcctl.mpc.qp as qp_module
 from agcctl.config import Config
-from agcctl.controllers import Observation
+from agcctl.controllers import Observation, build_controller
 from agcctl.errors import AgcctlError
+from agcctl.model.loop import Plant, PlantState
 from agcctl.mpc import HindsightForecast, MpcController
 from agcctl.mpc.model import MpcModel
 from agcctl.mpc.qp import (
@@ -33,9 +34,8 @@ from agcctl.mpc.qp import (
     OsqpSettings,
     SolveInfo,
 )
-from agcctl.mpc.replay import simulate_mpc
-from agcctl.simulate import simulate_reference
-from agcctl.system import Plant, PlantState, build_controller
+from agcctl.mpc.run import simulate_mpc
+from agcctl.sim.simulate import simulate_reference
 
 N = 30
 ABSURD_MW = 1e33

@@ -26,11 +26,6 @@ from agcctl.config import SECTIONS, Range, field_range
 
 REQUIRED = {"bes": {"power_mw": 200.0, "duration_min": 15.0}}
 
-RUNTIME_OPTIONS = {("replay", "--ticks"), ("replay", "--speed"), ("emulator", "--duration")}
-"""Numeric options of the runtime commands (runtime/commands.py), which check them there."""
-
-
-
 
 def ace_csv(folder: Path, n: int = 400, amplitude: float = 100.0) -> Path:
     t = pd.date_range("2026-03-01", periods=n, freq=pd.Timedelta(seconds=2))
@@ -140,13 +135,14 @@ OPTIONS, PLAIN_OPTIONS = option_actions()
 
 
 def test_every_numeric_option_uses_a_shared_validator():
-    assert set(PLAIN_OPTIONS) <= RUNTIME_OPTIONS, PLAIN_OPTIONS
+    assert not PLAIN_OPTIONS, PLAIN_OPTIONS
     flags = {(path[-1], flag) for path, flag, _ in OPTIONS}
     for expected in [("train", "--soc-weight"), ("train", "--stride"), ("train", "--train-days"),
                      ("train", "--workers"), ("table", "--mpc-days"), ("table", "--trace-day"),
                      ("regress", "--rtol"), ("mpc", "--days"), ("mpc", "--soc-weight"),
                      ("import", "--fill-gaps"), ("calibrate", "--fit-days"),
-                     ("calibrate", "--max-evaluations"), ("real-ace", "--seed")]:
+                     ("calibrate", "--max-evaluations"), ("real-ace", "--seed"),
+                     ("replay", "--ticks"), ("replay", "--speed"), ("emulator", "--duration")]:
         assert expected in flags, expected
 
 
@@ -174,6 +170,9 @@ def test_option_value_out_of_range_is_one_line(tmp_path, capsys, monkeypatch, pa
     (["table", "--with-mpc", "--mpc-days", "inf"], "--mpc-days inf"),
     (["regress", "--rtol", "nan"], "--rtol nan"),
     (["data", "calibrate", "--fit-seed", "-1"], "--fit-seed -1"),
+    (["replay", "--speed", "0"], "--speed 0.0: expected a positive number from 0.001 up to 1e6"),
+    (["replay", "--ticks", "1.5"], "--ticks '1.5': expected a positive integer up to 432000000"),
+    (["emulator", "--duration", "inf"], "--duration inf: expected a positive number up to 8.64e8"),
 ])
 def test_options_on_the_real_command_line(tmp_path, args, expect):
     (tmp_path / "keep.txt").write_text("untouched")
@@ -219,7 +218,7 @@ def test_lqr_design_without_a_finite_solution_is_one_line(tmp_path, lqr, method)
     done = run_cli("lqr", "--config", str(cfg), cwd=tmp_path)
     assert done.returncode == 2, done.stderr
     line = assert_one_line(done.stderr, method, "no finite solution", "lqr.design_ki_per_s",
-                           "lqr.soc_weight", "bes.duration_min")
+                           "lqr.q_soc", "bes.duration_min")
     assert "gain_source" in line
 
 
@@ -237,7 +236,7 @@ def test_the_largest_sizes_the_ranges_allow_compute_finite_numbers(tmp_path):
     with np.load(out) as table:
         assert np.all(np.isfinite(table["f_soc"])) and np.all(table["f_soc"] >= 0)
     sim = tmp_path / "sim"
-    done = run_cli("simulate", "--config", str(cfg), "--data", str(data), "--table", str(out),
+    done = run_cli("simulate", "--config", str(cfg), "--data", str(data), "--fsoc", str(out),
                    "--out", str(sim), cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     summary = json.loads((sim / "metrics.json").read_text(),

@@ -57,7 +57,7 @@ def write_table(path: Path, trained, metadata=None, **arrays) -> Path:
 
 
 def simulate(folder: Path, table: Path) -> list[str]:
-    return ["simulate", "--controller", "lookup", "--table", str(table), "--data",
+    return ["simulate", "--controller", "lookup", "--fsoc", str(table), "--data",
             str(folder / "ace.csv"), "--out", str(folder / "out")]
 
 
@@ -159,8 +159,8 @@ def test_edited_arrays_are_one_line(folder, capsys, trained, name, arrays, expec
 ])
 def test_edited_table_on_the_real_command_line(folder, trained, name, edit, expect):
     table = write_table(folder / "t.npz", trained, edited(trained, edit))
-    cfg = folder / "with-table.toml"  # also through lookup.table of a config
-    cfg.write_text(f"[bes]\npower_mw = 200.0\nduration_min = 15.0\n[lookup]\ntable = "
+    cfg = folder / "with-table.toml"  # also through lookup.fsoc_file of a config
+    cfg.write_text(f"[bes]\npower_mw = 200.0\nduration_min = 15.0\n[lookup]\nfsoc_file = "
                    f"{json.dumps(str(table))}\n")
     before = snapshot(folder)
     for args in (simulate(folder, table),

@@ -24,11 +24,11 @@ from hostile_support import assert_one_line, run_cli, snapshot
 from agcctl.config import load_config
 from agcctl.controllers.lookup import lookup_params
 from agcctl.errors import ConfigError, TrainingError
+from agcctl.model.loop import Plant
 from agcctl.parallel import LocalExecutor
-from agcctl.system import Plant
 from agcctl.training.fit import fit_table
 from agcctl.training.initial import initial_states, window_starts
-from agcctl.training.kernel import solve_windows
+from agcctl.training.search import solve_windows
 from agcctl.training.train import search_params, solve, train
 from agcctl.training.tuning import TuningPoint, TuningResult
 
@@ -121,8 +121,7 @@ def test_the_kernel_keeps_the_cost_that_overflowed_and_its_gain(setup):
     cfg, w, plant, law, t0, states = setup
     search = search_params(cfg)._replace(soc_weight=1e308)
     gains, costs = np.full(t0.size, -1.0), np.full(t0.size, -1.0)
-    solve_windows(w, t0, states, cfg.training.window_ticks, search, plant.gen, plant.bes,
-                  plant.agc, law, gains, costs)
+    solve_windows(w, t0, states, cfg.training.window_ticks, search, plant, law, gains, costs)
     # every window overflows at the first gain evaluated (K_e = 0): that is what it holds,
     # the same on every run, not a number from uninitialised memory
     assert np.all(np.isinf(costs)) and np.all(gains == 0.0)

@@ -7,12 +7,12 @@ import pytest
 from conftest import synthetic_w
 
 from agcctl.config import Config
-from agcctl.controllers import Controller, Observation
+from agcctl.controllers import Controller, Observation, build_controller
 from agcctl.errors import AgcctlError, DataError
+from agcctl.model.loop import Plant, PlantState
 from agcctl.mpc import HindsightForecast, MpcController
-from agcctl.mpc.replay import objective, regrets, simulate_mpc
-from agcctl.simulate import simulate_reference
-from agcctl.system import Plant, PlantState, build_controller
+from agcctl.mpc.run import objective, regrets, simulate_mpc
+from agcctl.sim.simulate import simulate_reference
 
 N = 30
 TICKS = 150
@@ -97,7 +97,7 @@ def test_soc_outside_bounds_is_an_error(w):
 def test_nan_in_the_forecast_is_an_error(w):
     bad = w.copy()
     bad[TICKS + 3] = np.nan
-    with pytest.raises(DataError, match=f"nan at tick {TICKS + 3}"):
+    with pytest.raises(DataError, match=rf"non-finite value at tick {TICKS + 3} \(nan"):
         simulate_mpc(mpc_cfg(), bad, 10)
 
 

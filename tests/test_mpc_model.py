@@ -7,17 +7,17 @@ import numpy as np
 import pytest
 from conftest import synthetic_w
 
-from agcctl.agc import integrator_step
 from agcctl.config import Config
 from agcctl.controllers import Observation, PjmController
 from agcctl.errors import AgcctlError
+from agcctl.model.agc import integrator_step
+from agcctl.model.loop import Plant, PlantState
+from agcctl.model.plant import generator_step
 from agcctl.mpc.model import MpcModel
 from agcctl.mpc.oracle import PlanPlayback
 from agcctl.mpc.qp import CompiledQp, OsqpSettings
 from agcctl.mpc.rollout import ClipPattern
-from agcctl.plant import generator_step
-from agcctl.simulate import simulate_reference
-from agcctl.system import Plant, PlantState
+from agcctl.sim.simulate import simulate_reference
 
 N = 40
 

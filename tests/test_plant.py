@@ -5,7 +5,7 @@ import math
 import pytest
 
 from agcctl.config import BesConfig, GeneratorConfig
-from agcctl.plant import bes_params, bes_step, generator_params, generator_step
+from agcctl.model.plant import bes_params, bes_step, generator_params, generator_step
 
 DT = 2.0
 

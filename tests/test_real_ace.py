@@ -7,12 +7,13 @@ from tests_support import real_pjm_dir
 
 from agcctl.cli import main
 from agcctl.config import Config
+from agcctl.controllers import build_controller
 from agcctl.data.calibration import PRE_2017_PJM
 from agcctl.data.readers import read_signals
 from agcctl.data.real_ace import era_config, real_ace, real_data_splits
 from agcctl.data.synthetic import generate_ace, load_synthetic_params
-from agcctl.simulate import simulate
-from agcctl.system import Plant, PlantState, build_controller
+from agcctl.model.loop import Plant, PlantState
+from agcctl.sim.simulate import simulate
 
 
 @pytest.mark.parametrize("day", ["2016-03-01", "2020-07-16"])

@@ -7,11 +7,12 @@ import pandas as pd
 import pytest
 
 from agcctl.config import AgcConfig, Config, PjmConfig
+from agcctl.controllers import build_controller
 from agcctl.data.reconstruct import reconstruct, reconstruct_frame, remove_responses
 from agcctl.data.synthetic import SyntheticAceParams, generate_ace
 from agcctl.errors import ConfigError, DataError
-from agcctl.simulate import simulate
-from agcctl.system import Plant, PlantState, build_controller
+from agcctl.model.loop import Plant, PlantState
+from agcctl.sim.simulate import simulate
 
 PRE_2017 = Config(pjm=PjmConfig(conditional=False, neutrality_horizon_s=900.0))
 

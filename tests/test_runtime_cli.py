@@ -14,6 +14,7 @@ from agcctl.cli import main
 from agcctl.config import Config
 from agcctl.errors import AgcctlError
 from runtime.bus import open_link
+from runtime.commands import main as runtime_main
 from runtime.emulator import BesEmulator, EmulatorThread
 from runtime.messages import BesMessages
 from runtime.ticklog import TickLog, parse_row, scan_log
@@ -82,8 +83,9 @@ def test_resume_continues_after_the_last_complete_tick(tmp_path, ace, capsys):
 
 def test_replay_errors_are_one_line(tmp_path, ace, capsys):
     cases = [
-        (["--ticks", "0"], "--ticks 0: expected 1"),
-        (["--speed", "-2"], "--speed -2.0: expected a positive number"),
+        (["--ticks", "0"], "--ticks 0: expected a positive integer up to 432000000"),
+        (["--ticks", "1201"], "--ticks 1201: expected 1 … 1200 (the series length)"),
+        (["--speed", "-2"], "--speed -2.0: expected a positive number from 0.001 up to 1e6"),
         (["--data", str(tmp_path / "none.npy")], "cannot read"),
         (["--resume", "--out", str(tmp_path / "nothing")], "no replay to resume"),
         (["--interface", "no-such-interface"], "cannot open CAN bus no-such-interface"),
@@ -94,6 +96,20 @@ def test_replay_errors_are_one_line(tmp_path, ace, capsys):
         err = capsys.readouterr().err
         assert message in err and err.count("\n") == 1, err
         assert not (tmp_path / "e" / "ticks.csv").exists()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["replay", "--speed=nan"], "--speed nan: expected a positive number from 0.001 up to 1e6"),
+    (["replay", "--ticks", "1e3"], "--ticks '1e3': expected a positive integer up to"),
+    (["emulator", "--duration", "0"], "--duration 0.0: expected a positive number up to 8.64e8"),
+])
+def test_python_m_runtime_checks_numeric_options_in_one_line(tmp_path, capsys, monkeypatch,
+                                                              args, message):
+    monkeypatch.chdir(tmp_path)
+    assert runtime_main(args) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"agcctl: error: {message}") and err.count("\n") == 1, err
+    assert not list(tmp_path.iterdir())
 
 
 def test_replay_without_a_bes_says_so(tmp_path, ace, capsys):

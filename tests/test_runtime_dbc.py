@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from agcctl.config import BesConfig
 from agcctl.errors import ConfigError
-from agcctl.plant import bes_params
+from agcctl.model.plant import bes_params
 from runtime.dbc import FrameError, crc8, load_codecs
 from runtime.messages import (
     DEFAULT_DBC,

@@ -3,7 +3,7 @@
 import pytest
 
 from agcctl.config import BesConfig, Config
-from agcctl.plant import bes_params, bes_step
+from agcctl.model.plant import bes_params, bes_step
 from runtime.emulator import BesEmulator
 from runtime.messages import (
     MODE_REGULATE,

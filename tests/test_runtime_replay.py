@@ -55,8 +55,9 @@ def test_lockstep_replay_equals_the_quantized_simulation_bit_for_bit(tmp_path, c
 
 
 def test_quantization_changes_the_series_only_slightly(tmp_path):
-    from agcctl.simulate import simulate_reference
-    from agcctl.system import Plant, PlantState, build_controller
+    from agcctl.controllers import build_controller
+    from agcctl.model.loop import Plant, PlantState
+    from agcctl.sim.simulate import simulate_reference
 
     cfg = Config()
     w = ace_signal(2000, seed=2)
@@ -254,8 +255,9 @@ def test_fresh_replay_starts_from_the_bes_reported_soc(tmp_path):
 
 
 def test_quantized_simulation_continues_from_its_final_state():
-    from agcctl.simulate import simulate, simulate_reference
-    from agcctl.system import Plant, PlantState, build_controller
+    from agcctl.controllers import build_controller
+    from agcctl.model.loop import Plant, PlantState
+    from agcctl.sim.simulate import simulate, simulate_reference
 
     cfg = Config()
     plant, q = Plant.from_config(cfg), FrameQuantization(M)

@@ -7,10 +7,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from agcctl.config import BesConfig, Config, GeneratorConfig, LookupConfig
-from agcctl.controllers import Observation
-from agcctl.kernel import COLUMNS
-from agcctl.simulate import simulate, simulate_fast, simulate_reference
-from agcctl.system import Plant, PlantState, build_controller
+from agcctl.controllers import Observation, build_controller
+from agcctl.model.loop import Plant, PlantState
+from agcctl.sim.compiled import COLUMNS
+from agcctl.sim.simulate import simulate, simulate_fast, simulate_reference
 
 
 def run_both(cfg, name, w, table=None, state=None):

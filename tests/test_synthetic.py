@@ -203,10 +203,10 @@ def write(tmp_path, text: str):
         ("[slow]\ntau = 5\n", "slow.tau: unknown key"),
         ("[noise]\nstd_mw = 5\n", "noise.std_mw: unknown key"),
         ("slow = 3\n", "slow = 3: expected a \\[slow\\] table"),
-        ('[fast]\nstd_mw = "big"\n', 'fast.std_mw = "big": expected a number'),
-        ("[fast]\nstd_mw = true\n", "fast.std_mw = true: expected a number"),
+        ('[fast]\nstd_mw = "big"\n', "fast.std_mw = 'big': expected a number"),
+        ("[fast]\nstd_mw = true\n", "fast.std_mw = True: expected a number"),
         ("[fast]\ndof = 2\n", "fast.dof = 2: expected a number > 2"),
-        ("[fast]\nstd_mw = nan\n", "fast.std_mw = nan: expected a number >= 0"),
+        ("[fast]\nstd_mw = nan\n", "fast.std_mw = nan: expected a finite number"),
         ("[daily]\npeak_hour = 24\n", "daily.peak_hour = 24: expected a number in \\[0, 24\\)"),
         (
             "[events]\namplitude_min_mw = 600\n",

@@ -10,13 +10,14 @@ from tests_support import real_pjm_dir
 
 from agcctl.cli import main
 from agcctl.config import load_config
+from agcctl.controllers import build_controller
 from agcctl.errors import DataError
 from agcctl.inputs import AceSeries
 from agcctl.metrics import compute_metrics
+from agcctl.model.loop import Plant, PlantState
 from agcctl.perftable.profiles import PROFILES, load_split
 from agcctl.perftable.run import test_metrics as split_metrics
-from agcctl.simulate import simulate
-from agcctl.system import Plant, PlantState, build_controller
+from agcctl.sim.simulate import simulate
 
 
 def gapped_file(tmp_path, gap_after_day: float, days: float = 3.0):

@@ -8,11 +8,11 @@ import pytest
 from conftest import synthetic_w
 
 from agcctl.config import load_config
+from agcctl.controllers import build_controller
 from agcctl.controllers.lookup import load_table, lookup_params
 from agcctl.errors import ConfigError, TrainingError
 from agcctl.fsoc_file import read_table_file
 from agcctl.parallel import LocalExecutor, progress_enabled
-from agcctl.system import build_controller
 from agcctl.training import train as train_module
 from agcctl.training.fit import fit_table
 from agcctl.training.train import train
@@ -89,7 +89,8 @@ def test_table_file_round_trip_and_provenance(cfg, trained, tmp_path):
     assert meta["window_ticks"] == 450 and meta["compatibility"]["bes.duration_min"] == 15.0
     assert len(meta["data"]["fingerprint"]) == 20 and meta["code"]["source"]
     np.testing.assert_array_equal(load_table(path, cfg.lookup.bins, cfg), trained.f_soc)
-    with_table = dataclasses.replace(cfg, lookup=dataclasses.replace(cfg.lookup, table=str(path)))
+    with_table = dataclasses.replace(cfg, lookup=dataclasses.replace(cfg.lookup,
+                                                                     fsoc_file=str(path)))
     np.testing.assert_array_equal(build_controller(with_table, "lookup").table, trained.f_soc)
 
 

@@ -7,7 +7,10 @@ from typing import Any, ClassVar, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-from agcctl.agc import AgcParams, pi_command, rega_step
+from agcctl.errors import AgcctlError
+from agcctl.model.agc import AgcParams, regulate
+
+__all__ = ["AgcController", "Controller", "NO_TABLE", "Observation"]
 
 
 class Observation(NamedTuple):
@@ -54,8 +57,10 @@ class AgcController:
 
     A RegD law is a compiled function
     ``law(p_ace, integral, soc, rega, p_agc, s0, s1, params, table) -> (regd, s0, s1)``
-    with up to two internal states ``s0, s1`` (named by ``state_names``). The fast
-    simulator calls the same function, selected by ``law_id``.
+    with up to two internal states ``s0, s1`` (named by ``state_names``) and parameters of
+    its own NamedTuple type ``params_type``. A subclass registered with
+    :func:`agcctl.controllers.registry.register_law` is run by every loop; the compiled
+    one calls the same function, chosen by the parameters' type.
 
     Args:
         agc: Shared RegA-path parameters.
@@ -65,8 +70,8 @@ class AgcController:
     """
 
     name: ClassVar[str] = "agc"
-    law_id: ClassVar[int] = -1
     law: ClassVar[Any] = None
+    params_type: ClassVar[type] = tuple
     state_names: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, agc: AgcParams, params: NamedTuple, table: np.ndarray = NO_TABLE) -> None:
@@ -75,6 +80,17 @@ class AgcController:
         self.table = np.ascontiguousarray(table, dtype=float)
         self._rega = 0.0
         self._s = [0.0, 0.0]
+
+    @classmethod
+    def refuse_table(cls, table: np.ndarray | None) -> None:
+        """For laws without a table: refuse one given to ``from_config``.
+
+        Raises:
+            AgcctlError: If ``table`` is not None.
+
+        """
+        if table is not None:
+            raise AgcctlError(f"{cls.name}: this law takes no f_SoC table")
 
     def reset(self, state: Mapping[str, float] | None = None) -> None:
         """Set the RegA filter and the law's states; absent keys are set to zero.
@@ -100,8 +116,7 @@ class AgcController:
 
     def step(self, obs: Observation) -> tuple[float, float]:
         """Compute ``(RegA[k], RegD[k])``: the shared RegA path, then this law's RegD."""
-        p_agc = pi_command(obs.p_ace, obs.integral, self.agc)
-        self._rega = rega_step(self._rega, p_agc, self.agc)
+        p_agc, self._rega = regulate(obs.p_ace, obs.integral, self._rega, self.agc)
         regd, s0, s1 = type(self).law(obs.p_ace, obs.integral, obs.soc, self._rega, p_agc,
                                       self._s[0], self._s[1], self.params, self.table)
         self._s = [s0, s1]

@@ -8,12 +8,23 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from agcctl.agc import AgcParams, integral_gain
 from agcctl.config import Config
 from agcctl.controllers.base import AgcController
+from agcctl.controllers.registry import register_law
 from agcctl.errors import ConfigError
 from agcctl.fsoc_file import check_compatible, read_table_file
-from agcctl.plant import JIT, clip
+from agcctl.model.agc import AgcParams, integral_gain
+from agcctl.model.plant import JIT, clip
+
+__all__ = [
+    "LookupController",
+    "LookupParams",
+    "load_table",
+    "lookup_law",
+    "lookup_params",
+    "lookup_regd",
+    "soc_bin",
+]
 
 
 class LookupParams(NamedTuple):
@@ -105,6 +116,7 @@ def lookup_law(p_ace: float, integral: float, soc: float, rega: float, p_agc: fl
     return lookup_regd(p_ace, integral, soc, table[soc_bin(soc, p)], p), s0, s1
 
 
+@register_law
 class LookupController(AgcController):
     """The proposed controller: PI RegD plus the nonlinear recharge gain f_SoC(S).
 
@@ -116,8 +128,8 @@ class LookupController(AgcController):
     """
 
     name = "lookup"
-    law_id = 2
     law = lookup_law
+    params_type = LookupParams
 
     def __init__(self, agc: AgcParams, params: LookupParams, table: np.ndarray) -> None:
         if np.shape(table) != (params.bins,):
@@ -127,9 +139,9 @@ class LookupController(AgcController):
     @classmethod
     def from_config(cls, cfg: Config, agc: AgcParams,
                     table: np.ndarray | None = None) -> LookupController:
-        """Build the controller; the table is ``table``, else ``lookup.table``, else constant."""
+        """Build the controller: f_SoC is ``table``, else ``lookup.fsoc_file``, else constant."""
         lk = cfg.lookup
         if table is None:
-            table = (load_table(lk.table, lk.bins, cfg) if lk.table
+            table = (load_table(lk.fsoc_file, lk.bins, cfg) if lk.fsoc_file
                      else np.full(lk.bins, lk.constant_gain))
         return cls(agc, lookup_params(cfg), table)

@@ -7,11 +7,14 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from agcctl.agc import AgcParams
 from agcctl.config import Config
 from agcctl.controllers.base import AgcController
+from agcctl.controllers.registry import register_law
 from agcctl.lqr_design import controller_gain
-from agcctl.plant import JIT, clip
+from agcctl.model.agc import AgcParams
+from agcctl.model.plant import JIT, clip
+
+__all__ = ["LqrController", "LqrParams", "lqr_law", "lqr_params"]
 
 
 class LqrParams(NamedTuple):
@@ -47,15 +50,18 @@ def lqr_law(p_ace: float, integral: float, soc: float, rega: float, p_agc: float
     return clip(u, p.regd_cap_mw), s0, s1
 
 
+@register_law
 class LqrController(AgcController):
     """RegD from a linear state feedback on x = [P_ace, RegA, K_i·I, e]."""
 
     name = "lqr"
-    law_id = 1
     law = lqr_law
+    params_type = LqrParams
 
     @classmethod
-    def from_config(cls, cfg: Config, agc: AgcParams) -> LqrController:
-        """Build the controller with the gain chosen by ``lqr.gain_source``."""
+    def from_config(cls, cfg: Config, agc: AgcParams,
+                    table: np.ndarray | None = None) -> LqrController:
+        """Build the controller with the gain chosen by ``lqr.gain_source`` (no table)."""
+        cls.refuse_table(table)
         return cls(agc, lqr_params(controller_gain(cfg), agc, cfg.bes.energy_mwh,
                                    cfg.bes.power_mw))

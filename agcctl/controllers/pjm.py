@@ -8,10 +8,13 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from agcctl.agc import AgcParams
 from agcctl.config import Config, PjmConfig
 from agcctl.controllers.base import AgcController
-from agcctl.plant import JIT, clip
+from agcctl.controllers.registry import register_law
+from agcctl.model.agc import AgcParams
+from agcctl.model.plant import JIT, clip
+
+__all__ = ["PjmController", "PjmParams", "pjm_law", "pjm_params"]
 
 
 class PjmParams(NamedTuple):
@@ -79,6 +82,7 @@ def pjm_law(p_ace: float, integral: float, soc: float, rega: float, p_agc: float
     return regd, fast, energy + p.tick_s * regd
 
 
+@register_law
 class PjmController(AgcController):
     """PJM conditional neutrality: RegD is the fast remainder of the AGC, kept energy neutral.
 
@@ -86,12 +90,14 @@ class PjmController(AgcController):
     """
 
     name = "pjm"
-    law_id = 0
     law = pjm_law
+    params_type = PjmParams
     state_names = ("regd_fast", "regd_energy")
 
     @classmethod
-    def from_config(cls, cfg: Config, agc: AgcParams) -> PjmController:
-        """Build the controller from a configuration."""
+    def from_config(cls, cfg: Config, agc: AgcParams,
+                    table: np.ndarray | None = None) -> PjmController:
+        """Build the controller from a configuration (the law has no table)."""
+        cls.refuse_table(table)
         return cls(agc, pjm_params(cfg.pjm, cfg.bes.power_mw, cfg.generator.capacity_mw,
                                    cfg.simulation.dt_s))

@@ -18,6 +18,8 @@ import pandas as pd
 from agcctl._jit_cache import cache_root
 from agcctl.atomic import atomic_path
 
+__all__ = ["cache_key", "cached_frame"]
+
 
 def cache_key(*parts: Any, sources: tuple[Path, ...] = ()) -> str:
     """Hash (16 hex digits) of JSON-serializable ``parts`` and the bytes of ``sources``."""

@@ -23,6 +23,7 @@ import scipy.optimize
 
 from agcctl.atomic import atomic_path, output_set, write_text_atomic
 from agcctl.config import Config, PjmConfig
+from agcctl.controllers import build_controller
 from agcctl.data import pjm_files
 from agcctl.data.signal_stats import (
     autocorrelation,
@@ -38,8 +39,33 @@ from agcctl.data.synthetic import (
     generate_ace,
 )
 from agcctl.errors import ConfigError
-from agcctl.simulate import simulate
-from agcctl.system import Plant, PlantState, build_controller
+from agcctl.model.loop import Plant, PlantState
+from agcctl.sim.simulate import simulate
+
+__all__ = [
+    "ACF_LAGS_S",
+    "CALIBRATION_CONFIG",
+    "CalibrationResult",
+    "FIGURES",
+    "FITTED",
+    "PRE_2017_PJM",
+    "RealRecord",
+    "STATISTICS",
+    "Statistic",
+    "SurrogateRecord",
+    "WARM_UP_S",
+    "WITHIN",
+    "calibrate",
+    "format_report",
+    "objective",
+    "real_record",
+    "rega_statistics",
+    "regd_statistics",
+    "relative_error",
+    "save_figures",
+    "surrogate_record",
+    "update_params_toml",
+]
 
 PRE_2017_PJM = PjmConfig(conditional=False, neutrality_horizon_s=900.0)
 """PJM RegD law before 9 Jan 2017: neutrality always on, over 15 minutes."""

@@ -12,6 +12,8 @@ from agcctl.data.readers import STEP_S, RepairOptions, SignalData, read_signals
 from agcctl.data.signal_stats import AT_LIMIT, hourly_mileage
 from agcctl.errors import DataError
 
+__all__ = ["describe", "import_signals"]
+
 _PER_UNIT = ("rega", "regd")
 
 

@@ -31,7 +31,7 @@ from agcctl.atomic import atomic_path
 from agcctl.errors import DataError
 
 __all__ = ["ACE_LIMIT_MW", "SIGNALS", "STEP_S", "RepairOptions", "SignalData", "read_signals",
-           "write_canonical"]
+           "segment_starts", "write_canonical"]
 
 SIGNALS = ("rega", "regd", "ace_mw")
 """Canonical signal columns, in canonical order."""

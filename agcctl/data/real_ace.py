@@ -24,6 +24,7 @@ import pandas as pd
 
 from agcctl._jit_cache import source_fingerprint
 from agcctl.config import Config, load_config
+from agcctl.controllers import build_controller
 from agcctl.data import pjm_files
 from agcctl.data.cache import cache_key, cached_frame
 from agcctl.data.calibration import PRE_2017_PJM
@@ -34,8 +35,17 @@ from agcctl.data.synthetic import (
     generate_ace,
     load_synthetic_params,
 )
-from agcctl.simulate import simulate
-from agcctl.system import Plant, PlantState, build_controller
+from agcctl.model.loop import Plant, PlantState
+from agcctl.sim.simulate import simulate
+
+__all__ = [
+    "CONDITIONAL_SINCE",
+    "DEFAULT_REAL_SEED",
+    "SPLIT_DAYS",
+    "era_config",
+    "real_ace",
+    "real_data_splits",
+]
 
 CONDITIONAL_SINCE = pd.Timestamp("2017-01-09")
 """PJM's conditional-neutrality RegD in force from this day; before it, 15-min neutrality."""

@@ -9,10 +9,10 @@ The loop of ``docs/model.md`` is run backwards in two stages:
    RegD instead by inverting the PJM RegD law (which holds the fast remainder
    ``P_agc − RegA`` before its own clip); where RegD is clipped too, ``P_agc`` is held
    and the tick is flagged.
-2. **Remove the unit responses**: the generator fleet (:func:`agcctl.plant.generator_step`)
-   is driven by RegA and the BES (:func:`agcctl.plant.bes_step`) by RegD, the anti-windup
-   integrator (:func:`agcctl.agc.integrator_step`) is solved for ``P_ace[k]`` from
-   ``I[k]`` and ``I[k+1]``, and ``w[k] = P_ace[k] − Pg[k] − Pe[k]``.
+2. **Remove the unit responses**: the second half of the loop's tick
+   (:func:`agcctl.model.loop.respond`: the generator fleet driven by RegA, the BES by RegD, the
+   anti-windup integrator) is solved for ``P_ace[k]`` from ``I[k]`` and ``I[k+1]``, and
+   ``w[k] = P_ace[k] − Pg[k] − Pe[k]``.
 
 Both stages are compiled kernels that call the plant, AGC and PJM-law functions, so the
 reconstruction inverts exactly the equations the simulator runs.
@@ -26,12 +26,13 @@ import numba
 import numpy as np
 import pandas as pd
 
-from agcctl.agc import AgcParams, agc_params, integrator_step
 from agcctl.config import Config
 from agcctl.controllers.pjm import PjmParams, pjm_law, pjm_params
 from agcctl.errors import ConfigError, DataError
-from agcctl.plant import JIT, BesParams, GeneratorParams, bes_step, generator_step
-from agcctl.system import Plant, PlantState
+from agcctl.model.agc import AgcParams, agc_params
+from agcctl.model.loop import Plant, PlantState, respond
+from agcctl.model.plant import JIT
+from agcctl.series import finite_series
 
 __all__ = ["LoopStart", "Reconstruction", "reconstruct", "reconstruct_frame", "recover_integral",
            "remove_responses"]
@@ -119,16 +120,17 @@ def _recover_kernel(rega: np.ndarray, regd: np.ndarray, agc: AgcParams, pjm: Pjm
 
 @numba.njit(**JIT)
 def _responses_kernel(integral: np.ndarray, rega: np.ndarray, regd: np.ndarray,
-                      gen: GeneratorParams, bes: BesParams, agc: AgcParams,
-                      pg: float, setpoint: float, pe: float, soc: float,
+                      plant: Plant, pg: float, setpoint: float, pe: float, soc: float,
                       out: np.ndarray) -> None:
-    """Stage 2: rows of ``out`` are w, P_ace, Pg, Pe, S for ticks 0 … m−1."""
+    """Stage 2: rows of ``out`` are w, P_ace, Pg, Pe, S for ticks 0 … m−1.
+
+    The loop's own second half (:func:`agcctl.model.loop.respond`) run at P_ace = 0: I[k+1] is
+    affine in P_ace[k] with slope Δ/τ_I, so P_ace[k] follows from the observed I[k+1].
+    """
     for k in range(out.shape[1]):
-        pg_next, setpoint = generator_step(pg, setpoint, rega[k], gen)
-        pe_next, soc_next = bes_step(soc, regd[k], bes)
-        # integrator_step is affine in P_ace with slope Δ/τ_I: solve it for P_ace[k]
-        base = integrator_step(integral[k], 0.0, rega[k], regd[k], pg_next, pe_next, agc)
-        p_ace = (integral[k + 1] - base) / agc.integral_step
+        pg_next, setpoint, pe_next, soc_next, base = respond(pg, setpoint, soc, integral[k],
+                                                             0.0, rega[k], regd[k], plant)
+        p_ace = (integral[k + 1] - base) / plant.agc.integral_step
         out[0, k] = p_ace - pg - pe
         out[1, k] = p_ace
         out[2, k] = pg
@@ -146,16 +148,6 @@ def _check_invertible(cfg: Config) -> None:
     if cfg.agc.ki_per_min <= 0.0:
         raise ConfigError(f"agc.ki_per_min = {cfg.agc.ki_per_min!r}: reconstruction needs "
                           "K_i > 0 (I is recovered as −P_agc/K_i)")
-
-
-def _series(name: str, values: np.ndarray) -> np.ndarray:
-    values = np.ascontiguousarray(values, dtype=np.float64)
-    if values.ndim != 1:
-        raise DataError(f"{name}: expected a one-dimensional series, got shape {values.shape}")
-    if not np.all(np.isfinite(values)):
-        k = int(np.flatnonzero(~np.isfinite(values))[0])
-        raise DataError(f"{name}: non-finite value at tick {k}")
-    return values
 
 
 def recover_integral(rega_mw: np.ndarray, regd_mw: np.ndarray, cfg: Config,
@@ -177,7 +169,7 @@ def recover_integral(rega_mw: np.ndarray, regd_mw: np.ndarray, cfg: Config,
 
     """
     _check_invertible(cfg)
-    rega, regd = _series("rega", rega_mw), _series("regd", regd_mw)
+    rega, regd = finite_series(rega_mw, "rega"), finite_series(regd_mw, "regd")
     if rega.shape != regd.shape:
         raise DataError(f"rega has {rega.size} ticks, regd {regd.size}: expected equal lengths")
     start = start or LoopStart.at_rest(cfg)
@@ -215,18 +207,17 @@ def remove_responses(integral: np.ndarray, rega_mw: np.ndarray, regd_mw: np.ndar
         DataError: If a series is shorter than m ticks or holds a non-finite value.
 
     """
-    integral = _series("integral", integral)
+    integral = finite_series(integral, "integral")
     m = integral.size - 1
-    rega, regd = _series("rega", rega_mw), _series("regd", regd_mw)
+    rega, regd = finite_series(rega_mw, "rega"), finite_series(regd_mw, "regd")
     if m < 1 or rega.size < m or regd.size < m:
         raise DataError(f"need at least {max(m, 1)} ticks of rega and regd and one more of "
                         f"the integral; got {rega.size}, {regd.size} and {integral.size}")
     start = start or LoopStart.at_rest(cfg)
     plant = Plant.from_config(cfg)
     out = np.empty((5, m))
-    _responses_kernel(integral, rega[:m], regd[:m], plant.gen, plant.bes, plant.agc,
-                      start.plant.pg, start.plant.setpoint, start.plant.pe, start.plant.soc,
-                      out)
+    _responses_kernel(integral, rega[:m], regd[:m], plant, start.plant.pg,
+                      start.plant.setpoint, start.plant.pe, start.plant.soc, out)
     flags = np.ones(m, dtype=bool) if recovered is None else np.asarray(recovered[:m], bool)
     return Reconstruction(out[0], out[1], integral[:m].copy(), out[2], out[3], out[4], flags)
 

@@ -35,9 +35,29 @@ import numpy as np
 import pandas as pd
 from scipy.signal import lfilter
 
+from agcctl.config import Range, config_field, field_value
 from agcctl.data.cache import cache_key, cached_frame
 from agcctl.errors import ConfigError
 from agcctl.resources import data_dir
+from agcctl.timebase import SECONDS_PER_DAY, day_ticks
+
+__all__ = [
+    "DEFAULT_SEED",
+    "DEFAULT_START",
+    "DEFAULT_TOML",
+    "Events",
+    "SECONDS_PER_HOUR",
+    "SyntheticAceParams",
+    "default_dataset",
+    "draw_events",
+    "elementwise",
+    "event_shape",
+    "generate_ace",
+    "load_synthetic_params",
+    "nominal_std_mw",
+    "render_events",
+    "train_test_split",
+]
 
 DEFAULT_TOML = data_dir() / "synthetic.toml"
 """The shipped ``data/synthetic.toml`` (:mod:`agcctl.resources`)."""
@@ -48,19 +68,25 @@ DEFAULT_SEED = 20260101
 DEFAULT_START = pd.Timestamp("2026-01-01 00:00:00")
 """Timestamp of the first tick of :func:`default_dataset` (t = 0, midnight)."""
 
-SECONDS_PER_DAY = 86400.0
 SECONDS_PER_HOUR = 3600.0
 
-_Check = tuple[Callable[[float], bool], str]
-_POSITIVE: _Check = (lambda v: v > 0, "a positive number")
-_NON_NEGATIVE: _Check = (lambda v: v >= 0, "a number >= 0")
-_DOF: _Check = (lambda v: v > 2, "a number > 2 (the innovations need a finite variance)")
-_HOUR: _Check = (lambda v: 0 <= v < 24, "a number in [0, 24)")
+_POSITIVE = Range(0.0, math.inf, low_open=True, text="a positive number")
+_NON_NEGATIVE = Range(0.0, math.inf, text="a number >= 0")
+_DOF = Range(2.0, math.inf, low_open=True,
+             text="a number > 2 (the innovations need a finite variance)")
 
 
-def _param(default: float, key: str, check: _Check) -> Any:
-    """Declare a parameter with its TOML key (``section.name``) and its range check."""
-    return field(default=default, metadata={"toml": key, "check": check})
+def _hour(value: float) -> bool:
+    return 0 <= value < 24
+
+
+def _param(default: float, key: str, unit: str, check: Any, expected: str = "") -> Any:
+    """Declare a parameter: a config field with its key (``section.name``) in the file.
+
+    The field is made by :func:`agcctl.config.config_field`, the config's own machinery.
+    """
+    declared = config_field(default, unit, key, check, expected)
+    return field(default=default, metadata={**declared.metadata, "toml": key})
 
 
 @dataclass(frozen=True)
@@ -100,40 +126,39 @@ class SyntheticAceParams:
 
     """
 
-    dt_s: float = _param(2.0, "sampling.dt_s", _POSITIVE)
-    slow_tau_s: float = _param(2540.0, "slow.tau_s", _POSITIVE)
-    slow_std_mw: float = _param(145.7, "slow.std_mw", _NON_NEGATIVE)
-    fast_tau_s: float = _param(26.02, "fast.tau_s", _POSITIVE)
-    fast_std_mw: float = _param(183.7, "fast.std_mw", _NON_NEGATIVE)
-    fast_dof: float = _param(4.053, "fast.dof", _DOF)
-    fast_volatility_std: float = _param(0.2502, "fast.volatility_std", _NON_NEGATIVE)
-    fast_volatility_tau_s: float = _param(3600.0, "fast.volatility_tau_s", _POSITIVE)
-    event_rate_per_day: float = _param(5.461, "events.rate_per_day", _NON_NEGATIVE)
-    event_duration_min_s: float = _param(600.0, "events.duration_min_s", _POSITIVE)
-    event_duration_max_s: float = _param(3600.0, "events.duration_max_s", _POSITIVE)
-    event_amplitude_min_mw: float = _param(200.0, "events.amplitude_min_mw", _NON_NEGATIVE)
-    event_amplitude_max_mw: float = _param(311.5, "events.amplitude_max_mw", _NON_NEGATIVE)
-    event_ramp_s: float = _param(300.0, "events.ramp_s", _NON_NEGATIVE)
-    daily_amplitude_mw: float = _param(25.0, "daily.amplitude_mw", _NON_NEGATIVE)
-    daily_peak_hour: float = _param(18.0, "daily.peak_hour", _HOUR)
+    dt_s: float = _param(2.0, "sampling.dt_s", "s", _POSITIVE)
+    slow_tau_s: float = _param(2540.0, "slow.tau_s", "s", _POSITIVE)
+    slow_std_mw: float = _param(145.7, "slow.std_mw", "MW", _NON_NEGATIVE)
+    fast_tau_s: float = _param(26.02, "fast.tau_s", "s", _POSITIVE)
+    fast_std_mw: float = _param(183.7, "fast.std_mw", "MW", _NON_NEGATIVE)
+    fast_dof: float = _param(4.053, "fast.dof", "", _DOF)
+    fast_volatility_std: float = _param(0.2502, "fast.volatility_std", "", _NON_NEGATIVE)
+    fast_volatility_tau_s: float = _param(3600.0, "fast.volatility_tau_s", "s", _POSITIVE)
+    event_rate_per_day: float = _param(5.461, "events.rate_per_day", "1/day", _NON_NEGATIVE)
+    event_duration_min_s: float = _param(600.0, "events.duration_min_s", "s", _POSITIVE)
+    event_duration_max_s: float = _param(3600.0, "events.duration_max_s", "s", _POSITIVE)
+    event_amplitude_min_mw: float = _param(200.0, "events.amplitude_min_mw", "MW",
+                                           _NON_NEGATIVE)
+    event_amplitude_max_mw: float = _param(311.5, "events.amplitude_max_mw", "MW",
+                                           _NON_NEGATIVE)
+    event_ramp_s: float = _param(300.0, "events.ramp_s", "s", _NON_NEGATIVE)
+    daily_amplitude_mw: float = _param(25.0, "daily.amplitude_mw", "MW", _NON_NEGATIVE)
+    daily_peak_hour: float = _param(18.0, "daily.peak_hour", "h", _hour, "a number in [0, 24)")
 
     def __post_init__(self) -> None:
         """Check every field's range and the relations between fields."""
         for f in dataclasses.fields(self):
-            check, expected = f.metadata["check"]
-            value = getattr(self, f.name)
-            if not _is_number(value) or not math.isfinite(value) or not check(value):
-                raise ValueError(f"{f.metadata['toml']} = {_show(value)}: expected {expected}")
+            field_value(f.metadata["toml"], getattr(self, f.name), f)
         for low, high in _ORDERED_PAIRS:
             if getattr(self, low) > getattr(self, high):
-                raise ValueError(
-                    f"{_toml_key(low)} = {_show(getattr(self, low))}: expected at most "
-                    f"{_toml_key(high)} = {_show(getattr(self, high))}"
+                raise ConfigError(
+                    f"{_toml_key(low)} = {getattr(self, low):g}: expected at most "
+                    f"{_toml_key(high)} = {getattr(self, high):g}"
                 )
         if self.event_duration_min_s < 2 * self.event_ramp_s:
-            raise ValueError(
-                f"events.duration_min_s = {_show(self.event_duration_min_s)}: expected at "
-                f"least 2 × events.ramp_s = {_show(2 * self.event_ramp_s)}"
+            raise ConfigError(
+                f"events.duration_min_s = {self.event_duration_min_s:g}: expected at "
+                f"least 2 × events.ramp_s = {2 * self.event_ramp_s:g}"
             )
 
 
@@ -142,22 +167,6 @@ _ORDERED_PAIRS = (
     ("event_amplitude_min_mw", "event_amplitude_max_mw"),
 )
 """Field pairs (low, high) that must satisfy low <= high."""
-
-
-def _is_number(value: object) -> bool:
-    """Tell whether ``value`` is an int or float (a bool is not a number here)."""
-    return isinstance(value, int | float) and not isinstance(value, bool)
-
-
-def _show(value: object) -> str:
-    """Format a value the way it would be written in TOML."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return f'"{value}"'
-    if isinstance(value, float) and value.is_integer():
-        return f"{value:g}"
-    return str(value)
 
 
 def _toml_key(field_name: str) -> str:
@@ -191,14 +200,13 @@ def load_synthetic_params(path: str | Path | None = None) -> SyntheticAceParams:
     values: dict[str, float] = {}
     for section, table in document.items():
         if not isinstance(table, dict):
-            raise ConfigError(f"{path}: {section} = {_show(table)}: expected a [{section}] table")
+            raise ConfigError(f"{path}: {section} = {table!r}: expected a [{section}] table")
         for name, value in table.items():
             key = f"{section}.{name}"
             if key not in _FIELDS_BY_KEY:
                 raise ConfigError(f"{path}: {key}: unknown key (known: {_known_keys()})")
-            if not _is_number(value):
-                raise ConfigError(f"{path}: {key} = {_show(value)}: expected a number")
-            values[_FIELDS_BY_KEY[key].name] = float(value)
+            declared = _FIELDS_BY_KEY[key]
+            values[declared.name] = field_value(f"{path}: {key}", value, declared)
     try:
         return SyntheticAceParams(**values)
     except ValueError as exc:
@@ -221,13 +229,6 @@ def _known_keys() -> str:
     return ", ".join(_FIELDS_BY_KEY)
 
 
-def n_ticks(n_days: float, dt_s: float) -> int:
-    """Return the number of ticks in ``n_days`` days at tick length ``dt_s`` (rounded)."""
-    if not (math.isfinite(n_days) and n_days > 0):
-        raise ValueError(f"n_days = {n_days!r}: expected a positive number")
-    return int(round(n_days * SECONDS_PER_DAY / dt_s))
-
-
 def generate_ace(params: SyntheticAceParams, n_days: float, seed: int) -> np.ndarray:
     """Generate synthetic uncorrected ACE (MW), one value per tick ``k·Δ`` from midnight.
 
@@ -240,7 +241,9 @@ def generate_ace(params: SyntheticAceParams, n_days: float, seed: int) -> np.nda
         float64 array of ACE values (MW).
 
     """
-    n = n_ticks(n_days, params.dt_s)
+    if not (math.isfinite(n_days) and n_days > 0):
+        raise ValueError(f"n_days = {n_days!r}: expected a positive number")
+    n = day_ticks(n_days, params.dt_s)
     slow_rng, fast_rng, event_rng, volatility_rng = (
         np.random.Generator(np.random.PCG64(child))
         for child in np.random.SeedSequence(seed).spawn(4)

@@ -9,7 +9,7 @@ from agcctl.mpc.controller import MpcController, MpcStats, soc_weight_of
 from agcctl.mpc.forecast import HindsightForecast
 from agcctl.mpc.model import MpcModel, Prediction
 from agcctl.mpc.oracle import OracleResult, solve_oracle
-from agcctl.mpc.replay import MpcRun, mpc_table_column, regrets, simulate_mpc
+from agcctl.mpc.run import MpcRun, mpc_table_column, regrets, simulate_mpc
 
 __all__ = [
     "HindsightForecast",

@@ -28,10 +28,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from agcctl.agc import integrator_step
 from agcctl.config import Config
 from agcctl.controllers import Observation, PjmController
 from agcctl.errors import AgcctlError
+from agcctl.model.loop import Plant, settle
 from agcctl.mpc.forecast import HindsightForecast
 from agcctl.mpc.model import MpcModel, Prediction
 from agcctl.mpc.qp import (
@@ -43,8 +43,17 @@ from agcctl.mpc.qp import (
     SolveInfo,
 )
 from agcctl.mpc.rollout import ClipPattern
-from agcctl.plant import generator_step
-from agcctl.system import Plant
+
+__all__ = [
+    "ALIGNMENT_TOL_MW",
+    "CLIP_SETTLED_MW",
+    "COST_SETTLED_RTOL",
+    "MAX_EVENTS",
+    "MpcController",
+    "MpcStats",
+    "osqp_settings",
+    "soc_weight_of",
+]
 
 ALIGNMENT_TOL_MW = 1e-6
 """Largest |w[k] − (P_ace − Pg − Pe)| (MW, plus 1e-12 relative) accepted as the same tick."""
@@ -238,10 +247,9 @@ class MpcController:
         k = self._tick
         self._check(obs, k)
         rega, regd_pjm = self._pjm.step(obs)
-        pg1, self._setpoint = generator_step(obs.pg, self._setpoint, rega, self.plant.gen)
-        # I[k+1] as the model has it: RegD delivered, RegD − Pe[k+1] = 0
-        integral1 = integrator_step(obs.integral, obs.p_ace, rega, 0.0, pg1, 0.0,
-                                    self.plant.agc)
+        # Pg[k+1] and I[k+1] as the model has them: RegD delivered, RegD − Pe[k+1] = 0
+        pg1, self._setpoint, integral1 = settle(obs.pg, self._setpoint, obs.integral,
+                                                obs.p_ace, rega, 0.0, 0.0, self.plant)
         replanned = None
         if self._plan is None or self._plan_age >= self.cfg.mpc.replan_ticks:
             replanned = self._replan(k, obs.soc, pg1, integral1, rega, start)

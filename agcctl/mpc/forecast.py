@@ -5,6 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from agcctl.errors import DataError
+from agcctl.series import finite_series
+
+__all__ = ["HindsightForecast"]
 
 
 class HindsightForecast:
@@ -20,14 +23,7 @@ class HindsightForecast:
     """
 
     def __init__(self, w: np.ndarray) -> None:
-        w = np.array(w, dtype=np.float64)
-        if w.ndim != 1:
-            raise DataError(f"MPC forecast: uncorrected ACE must be one-dimensional, got "
-                            f"shape {w.shape}")
-        bad = np.flatnonzero(~np.isfinite(w))
-        if bad.size:
-            raise DataError(f"MPC forecast: uncorrected ACE is {w[bad[0]]} at tick "
-                            f"{int(bad[0])} ({bad.size} non-finite values); expected finite MW")
+        w = np.array(finite_series(w, "MPC forecast: uncorrected ACE"))
         w.setflags(write=False)
         self.w = w
 

@@ -22,7 +22,9 @@ import cvxpy as cp
 import numpy as np
 
 from agcctl.errors import AgcctlError
-from agcctl.system import Plant
+from agcctl.model.loop import Plant
+
+__all__ = ["MpcModel", "Prediction", "UNBOUNDED"]
 
 UNBOUNDED = np.inf
 """The parametric bound of a free RegA or cut (OSQP and Clarabel take ±∞ as no bound)."""

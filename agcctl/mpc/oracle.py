@@ -19,12 +19,14 @@ import numpy as np
 from agcctl.config import Config
 from agcctl.controllers import Observation, PjmController
 from agcctl.errors import AgcctlError
+from agcctl.model.loop import Plant, PlantState
 from agcctl.mpc.controller import MpcController, MpcStats
 from agcctl.mpc.forecast import HindsightForecast
 from agcctl.mpc.model import Prediction
-from agcctl.mpc.replay import objective, replay_ticks
-from agcctl.simulate import SimResult, simulate_reference
-from agcctl.system import Plant, PlantState
+from agcctl.mpc.run import objective, replay_ticks
+from agcctl.sim.simulate import SimResult, simulate_reference
+
+__all__ = ["NO_BUDGET_S", "OracleResult", "PlanPlayback", "solve_oracle"]
 
 NO_BUDGET_S = 1e9
 """Time budget given to the oracle's solves (s): in effect none."""
@@ -108,14 +110,14 @@ def solve_oracle(cfg: Config, w: np.ndarray, n_ticks: int | None = None, *,
         soc_weight: w_e; None means the configured one.
         state: Initial loop state; None means :meth:`PlantState.from_config`.
         initial_regd: RegD (MW) of ticks 0 … n−1 to start the patterns from (e.g. the
-            ``regd`` series of :func:`~agcctl.mpc.replay.simulate_mpc` on the same ticks);
+            ``regd`` series of :func:`~agcctl.mpc.run.simulate_mpc` on the same ticks);
             None starts from the convex relaxation.
 
     Returns:
         The oracle's plan, objective, replay and timings.
 
     Raises:
-        AgcctlError: On bad input (as :func:`~agcctl.mpc.replay.simulate_mpc`), or if no
+        AgcctlError: On bad input (as :func:`~agcctl.mpc.run.simulate_mpc`), or if no
             pass solves.
     """
     forecast = HindsightForecast(w)

@@ -34,6 +34,21 @@ import osqp
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+__all__ = [
+    "CompiledQp",
+    "NON_FINITE_STATUS",
+    "NO_LIMIT_S",
+    "OsqpSettings",
+    "POLISH_FAILED",
+    "SETTINGS_REJECTED_STATUS",
+    "SOLVED",
+    "SOLVE_ERROR_STATUS",
+    "START_REJECTED_STATUS",
+    "SolveInfo",
+    "TIME_LIMIT_STATUS",
+    "UPDATE_REJECTED_STATUS",
+]
+
 SOLVED = osqp.SolverStatus.OSQP_SOLVED
 TIME_LIMIT_STATUS = "run time limit reached"
 """OSQP's status text when its time limit stops a solve."""

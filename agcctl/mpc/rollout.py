@@ -2,7 +2,7 @@
 
 The MPC's model keeps RegA and the generator linear and subtracts, at each stage, what the
 clips (RegA to ±C_a, the generator's ramp and capacity) remove. Those amounts come from
-running the plant's own compiled step functions along a plan (the previous plan, moved one
+running the loop's own tick (:mod:`agcctl.model.loop`) along a plan (the previous plan, moved one
 tick on): the same equations as the simulator, with the generator deadband left out.
 """
 
@@ -13,35 +13,32 @@ import math
 import numba
 import numpy as np
 
-from agcctl.agc import AgcParams, integrator_step, pi_command, rega_step
-from agcctl.plant import JIT, BesParams, GeneratorParams, bes_step, generator_step
-from agcctl.system import Plant
+from agcctl.model.agc import rega_step
+from agcctl.model.loop import Plant, command, respond
+from agcctl.model.plant import JIT, bes_step, generator_step
+
+__all__ = ["ClipPattern"]
 
 
 @numba.njit(**JIT)
 def _clip_pattern(regd: np.ndarray, w: np.ndarray, pg: float, pe: float, soc: float,
-                  integral: float, rega: float, gen: GeneratorParams, gen_linear: GeneratorParams,
-                  bes: BesParams, agc: AgcParams, agc_linear: AgcParams,
+                  integral: float, rega: float, plant: Plant, linear: Plant,
                   rega_clip: np.ndarray, pg_clip: np.ndarray) -> None:
     """Run ticks k+1 … k+N−1 of a plan; store what the clips take off each linear update.
 
     ``regd[t]`` is RegD[k+1+t] and ``w[t]`` is w[k+1+t]; the state is that of tick k+1.
-    ``gen`` and ``agc`` are the plant's (deadband set to zero); ``gen_linear`` and
-    ``agc_linear`` the same without ramp, capacity and RegA limits.
+    ``plant`` is the plant with its deadband set to zero; ``linear`` the same without ramp,
+    capacity and RegA limits.
     """
     setpoint = rega
     for t in range(regd.shape[0]):
-        p_ace = w[t] + pg + pe
-        p_agc = pi_command(p_ace, integral, agc)
-        rega_linear = rega_step(rega, p_agc, agc_linear)
-        rega = rega_step(rega, p_agc, agc)
-        rega_clip[t] = rega_linear - rega
-        pg_linear, _ = generator_step(pg, setpoint, rega, gen_linear)
-        pg_next, setpoint = generator_step(pg, setpoint, rega, gen)
-        pg_clip[t] = pg_linear - pg_next
-        pe_next, soc = bes_step(soc, regd[t], bes)
-        integral = integrator_step(integral, p_ace, rega, regd[t], pg_next, pe_next, agc)
-        pg, pe = pg_next, pe_next
+        rega_prev = rega
+        p_ace, p_agc, rega = command(w[t], pg, pe, integral, rega, plant)
+        rega_clip[t] = rega_step(rega_prev, p_agc, linear.agc) - rega
+        pg_linear, _ = generator_step(pg, setpoint, rega, linear.gen)
+        pg, setpoint, pe, soc, integral = respond(pg, setpoint, soc, integral, p_ace, rega,
+                                                  regd[t], plant)
+        pg_clip[t] = pg_linear - pg
 
 
 class ClipPattern:
@@ -55,11 +52,10 @@ class ClipPattern:
     """
 
     def __init__(self, plant: Plant) -> None:
-        self._gen = plant.gen._replace(deadband_mw=0.0)
-        self._gen_linear = self._gen._replace(ramp_mw_per_tick=math.inf, capacity_mw=math.inf)
-        self._bes = plant.bes
-        self._agc = plant.agc
-        self._agc_linear = plant.agc._replace(rega_cap_mw=math.inf)
+        self._plant = plant._replace(gen=plant.gen._replace(deadband_mw=0.0))
+        self._linear = self._plant._replace(
+            gen=self._plant.gen._replace(ramp_mw_per_tick=math.inf, capacity_mw=math.inf),
+            agc=plant.agc._replace(rega_cap_mw=math.inf))
         self(np.zeros(2), np.zeros(2), 0.0, plant.bes.soc_min_mwh, 0.0, 0.0)
 
     def __call__(self, regd_mw: np.ndarray, w_mw: np.ndarray, pg1_mw: float, soc0_mwh: float,
@@ -80,10 +76,9 @@ class ClipPattern:
         """
         regd = np.ascontiguousarray(regd_mw, dtype=np.float64)
         w = np.ascontiguousarray(w_mw, dtype=np.float64)
-        pe1, soc1 = bes_step(soc0_mwh, regd[0], self._bes)
+        pe1, soc1 = bes_step(soc0_mwh, regd[0], self._plant.bes)
         n = regd.shape[0] - 1
         rega_clip, pg_clip = np.empty(n), np.empty(n)
-        _clip_pattern(regd[1:], w[:n], pg1_mw, pe1, soc1, integral1, rega0_mw, self._gen,
-                      self._gen_linear, self._bes, self._agc, self._agc_linear, rega_clip,
-                      pg_clip)
+        _clip_pattern(regd[1:], w[:n], pg1_mw, pe1, soc1, integral1, rega0_mw, self._plant,
+                      self._linear, rega_clip, pg_clip)
         return rega_clip, pg_clip

@@ -19,14 +19,28 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from agcctl.atomic import atomic_path  # noqa: E402
-from agcctl.config import Config  # noqa: E402
+from agcctl.config import DATA_STEP_S, Config  # noqa: E402
+from agcctl.controllers import build_controller  # noqa: E402
 from agcctl.errors import AgcctlError  # noqa: E402
+from agcctl.model.loop import Plant, PlantState  # noqa: E402
 from agcctl.perftable.run import BUILTIN_COLUMNS, SizeResult  # noqa: E402
-from agcctl.simulate import simulate_fast  # noqa: E402
-from agcctl.system import Plant, PlantState, build_controller  # noqa: E402
+from agcctl.sim.simulate import simulate_fast  # noqa: E402
+from agcctl.timebase import day_ticks  # noqa: E402
 from agcctl.training.tuning import TuningResult  # noqa: E402
 
-TICKS_PER_DAY = 43_200
+__all__ = [
+    "LABELS",
+    "RMS_TICKS",
+    "TICKS_PER_DAY",
+    "check_trace_day",
+    "moving_rms",
+    "plot_fsoc",
+    "plot_pareto",
+    "plot_regret",
+    "plot_trace",
+]
+
+TICKS_PER_DAY = day_ticks(1, DATA_STEP_S)
 """Ticks of one day at Δ = 2 s."""
 
 LABELS = {"proposed": "Proposed", "lqr": "LQR", "pjm": "PJM"}

@@ -14,8 +14,9 @@ import numpy as np
 from agcctl.config import Config
 from agcctl.errors import ConfigError
 from agcctl.perftable.run import BUILTIN_COLUMNS, ColumnFn
+from agcctl.timebase import day_ticks
 
-SECONDS_PER_DAY = 86_400.0
+__all__ = ["mpc_column", "mpc_ticks"]
 
 
 def mpc_ticks(cfg: Config, days: float | None = None) -> int:
@@ -23,7 +24,7 @@ def mpc_ticks(cfg: Config, days: float | None = None) -> int:
     days = cfg.mpc.table_days if days is None else days
     if not (np.isfinite(days) and days > 0):
         raise ConfigError(f"--mpc-days {days}: expected a positive number of days")
-    return max(1, round(days * SECONDS_PER_DAY / cfg.simulation.dt_s))
+    return max(1, day_ticks(days, cfg.simulation.dt_s))
 
 
 def mpc_column(days: float | None = None, progress: bool = False) -> ColumnFn:
@@ -36,11 +37,11 @@ def mpc_column(days: float | None = None, progress: bool = False) -> ColumnFn:
 
     Returns:
         The column function. Its metrics are those of
-        :func:`agcctl.mpc.replay.mpc_table_column`, with the causal controllers named by
+        :func:`agcctl.mpc.run.mpc_table_column`, with the causal controllers named by
         their table column (``regret_proposed``, ``regret_lqr``, ``regret_pjm``, and
         ``objective_…``).
     """
-    from agcctl.mpc.replay import mpc_table_column  # cvxpy/OSQP only when asked for
+    from agcctl.mpc.run import mpc_table_column  # cvxpy/OSQP only when asked for
 
     def column(cfg: Config, w_test: np.ndarray, soc_weight: float,
                f_soc: np.ndarray) -> dict[str, float]:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+__all__ = ["PAPER_CONTROLLERS", "PAPER_TABLE", "paper_values"]
+
 PAPER_CONTROLLERS = ("proposed", "lqr", "pjm")
 """Column order of the paper's table."""
 

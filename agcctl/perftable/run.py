@@ -22,6 +22,7 @@ import numpy as np
 from agcctl._jit_cache import cache_root
 from agcctl.atomic import write_text_atomic
 from agcctl.config import Config
+from agcctl.controllers import build_controller
 from agcctl.errors import ConfigError
 from agcctl.fsoc_file import (
     TableFile,
@@ -31,10 +32,10 @@ from agcctl.fsoc_file import (
     read_table_file,
 )
 from agcctl.metrics import config_metrics
+from agcctl.model.loop import Plant, PlantState
 from agcctl.parallel import Executor, LocalExecutor
 from agcctl.perftable.profiles import Profile, SplitData
-from agcctl.simulate import simulate_fast
-from agcctl.system import Plant, PlantState, build_controller
+from agcctl.sim.simulate import simulate_fast
 from agcctl.training.train import (
     TrainedTable,
     code_version,
@@ -43,6 +44,18 @@ from agcctl.training.train import (
     training_settings,
 )
 from agcctl.training.tuning import TuningResult, check_grid, tune_soc_weight
+
+__all__ = [
+    "BUILTIN_COLUMNS",
+    "ColumnFn",
+    "SizeResult",
+    "TableCache",
+    "TableRun",
+    "default_cache_dir",
+    "run_size",
+    "run_table",
+    "test_metrics",
+]
 
 ColumnFn = Callable[[Config, np.ndarray, float, np.ndarray], Mapping[str, float]]
 """An extra table column: ``fn(cfg, test_ace, soc_weight, f_soc) -> metrics`` with at least

@@ -9,7 +9,9 @@ import numpy as np
 
 from agcctl.controllers.lookup import LookupParams, soc_bin
 from agcctl.errors import TrainingError
-from agcctl.plant import JIT
+from agcctl.model.plant import JIT
+
+__all__ = ["FittedTable", "fit_table", "soc_bins"]
 
 
 @dataclass(frozen=True)

@@ -11,27 +11,26 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from agcctl.agc import AgcParams
 from agcctl.config import Config
 from agcctl.controllers.lookup import LookupParams
 from agcctl.errors import TrainingError
-from agcctl.plant import JIT, BesParams, GeneratorParams
-from agcctl.system import Plant, PlantState
-from agcctl.training.kernel import WINDOW_STATE, lookup_tick
+from agcctl.model.loop import Plant, PlantState
+from agcctl.model.plant import JIT
+from agcctl.training.search import WINDOW_STATE, lookup_tick
+
+__all__ = ["initial_states", "reference_states", "stratified_soc", "window_starts"]
 
 
 @numba.njit(**JIT)
-def reference_states(w: np.ndarray, initial: np.ndarray, gain: float, gen: GeneratorParams,
-                     bes: BesParams, agc: AgcParams, law: LookupParams) -> np.ndarray:
+def reference_states(w: np.ndarray, initial: np.ndarray, gain: float, plant: Plant,
+                     law: LookupParams) -> np.ndarray:
     """Loop state at the start of every tick of a run with the lookup law at a constant gain.
 
     Args:
         w: Uncorrected ACE (MW).
-        initial: State at tick 0, rows :data:`~agcctl.training.kernel.WINDOW_STATE`.
+        initial: State at tick 0, rows :data:`~agcctl.training.search.WINDOW_STATE`.
         gain: Constant recharge gain (MW/MWh) of the reference run.
-        gen: Generator parameters.
-        bes: BES parameters.
-        agc: RegA-path and integrator parameters.
+        plant: Plant parameters.
         law: Lookup law parameters.
 
     Returns:
@@ -42,14 +41,10 @@ def reference_states(w: np.ndarray, initial: np.ndarray, gain: float, gen: Gener
     pg, setpoint, pe, soc, integral, rega = (initial[0], initial[1], initial[2], initial[3],
                                              initial[4], initial[5])
     for k in range(w.shape[0]):
-        out[0, k] = pg
-        out[1, k] = setpoint
-        out[2, k] = pe
-        out[3, k] = soc
-        out[4, k] = integral
-        out[5, k] = rega
+        out[0, k], out[1, k], out[2, k] = pg, setpoint, pe
+        out[3, k], out[4, k], out[5, k] = soc, integral, rega
         _, pg, setpoint, pe, soc, integral, rega = lookup_tick(
-            w[k], pg, setpoint, pe, soc, integral, rega, gain, gen, bes, agc, law)
+            w[k], pg, setpoint, pe, soc, integral, rega, gain, plant, law)
     return out
 
 
@@ -89,7 +84,7 @@ def stratified_soc(count: int, cfg: Config) -> np.ndarray:
 
 def initial_states(w: np.ndarray, t0: np.ndarray, cfg: Config, plant: Plant,
                    law: LookupParams) -> np.ndarray:
-    """Initial states of the windows (rows :data:`~agcctl.training.kernel.WINDOW_STATE`).
+    """Initial states of the windows (rows :data:`~agcctl.training.search.WINDOW_STATE`).
 
     Every state at t0 comes from one reference run over the whole training series: the
     closed loop with the lookup law at the constant gain ``training.reference_gain``, from
@@ -109,8 +104,7 @@ def initial_states(w: np.ndarray, t0: np.ndarray, cfg: Config, plant: Plant,
     """
     start = PlantState.from_config(cfg)
     initial = np.array([start.pg, start.setpoint, start.pe, start.soc, start.integral, 0.0])
-    run = reference_states(w, initial, cfg.training.reference_gain, plant.gen, plant.bes,
-                           plant.agc, law)
+    run = reference_states(w, initial, cfg.training.reference_gain, plant, law)
     states = np.ascontiguousarray(run[:, t0])
     if cfg.training.initial_soc == "stratified":
         states[WINDOW_STATE.index("soc")] = stratified_soc(t0.size, cfg)

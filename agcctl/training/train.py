@@ -11,7 +11,6 @@ import numpy as np
 
 from agcctl import __version__
 from agcctl._jit_cache import source_fingerprint
-from agcctl.agc import AgcParams
 from agcctl.config import Config, check_value, config_to_dict, field_range
 from agcctl.controllers.lookup import LookupParams, lookup_params
 from agcctl.errors import TrainingError
@@ -22,12 +21,25 @@ from agcctl.fsoc_file import (
     make_table_file,
     save_table,
 )
+from agcctl.model.loop import Plant
 from agcctl.parallel import Executor, LocalExecutor
-from agcctl.plant import BesParams, GeneratorParams
-from agcctl.system import Plant
 from agcctl.training.fit import FittedTable, fit_table
 from agcctl.training.initial import initial_states, window_starts
-from agcctl.training.kernel import WINDOW_STATE, SearchParams, solve_windows
+from agcctl.training.search import WINDOW_STATE, SearchParams, solve_windows
+
+__all__ = [
+    "CHUNK_WINDOWS",
+    "FINGERPRINT_QUANTUM_MW",
+    "TrainedTable",
+    "code_version",
+    "data_fingerprint",
+    "evaluations_per_window",
+    "search_params",
+    "solve",
+    "solve_chunk",
+    "train",
+    "training_settings",
+]
 
 CHUNK_WINDOWS = 1024
 """Windows per unit of parallel work (fixed, so results never depend on the worker count)."""
@@ -48,13 +60,13 @@ def evaluations_per_window(search: SearchParams) -> int:
             + search.golden_iterations)
 
 
-def solve_chunk(w: np.ndarray, window_ticks: int, search: SearchParams, gen: GeneratorParams,
-                bes: BesParams, agc: AgcParams, law: LookupParams, t0: np.ndarray,
-                states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def solve_chunk(w: np.ndarray, window_ticks: int, search: SearchParams, plant: Plant,
+                law: LookupParams, t0: np.ndarray, states: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
     """Solve one chunk of windows; returns ``(K_e, J)`` per window (runs on any worker)."""
     gains = np.full(t0.shape[0], np.nan)
     costs = np.full(t0.shape[0], np.nan)
-    solve_windows(w, t0, states, window_ticks, search, gen, bes, agc, law, gains, costs)
+    solve_windows(w, t0, states, window_ticks, search, plant, law, gains, costs)
     return gains, costs
 
 
@@ -87,7 +99,7 @@ def solve(w: np.ndarray, t0: np.ndarray, states: np.ndarray, cfg: Config, search
     chunks = [(np.ascontiguousarray(t0[i:i + CHUNK_WINDOWS]),
                np.ascontiguousarray(states[:, i:i + CHUNK_WINDOWS])) for i in bounds]
     shared = (np.ascontiguousarray(w, dtype=float), cfg.training.window_ticks, search,
-              plant.gen, plant.bes, plant.agc, law)
+              plant, law)
     results = executor.map(solve_chunk, shared, chunks, [c[0].size for c in chunks], desc,
                            progress)
     if not results:

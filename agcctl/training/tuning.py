@@ -17,12 +17,24 @@ from dataclasses import dataclass
 import numpy as np
 
 from agcctl.config import SOC_WEIGHT, Config
+from agcctl.controllers import build_controller
 from agcctl.errors import ConfigError, TrainingError
 from agcctl.metrics import ace2_mean, e2_mean
+from agcctl.model.loop import Plant, PlantState
 from agcctl.parallel import Executor, LocalExecutor
-from agcctl.simulate import simulate_fast
-from agcctl.system import Plant, PlantState, build_controller
+from agcctl.sim.simulate import simulate_fast
 from agcctl.training.train import train
+
+__all__ = [
+    "BENCHMARKS",
+    "TuningPoint",
+    "TuningResult",
+    "check_grid",
+    "knee_distance",
+    "loop_indices",
+    "pareto_mask",
+    "tune_soc_weight",
+]
 
 BENCHMARKS = ("pjm", "lqr")
 """Controllers whose indices on the training data are recorded beside the grid."""

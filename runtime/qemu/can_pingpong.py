@@ -24,6 +24,19 @@ import subprocess
 import sys
 import time
 
+__all__ = [
+    "CAN_FRAME",
+    "PING_ID",
+    "PONG_ID",
+    "PyCanBus",
+    "RawBus",
+    "SFF_MASK",
+    "echo",
+    "main",
+    "open_bus",
+    "ping",
+]
+
 PING_ID = 0x100
 PONG_ID = 0x101
 CAN_FRAME = struct.Struct("=IB3x8s")  # struct can_frame

@@ -10,10 +10,11 @@ from conftest import synthetic_w
 
 from agcctl.cli import main
 from agcctl.config import Config
+from agcctl.controllers import build_controller
+from agcctl.model.loop import Plant, PlantState
 from agcctl.mpc.oracle import solve_oracle
-from agcctl.mpc.replay import mpc_table_column, objective, simulate_mpc
-from agcctl.simulate import simulate
-from agcctl.system import Plant, PlantState, build_controller
+from agcctl.mpc.run import mpc_table_column, objective, simulate_mpc
+from agcctl.sim.simulate import simulate
 
 N = 30
 TICKS = 120

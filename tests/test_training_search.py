@@ -7,11 +7,12 @@ import pytest
 from conftest import synthetic_w
 
 from agcctl.config import load_config
+from agcctl.controllers import build_controller
 from agcctl.controllers.lookup import lookup_params
-from agcctl.simulate import simulate_fast
-from agcctl.system import Plant, PlantState, build_controller
+from agcctl.model.loop import Plant, PlantState
+from agcctl.sim.simulate import simulate_fast
 from agcctl.training.initial import initial_states, reference_states, window_starts
-from agcctl.training.kernel import (
+from agcctl.training.search import (
     LANES,
     WINDOW_STATE,
     dense_grid_minimum,
@@ -60,8 +61,7 @@ def test_window_cost_equals_closed_loop(setup):
     state[5] = rng.uniform(-300, 300, LANES)
     gains = rng.uniform(0, 100, LANES)
     cost = np.empty(LANES)
-    window_costs(np.ascontiguousarray(windows), state, gains, cost, 60.0, plant.gen, plant.bes,
-                 plant.agc, law)
+    window_costs(np.ascontiguousarray(windows), state, gains, cost, 60.0, plant, law)
     expected = [reference_cost(cfg, plant, windows[:, j], state[:, j], gains[j], 60.0)
                 for j in range(LANES)]
     np.testing.assert_array_equal(cost, expected)
@@ -71,7 +71,7 @@ def test_reference_states_follow_the_closed_loop(setup):
     cfg, plant, law, w = setup
     start = PlantState.from_config(cfg)
     initial = np.array([start.pg, start.setpoint, start.pe, start.soc, start.integral, 0.0])
-    states = reference_states(w, initial, 8.0, plant.gen, plant.bes, plant.agc, law)
+    states = reference_states(w, initial, 8.0, plant, law)
     result = simulate_fast(build_controller(cfg, "lookup", np.full(cfg.lookup.bins, 8.0)), w,
                            plant, start)
     for name in ("pg", "pe", "soc", "integral"):
@@ -94,7 +94,7 @@ def solve_sample(cfg, plant, law, w, count, seed=1):
     states = initial_states(w, t0, cfg, plant, law)
     search = search_params(cfg)
     gains, costs = np.empty(count), np.empty(count)
-    solve_windows(w, t0, states, T, search, plant.gen, plant.bes, plant.agc, law, gains, costs)
+    solve_windows(w, t0, states, T, search, plant, law, gains, costs)
     return t0, states, search, gains, costs
 
 
@@ -102,7 +102,7 @@ def test_search_matches_a_dense_grid_on_most_windows(setup):
     cfg, plant, law, w = setup
     t0, states, search, gains, costs = solve_sample(cfg, plant, law, w, 96)
     dense_gain, dense_cost = np.empty(t0.size), np.empty(t0.size)
-    dense_grid_minimum(w, t0, states, T, search, 2001, plant.gen, plant.bes, plant.agc, law,
+    dense_grid_minimum(w, t0, states, T, search, 2001, plant, law,
                        dense_gain, dense_cost)
     excess = (costs - dense_cost) / dense_cost
     # the objective is discontinuous (deadband) with many local minima; docs/training.md
@@ -116,8 +116,8 @@ def test_search_is_never_worse_than_its_coarse_grid(setup):
     cfg, plant, law, w = setup
     t0, states, search, gains, costs = solve_sample(cfg, plant, law, w, 40, seed=2)
     coarse_gain, coarse_cost = np.empty(t0.size), np.empty(t0.size)
-    dense_grid_minimum(w, t0, states, T, search, search.coarse_points, plant.gen, plant.bes,
-                       plant.agc, law, coarse_gain, coarse_cost)
+    dense_grid_minimum(w, t0, states, T, search, search.coarse_points, plant, law, coarse_gain,
+                       coarse_cost)
     assert np.all(costs <= coarse_cost)
 
 
@@ -127,7 +127,7 @@ def test_search_result_does_not_depend_on_block_neighbours(setup):
     for first in (0, 5, 33):  # shift which windows share a block of lanes
         part_gain, part_cost = np.empty(t0.size - first), np.empty(t0.size - first)
         solve_windows(w, t0[first:].copy(), np.ascontiguousarray(states[:, first:]), T, search,
-                      plant.gen, plant.bes, plant.agc, law, part_gain, part_cost)
+                      plant, law, part_gain, part_cost)
         np.testing.assert_array_equal(part_gain, gains[first:])
         np.testing.assert_array_equal(part_cost, costs[first:])
 

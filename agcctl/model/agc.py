@@ -12,7 +12,17 @@ from typing import NamedTuple
 import numba
 
 from agcctl.config import AgcConfig, GeneratorConfig
-from agcctl.plant import JIT, clip
+from agcctl.model.plant import JIT, clip
+
+__all__ = [
+    "AgcParams",
+    "agc_params",
+    "integral_gain",
+    "integrator_step",
+    "pi_command",
+    "rega_step",
+    "regulate",
+]
 
 
 class AgcParams(NamedTuple):
@@ -65,6 +75,14 @@ def pi_command(p_ace: float, integral: float, p: AgcParams) -> float:
 def rega_step(rega_prev: float, p_agc: float, p: AgcParams) -> float:
     """RegA[k] = clip(RegA[k−1] + β (P_agc[k] − RegA[k−1]), ±C_a): a clipped low-pass."""
     return clip(rega_prev + p.rega_beta * (p_agc - rega_prev), p.rega_cap_mw)
+
+
+@numba.njit(**JIT)
+def regulate(p_ace: float, integral: float, rega_prev: float, p: AgcParams
+             ) -> tuple[float, float]:
+    """The RegA path of one tick: ``(P_agc[k], RegA[k])`` from P_ace[k], I[k] and RegA[k−1]."""
+    p_agc = pi_command(p_ace, integral, p)
+    return p_agc, rega_step(rega_prev, p_agc, p)
 
 
 @numba.njit(**JIT)

@@ -1,4 +1,4 @@
-"""Closed-loop replay of the hindsight MPC on the true nonlinear plant, and its metrics."""
+"""The hindsight MPC run closed-loop on the true nonlinear plant, its metrics and regrets."""
 
 from __future__ import annotations
 
@@ -8,15 +8,26 @@ import numpy as np
 from tqdm import tqdm
 
 from agcctl.config import Config
-from agcctl.controllers import Observation
+from agcctl.controllers import Observation, build_controller
+from agcctl.controllers.registry import LAWS
 from agcctl.errors import AgcctlError
 from agcctl.metrics import ace2_mean, e2_mean
+from agcctl.model.loop import Plant, PlantState
 from agcctl.mpc.controller import MpcController, MpcStats
 from agcctl.mpc.forecast import HindsightForecast
-from agcctl.simulate import SimResult, simulate, simulate_reference
-from agcctl.system import CONTROLLERS, Plant, PlantState, build_controller
+from agcctl.sim.simulate import SimResult, simulate, simulate_reference
 
-BASELINES = tuple(CONTROLLERS)
+__all__ = [
+    "BASELINES",
+    "MpcRun",
+    "mpc_table_column",
+    "objective",
+    "regrets",
+    "replay_ticks",
+    "simulate_mpc",
+]
+
+BASELINES = tuple(LAWS)
 """The causal controllers an MPC run is compared with."""
 
 
@@ -25,7 +36,7 @@ class MpcRun:
     """One MPC replay.
 
     Attributes:
-        result: Tick series and final states (as from :func:`agcctl.simulate.simulate`).
+        result: Tick series and final states (as from :func:`agcctl.sim.simulate.simulate`).
         stats: Counters and timings of the controller.
         soc_weight: w_e of the objective.
         energy_mwh: BES energy E (for e = S − E/2).
@@ -94,7 +105,7 @@ def simulate_mpc(cfg: Config, w: np.ndarray, n_ticks: int | None = None, *,
                  progress: bool = False) -> MpcRun:
     """Replay the MPC in closed loop on the true nonlinear plant.
 
-    The loop is :func:`agcctl.simulate.simulate_reference` (the plant's own step
+    The loop is :func:`agcctl.sim.simulate.simulate_reference` (the plant's own step
     functions); the MPC reads ``w`` ahead as its forecast.
 
     Args:
@@ -132,7 +143,7 @@ def regrets(cfg: Config, w: np.ndarray, run: MpcRun,
 
     Args:
         cfg: Configuration (the controllers as built by
-            :func:`agcctl.system.build_controller`).
+            :func:`agcctl.controllers.build_controller`).
         w: The uncorrected ACE of the MPC run (only its first ``len(run.result)`` ticks
             are used).
         run: The MPC run.

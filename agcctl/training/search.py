@@ -31,15 +31,28 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from agcctl.agc import AgcParams, integrator_step, pi_command, rega_step
 from agcctl.controllers.lookup import LookupParams, lookup_regd
-from agcctl.plant import JIT, BesParams, GeneratorParams, bes_step, generator_step
+from agcctl.model.loop import LOOP_STATE, Plant, command, respond
+from agcctl.model.plant import JIT
+
+__all__ = [
+    "GOLDEN",
+    "LANES",
+    "SearchParams",
+    "WINDOW_STATE",
+    "dense_grid_minimum",
+    "lookup_tick",
+    "search_block",
+    "solve_windows",
+    "window_costs",
+]
 
 LANES = 32
 """Windows evaluated side by side in one pass of :func:`window_costs`."""
 
-WINDOW_STATE = ("pg", "setpoint", "pe", "soc", "integral", "rega")
-"""Rows of a window's initial-state array: loop state at the start of tick t0."""
+WINDOW_STATE = LOOP_STATE
+"""Rows of a window's initial-state array: the loop state (:data:`agcctl.model.loop.LOOP_STATE`)
+at the start of tick t0."""
 
 GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 """Golden-section ratio 0.618…: the bracket shrinks by this factor per iteration."""
@@ -69,31 +82,27 @@ class SearchParams(NamedTuple):
 
 @numba.njit(**JIT)
 def lookup_tick(w_k: float, pg: float, setpoint: float, pe: float, soc: float,
-                integral: float, rega: float, gain: float, gen: GeneratorParams,
-                bes: BesParams, agc: AgcParams, law: LookupParams
+                integral: float, rega: float, gain: float, plant: Plant, law: LookupParams
                 ) -> tuple[float, float, float, float, float, float, float]:
     """One tick of the closed loop with the lookup law at a constant recharge gain.
 
-    The tick order of docs/model.md on the shared plant and AGC functions; the same numbers
-    as :func:`agcctl.kernel.closed_loop` with a constant f_SoC table.
+    The tick of :mod:`agcctl.model.loop` with the lookup law between its halves; the same
+    numbers as :func:`agcctl.sim.compiled.closed_loop` with a constant f_SoC table.
 
     Returns:
         ``(P_ace[k], Pg[k+1], s[k], Pe[k+1], S[k+1], I[k+1], RegA[k])``.
 
     """
-    p_ace = w_k + pg + pe
-    rega = rega_step(rega, pi_command(p_ace, integral, agc), agc)
+    p_ace, _, rega = command(w_k, pg, pe, integral, rega, plant)
     regd = lookup_regd(p_ace, integral, soc, gain, law)
-    pg_next, setpoint = generator_step(pg, setpoint, rega, gen)
-    pe_next, soc_next = bes_step(soc, regd, bes)
-    integral = integrator_step(integral, p_ace, rega, regd, pg_next, pe_next, agc)
-    return p_ace, pg_next, setpoint, pe_next, soc_next, integral, rega
+    pg, setpoint, pe, soc, integral = respond(pg, setpoint, soc, integral, p_ace, rega, regd,
+                                              plant)
+    return p_ace, pg, setpoint, pe, soc, integral, rega
 
 
 @numba.njit(**JIT)
 def window_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray, cost: np.ndarray,
-                 soc_weight: float, gen: GeneratorParams, bes: BesParams, agc: AgcParams,
-                 law: LookupParams) -> None:
+                 soc_weight: float, plant: Plant, law: LookupParams) -> None:
     """Cost J of each lane's window for that lane's gain.
 
     Args:
@@ -102,9 +111,7 @@ def window_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray, cost
         gains: K_e per lane (MW/MWh), length L.
         cost: Output, J per lane, length L.
         soc_weight: w_e.
-        gen: Generator parameters.
-        bes: BES parameters.
-        agc: RegA-path and integrator parameters.
+        plant: Plant parameters.
         law: Lookup law parameters (K^D_p, K^D_I, E/2, C_d).
 
     """
@@ -123,7 +130,7 @@ def window_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray, cost
             e = soc[j] - mid
             p_ace, pg[j], setpoint[j], pe[j], soc[j], integral[j], rega[j] = lookup_tick(
                 windows[k, j], pg[j], setpoint[j], pe[j], soc[j], integral[j], rega[j],
-                gains[j], gen, bes, agc, law)
+                gains[j], plant, law)
             cost[j] += p_ace * p_ace + soc_weight * e * e
     for j in range(lanes):
         p_ace = windows[n_ticks - 1, j] + pg[j] + pe[j]
@@ -134,14 +141,14 @@ def window_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray, cost
 @numba.njit(**JIT)
 def _evaluate(windows: np.ndarray, state: np.ndarray, gains: np.ndarray, cost: np.ndarray,
               best_gain: np.ndarray, best_cost: np.ndarray, failed: np.ndarray,
-              search: SearchParams, gen: GeneratorParams, bes: BesParams, agc: AgcParams,
+              search: SearchParams, plant: Plant,
               law: LookupParams) -> None:
     """Evaluate one pass and keep, per lane, the lowest cost seen (the earlier on a tie).
 
     The first cost of a lane that is not finite marks the lane ``failed`` and is kept, with
     its gain, in ``best_cost`` and ``best_gain``; a failed lane is not updated again.
     """
-    window_costs(windows, state, gains, cost, search.soc_weight, gen, bes, agc, law)
+    window_costs(windows, state, gains, cost, search.soc_weight, plant, law)
     for j in range(gains.shape[0]):
         if failed[j]:
             continue
@@ -168,7 +175,7 @@ def _bracket(centre: float, half_width: float, upper: float) -> tuple[float, flo
 
 @numba.njit(**JIT)
 def _refine(windows: np.ndarray, state: np.ndarray, step: float, search: SearchParams,
-            gen: GeneratorParams, bes: BesParams, agc: AgcParams, law: LookupParams,
+            plant: Plant, law: LookupParams,
             best_gain: np.ndarray, best_cost: np.ndarray, failed: np.ndarray) -> None:
     """Fine grids, then golden section, around the best point so far.
 
@@ -191,8 +198,7 @@ def _refine(windows: np.ndarray, state: np.ndarray, step: float, search: SearchP
         for f in range(search.fine_points):
             for j in range(lanes):
                 gains[j] = lo[j] + (f + 1) * width[j]
-            _evaluate(windows, state, gains, cost, best_gain, best_cost, failed, search, gen,
-                      bes, agc, law)
+            _evaluate(windows, state, gains, cost, best_gain, best_cost, failed, search, plant, law)
     a = np.empty(lanes)
     b = np.empty(lanes)
     x1 = np.empty(lanes)
@@ -203,8 +209,8 @@ def _refine(windows: np.ndarray, state: np.ndarray, step: float, search: SearchP
         x2[j] = a[j] + GOLDEN * (b[j] - a[j])
     f1 = np.empty(lanes)
     f2 = np.empty(lanes)
-    _evaluate(windows, state, x1, f1, best_gain, best_cost, failed, search, gen, bes, agc, law)
-    _evaluate(windows, state, x2, f2, best_gain, best_cost, failed, search, gen, bes, agc, law)
+    _evaluate(windows, state, x1, f1, best_gain, best_cost, failed, search, plant, law)
+    _evaluate(windows, state, x2, f2, best_gain, best_cost, failed, search, plant, law)
     left = np.empty(lanes, dtype=np.bool_)
     for _ in range(search.golden_iterations):
         for j in range(lanes):
@@ -217,8 +223,7 @@ def _refine(windows: np.ndarray, state: np.ndarray, step: float, search: SearchP
                 a[j], x1[j], f1[j] = x1[j], x2[j], f2[j]
                 x2[j] = a[j] + GOLDEN * (b[j] - a[j])
                 gains[j] = x2[j]
-        _evaluate(windows, state, gains, cost, best_gain, best_cost, failed, search, gen, bes,
-                  agc, law)
+        _evaluate(windows, state, gains, cost, best_gain, best_cost, failed, search, plant, law)
         for j in range(lanes):
             if left[j]:
                 f1[j] = cost[j]
@@ -228,7 +233,7 @@ def _refine(windows: np.ndarray, state: np.ndarray, step: float, search: SearchP
 
 @numba.njit(**JIT)
 def search_block(windows: np.ndarray, state: np.ndarray, search: SearchParams,
-                 gen: GeneratorParams, bes: BesParams, agc: AgcParams, law: LookupParams,
+                 plant: Plant, law: LookupParams,
                  best_gain: np.ndarray, best_cost: np.ndarray) -> None:
     """Minimize J over K_e ∈ [0, K_max] for each lane's window: coarse grid, then refine.
 
@@ -236,9 +241,7 @@ def search_block(windows: np.ndarray, state: np.ndarray, search: SearchParams,
         windows: ACE windows of shape (T + 1, L).
         state: Initial states of shape (6, L).
         search: Search settings and w_e.
-        gen: Generator parameters.
-        bes: BES parameters.
-        agc: RegA-path and integrator parameters.
+        plant: Plant parameters.
         law: Lookup law parameters.
         best_gain: Output, the minimizing K_e per lane.
         best_cost: Output, J at that K_e per lane; where a J was not finite, that J, and
@@ -253,9 +256,8 @@ def search_block(windows: np.ndarray, state: np.ndarray, search: SearchParams,
     step = search.gain_max / (search.coarse_points - 1)
     for g in range(search.coarse_points):
         gains[:] = g * step
-        _evaluate(windows, state, gains, cost, best_gain, best_cost, failed, search, gen, bes,
-                  agc, law)
-    _refine(windows, state, step, search, gen, bes, agc, law, best_gain, best_cost, failed)
+        _evaluate(windows, state, gains, cost, best_gain, best_cost, failed, search, plant, law)
+    _refine(windows, state, step, search, plant, law, best_gain, best_cost, failed)
 
 
 @numba.njit(**JIT)
@@ -280,7 +282,7 @@ def _load_block(w: np.ndarray, t0: np.ndarray, state: np.ndarray, first: int,
 
 @numba.njit(**JIT)
 def solve_windows(w: np.ndarray, t0: np.ndarray, state: np.ndarray, window_ticks: int,
-                  search: SearchParams, gen: GeneratorParams, bes: BesParams, agc: AgcParams,
+                  search: SearchParams, plant: Plant,
                   law: LookupParams, gains: np.ndarray, costs: np.ndarray) -> None:
     """Solve paper eq. 12 for each window start in ``t0``.
 
@@ -290,9 +292,7 @@ def solve_windows(w: np.ndarray, t0: np.ndarray, state: np.ndarray, window_ticks
         state: Initial states of shape (6, len(t0)), rows :data:`WINDOW_STATE`.
         window_ticks: T.
         search: Search settings and w_e.
-        gen: Generator parameters.
-        bes: BES parameters.
-        agc: RegA-path and integrator parameters.
+        plant: Plant parameters.
         law: Lookup law parameters.
         gains: Output, K_e per window (MW/MWh).
         costs: Output, J per window; not finite where the search met a J that was not
@@ -305,15 +305,14 @@ def solve_windows(w: np.ndarray, t0: np.ndarray, state: np.ndarray, window_ticks
     block_cost = np.full(LANES, np.nan)
     for first in range(0, t0.shape[0], LANES):
         count = _load_block(w, t0, state, first, windows, block_state)
-        search_block(windows, block_state, search, gen, bes, agc, law, block_gain, block_cost)
+        search_block(windows, block_state, search, plant, law, block_gain, block_cost)
         gains[first:first + count] = block_gain[:count]
         costs[first:first + count] = block_cost[:count]
 
 
 @numba.njit(**JIT)
 def dense_grid_minimum(w: np.ndarray, t0: np.ndarray, state: np.ndarray, window_ticks: int,
-                       search: SearchParams, points: int, gen: GeneratorParams,
-                       bes: BesParams, agc: AgcParams, law: LookupParams,
+                       search: SearchParams, points: int, plant: Plant, law: LookupParams,
                        gains: np.ndarray, costs: np.ndarray) -> None:
     """Minimize J per window over a uniform grid of ``points`` gains on [0, K_max].
 
@@ -335,6 +334,6 @@ def dense_grid_minimum(w: np.ndarray, t0: np.ndarray, state: np.ndarray, window_
         for g in range(points):
             lane_gains[:] = g * step
             _evaluate(windows, block_state, lane_gains, cost, block_gain, block_cost, failed,
-                      search, gen, bes, agc, law)
+                      search, plant, law)
         gains[first:first + count] = block_gain[:count]
         costs[first:first + count] = block_cost[:count]

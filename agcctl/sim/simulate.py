@@ -1,33 +1,42 @@
 """Closed-loop simulation: a reference path over controller objects and a compiled fast path.
 
-Both run the tick order of docs/model.md, 'Tick order':
+Both run the tick of :mod:`agcctl.model.loop` (docs/model.md, 'Tick order'):
 
 1. observe P_ace[k] = w[k] + Pg[k] + Pe[k], I[k], S[k];
 2. the controller computes RegA[k], RegD[k];
 3. the plant gives Pg[k+1] from RegA[k] and Pe[k+1], S[k+1] from RegD[k], S[k];
 4. the anti-windup integrator gives I[k+1].
+
+The compiled path runs any registered law (:mod:`agcctl.controllers.registry`); the
+reference path runs any object that follows the controller protocol.
 """
 
 from __future__ import annotations
 
-import typing
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 import pandas as pd
 
-from agcctl.agc import integrator_step
 from agcctl.controllers import Controller, Observation
 from agcctl.controllers.base import AgcController
-from agcctl.controllers.lookup import LookupController, LookupParams
-from agcctl.controllers.lqr import LqrController, LqrParams
-from agcctl.controllers.pjm import PjmController, PjmParams
+from agcctl.controllers.registry import LAWS, built_in
 from agcctl.data.readers import ACE_LIMIT_MW
 from agcctl.errors import AgcctlError
-from agcctl.kernel import COLUMNS, closed_loop
-from agcctl.plant import bes_step, generator_step
-from agcctl.system import Plant, PlantState
+from agcctl.model.loop import Plant, PlantState, check_rega_path, settle
+from agcctl.model.plant import bes_step
+from agcctl.series import finite_series
+from agcctl.sim.compiled import COLUMNS, STATE, closed_loop, closed_loop_uncached
+
+__all__ = [
+    "Quantization",
+    "SimResult",
+    "compiled",
+    "simulate",
+    "simulate_fast",
+    "simulate_reference",
+]
 
 
 @dataclass
@@ -35,7 +44,7 @@ class SimResult:
     """Tick series of one run and the state after its last tick.
 
     Attributes:
-        data: Float64 array of shape (8, n); rows are :data:`agcctl.kernel.COLUMNS`.
+        data: Float64 array of shape (8, n); rows are :data:`agcctl.sim.compiled.COLUMNS`.
         final: Loop state after the last tick.
         controller_state: The controller's internal states after the last tick.
         dt_s: Tick length (s).
@@ -64,12 +73,7 @@ class SimResult:
 
 
 def _as_ace(w: np.ndarray) -> np.ndarray:
-    w = np.ascontiguousarray(w, dtype=np.float64)
-    if w.ndim != 1:
-        raise ValueError(f"uncorrected ACE must be one-dimensional, got shape {w.shape}")
-    if not np.all(np.isfinite(w)):
-        raise ValueError(f"uncorrected ACE has a non-finite value at tick "
-                         f"{int(np.flatnonzero(~np.isfinite(w))[0])}")
+    w = finite_series(w, "uncorrected ACE")
     if np.any(np.abs(w) > ACE_LIMIT_MW):
         k = int(np.flatnonzero(np.abs(w) > ACE_LIMIT_MW)[0])
         raise ValueError(f"uncorrected ACE {w[k]:g} MW at tick {k} is outside the physical "
@@ -139,6 +143,7 @@ def simulate_reference(controller: Controller, w: np.ndarray, plant: Plant,
         The tick series and final states.
 
     """
+    check_rega_path(controller, plant)
     w = _as_ace(w)
     out = _series(w.shape[0])
     pg, setpoint, pe, soc, integral = (state.pg, state.setpoint, state.pe, state.soc,
@@ -151,11 +156,10 @@ def simulate_reference(controller: Controller, w: np.ndarray, plant: Plant,
         rega, regd = controller.step(Observation(p_ace, integral, soc_seen, pg, pe_seen))
         regd = q_regd(regd)
         out[:, k] = (w[k], p_ace, rega, regd, pg, pe_seen, soc_seen, integral)
-        pg_next, setpoint = generator_step(pg, setpoint, rega, plant.gen)
         pe, soc = bes_step(soc, regd, plant.bes)
         pe_seen, soc_seen = q_pe(pe), q_soc(soc)
-        integral = integrator_step(integral, p_ace, rega, regd, pg_next, pe_seen, plant.agc)
-        pg = pg_next
+        pg, setpoint, integral = settle(pg, setpoint, integral, p_ace, rega, regd, pe_seen,
+                                        plant)
     return SimResult(_checked(out), PlantState(pg, setpoint, pe, soc, integral),
                      controller.state(), plant.dt_s)
 
@@ -164,14 +168,10 @@ def _same(value: float) -> float:
     return value
 
 
-_PLACEHOLDERS: dict[type, tuple] = {}
-
-
-def _placeholder(cls: type) -> tuple:
-    """Return an all-zero parameter tuple of ``cls`` for the kernel's unused law arguments."""
-    if cls not in _PLACEHOLDERS:
-        _PLACEHOLDERS[cls] = cls(*(t(0) for t in typing.get_type_hints(cls).values()))
-    return _PLACEHOLDERS[cls]
+def compiled(controller: object) -> bool:
+    """Whether the compiled path runs ``controller``: an instance of a registered law."""
+    return isinstance(controller, AgcController) and LAWS.get(controller.name) is type(
+        controller)
 
 
 def simulate_fast(controller: AgcController, w: np.ndarray, plant: Plant,
@@ -183,8 +183,7 @@ def simulate_fast(controller: AgcController, w: np.ndarray, plant: Plant,
     end, as if it had been stepped tick by tick.
 
     Args:
-        controller: A :class:`PjmController`, :class:`LqrController` or
-            :class:`LookupController`.
+        controller: An instance of a registered law (:func:`compiled`).
         w: Uncorrected ACE per tick (MW).
         plant: Plant parameters.
         state: Initial loop state.
@@ -196,20 +195,21 @@ def simulate_fast(controller: AgcController, w: np.ndarray, plant: Plant,
         TypeError: For a controller the kernel does not implement.
 
     """
-    if not isinstance(controller, (PjmController, LqrController, LookupController)):
+    if not compiled(controller):
         raise TypeError(f"no compiled path for {type(controller).__name__}; "
                         "use simulate_reference")
+    check_rega_path(controller, plant)
     w = _as_ace(w)
     out = _series(w.shape[0])
+    names = type(controller).state_names
     cs = controller.state()
-    s = [cs.get(n, 0.0) for n in type(controller).state_names] + [0.0, 0.0]
-    loop_state = np.array([*state.as_array(), cs["rega"], s[0], s[1]])
-    pjm, lqr, lookup = (controller.params if isinstance(controller.params, cls)
-                        else _placeholder(cls) for cls in (PjmParams, LqrParams, LookupParams))
-    closed_loop(w, plant.gen, plant.bes, plant.agc, controller.law_id, pjm, lqr, lookup,
-                controller.table, loop_state, out)
-    controller.reset({"rega": loop_state[5],
-                      **dict(zip(type(controller).state_names, loop_state[6:8]))})
+    loop_state = np.zeros(len(STATE))
+    loop_state[:5] = state.as_array()
+    loop_state[5] = cs["rega"]
+    loop_state[6:6 + len(names)] = [cs[n] for n in names]
+    kernel = closed_loop if built_in(type(controller)) else closed_loop_uncached
+    kernel(w, plant, controller.params, controller.table, loop_state, out)
+    controller.reset({"rega": loop_state[5], **dict(zip(names, loop_state[6:]))})
     return SimResult(_checked(out), PlantState(*loop_state[:5]), controller.state(),
                      plant.dt_s)
 
@@ -220,7 +220,7 @@ def simulate(controller: Controller, w: np.ndarray, plant: Plant,
     """Simulate a closed loop, on the compiled path where one exists.
 
     Args:
-        controller: Any controller; built-in ones run compiled when ``fast``.
+        controller: Any controller; registered laws run compiled when ``fast``.
         w: Uncorrected ACE per tick (MW).
         plant: Plant parameters.
         state: Initial loop state.
@@ -232,7 +232,6 @@ def simulate(controller: Controller, w: np.ndarray, plant: Plant,
         The tick series and final states.
 
     """
-    if (fast and quantize is None
-            and isinstance(controller, (PjmController, LqrController, LookupController))):
+    if fast and quantize is None and compiled(controller):
         return simulate_fast(controller, w, plant, state)
     return simulate_reference(controller, w, plant, state, quantize)
