@@ -2,13 +2,14 @@
 
 Checks out ``--base`` (default ``HEAD``) into a temporary git worktree and runs
 ``benchmarks/bench_sim.py`` and ``benchmarks/bench_training.py --quick`` of both trees in
-alternation (base, this tree, base, …), each in a fresh process with its own compile cache
-(warmed by one untimed run), so that both see the same load. Prints every round, then the
-medians and the ratios; the last line is for tracking:
+alternation (base first in odd rounds, this tree first in even ones), each in a fresh process
+with its own compile cache (warmed by one untimed run), so that both see the same load.
+Prints every round, then the medians and the ratios; the last line is for tracking:
 
     versions: fast_tps_ratio=… windows_per_s_ratio=… rounds=…
 
-A ratio above 1 means this tree is faster.
+(ratios of the medians). A ratio above 1 means this tree is faster. The best round of each
+is printed too: on a shared machine it is the figure least disturbed by other load.
 """
 
 from __future__ import annotations
@@ -60,8 +61,9 @@ def main() -> None:
                 for figure in FIGURES:
                     measure(tree, caches[name], figure)
             for r in range(args.rounds):
+                order = list(trees.items()) if r % 2 == 0 else list(trees.items())[::-1]
                 for figure in FIGURES:
-                    for name, tree in trees.items():
+                    for name, tree in order:
                         value = measure(tree, caches[name], figure)
                         results[name, figure].append(value)
                         print(f"round {r + 1} {name:4s} {figure:14s} {value:14,.0f}", flush=True)
@@ -72,8 +74,10 @@ def main() -> None:
     for figure in FIGURES:
         b = statistics.median(results["base", figure])
         t = statistics.median(results["this", figure])
+        best_b, best_t = max(results["base", figure]), max(results["this", figure])
         ratios[figure] = t / b
-        print(f"{figure:14s} median base {b:14,.0f}   this {t:14,.0f}   ratio {t / b:.3f}")
+        print(f"{figure:14s} median base {b:14,.0f}   this {t:14,.0f}   ratio {t / b:.3f}   "
+              f"best base {best_b:14,.0f}   this {best_t:14,.0f}   ratio {best_t / best_b:.3f}")
     print(f"versions: fast_tps_ratio={ratios['fast_tps']:.3f} "
           f"windows_per_s_ratio={ratios['windows_per_s']:.3f} rounds={args.rounds}")
 

@@ -24,6 +24,7 @@ from agcctl.cli_options import add_ace_input, add_config, add_no_progress
 from agcctl.config import DATA_STEP_S, DAYS_MAX, Config, Range, load_config, option_type
 from agcctl.controllers.registry import LAWS
 from agcctl.errors import AgcctlError, DataError, run_command
+from agcctl.timebase import SECONDS_PER_DAY, day_ticks
 
 __all__ = [
     "EMULATOR_DURATION",
@@ -50,11 +51,11 @@ STATUS_LINE_INTERVAL_S = 0.5
 RUNTIME_CONFIG = "BES, bus ([can]), runtime and emulator settings"
 """What the runtime's commands read from ``--config``."""
 
-REPLAY_TICKS = Range(1, int(DAYS_MAX * 86400 / DATA_STEP_S), integer=True)
+REPLAY_TICKS = Range(1, day_ticks(DAYS_MAX, DATA_STEP_S), integer=True)
 """``replay --ticks``: up to the ticks of the longest series a command reads (DAYS_MAX days;
 the length of the series itself is checked once it is read)."""
 
-EMULATOR_DURATION = Range(0, DAYS_MAX * 86400, low_open=True)
+EMULATOR_DURATION = Range(0, DAYS_MAX * SECONDS_PER_DAY, low_open=True)
 """``emulator --duration`` (s): up to the real-time length of the longest replay."""
 
 
@@ -117,7 +118,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     add_commands(parser.add_subparsers(dest="command", required=True, metavar="COMMAND"))
 
     def parse_and_run(_: argparse.Namespace) -> int:
-        # a numeric option's validator (agcctl.config.option_type) raises ConfigError while
+        # a numeric option's validator (agcctl.config.option_type) raises OptionError while
         # parsing: the same one line and exit code as any other user error
         args = parser.parse_args(argv)
         return args.func(args)
