@@ -42,6 +42,8 @@ from typing import Literal
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
+from agcctl.series import finite_series
+
 __all__ = [
     "CONSTANT_TOL",
     "LOW_STD_THRESHOLD",
@@ -218,15 +220,10 @@ def _normalized_pair(
     """Return the signal ``regd[:-1]/C_d`` and the aligned response ``pe[1:]/C_d``."""
     if not (np.isfinite(power_mw) and power_mw > 0):
         raise ValueError(f"power_mw = {power_mw!r}: expected a positive number")
-    regd = np.asarray(regd, dtype=float)
-    pe = np.asarray(pe, dtype=float)
-    if regd.ndim != 1 or pe.ndim != 1:
-        raise ValueError("regd and pe must be one-dimensional arrays")
+    regd = finite_series(regd, "regd")
+    pe = finite_series(pe, "pe")
     if regd.shape != pe.shape:
         raise ValueError(f"regd and pe differ in length: {regd.size} != {pe.size}")
-    for name, values in (("regd", regd), ("pe", pe)):
-        if not np.all(np.isfinite(values)):
-            raise ValueError(f"{name} contains non-finite values")
     return regd[:-1] / power_mw, pe[1:] / power_mw
 
 

@@ -24,6 +24,7 @@ from agcctl.cli_options import add_ace_input, add_config, add_no_progress
 from agcctl.config import DATA_STEP_S, DAYS_MAX, Config, Range, load_config, option_type
 from agcctl.controllers.registry import LAWS
 from agcctl.errors import AgcctlError, DataError, run_command
+from agcctl.series import finite_series
 from agcctl.timebase import SECONDS_PER_DAY, day_ticks
 
 __all__ = [
@@ -179,13 +180,10 @@ def load_ace_input(data: str | None, split: str | None) -> tuple[list[float], st
             values = np.load(data, allow_pickle=False)
         except (OSError, ValueError) as exc:
             raise DataError(f"{data}: cannot read: {exc}") from None
-        if values.ndim != 1 or values.size == 0 or values.dtype.kind not in "fiu":
-            raise DataError(f"{data}: expected a non-empty 1-D numeric array of ACE in MW, "
-                            f"got shape {values.shape} dtype {values.dtype}")
-        if not np.all(np.isfinite(values)):
-            bad = int(np.flatnonzero(~np.isfinite(values))[0])
-            raise DataError(f"{data}: non-finite ACE at tick {bad}")
-        return values.astype(np.float64), Path(data).name
+        if values.dtype.kind not in "fiu":
+            raise DataError(f"{data}: expected a numeric array of ACE in MW, got dtype "
+                            f"{values.dtype}")
+        return finite_series(values, f"{data}: ACE", allow_empty=False), Path(data).name
     from agcctl.inputs import load_ace
 
     ace = load_ace(data, split)

@@ -157,7 +157,7 @@ def test_too_short_record_gives_nan():
     ("kwargs", "message"),
     [
         ({"pe": np.zeros(9)}, "differ in length"),
-        ({"regd": np.r_[np.zeros(9), np.nan]}, "regd contains non-finite"),
+        ({"regd": np.r_[np.zeros(9), np.nan]}, "regd: non-finite value at tick 9"),
         ({"power_mw": 0.0}, "power_mw"),
         ({"sample_s": 3.0}, "sample_s / dt_s"),
         ({"window_s": 25.0}, "window_s / sample_s"),

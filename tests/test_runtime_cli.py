@@ -127,10 +127,13 @@ def test_npy_input_is_validated(tmp_path, capsys):
     bad = tmp_path / "bad.npy"
     np.save(bad, np.array([1.0, np.nan]))
     assert main(["replay", "--data", str(bad), "--no-progress"]) == 2
-    assert "non-finite ACE at tick 1" in capsys.readouterr().err
+    assert "bad.npy: ACE: non-finite value at tick 1" in capsys.readouterr().err
     np.save(bad, np.zeros((3, 2)))
     assert main(["replay", "--data", str(bad), "--no-progress"]) == 2
-    assert "expected a non-empty 1-D numeric array" in capsys.readouterr().err
+    assert "expected a one-dimensional series, got shape (3, 2)" in capsys.readouterr().err
+    np.save(bad, np.array(["a"]))
+    assert main(["replay", "--data", str(bad), "--no-progress"]) == 2
+    assert "expected a numeric array of ACE in MW" in capsys.readouterr().err
 
 
 def test_emulator_command_answers_setpoints_and_reports(tmp_path, capsys):
