@@ -37,22 +37,9 @@ from pathlib import Path
 from agcctl.errors import OutputError, os_reason
 from agcctl.json_text import finite_json_text
 
-__all__ = [
-    "BACKUP_DIR",
-    "FAULT_ENV",
-    "JOURNAL_PATTERN",
-    "TEMP_PATTERN",
-    "atomic_path",
-    "check_output",
-    "check_outputs",
-    "output_error",
-    "output_set",
-    "pid_alive",
-    "recover",
-    "signals_held",
-    "sweep_orphans",
-    "write_text_atomic",
-]
+__all__ = ["BACKUP_DIR", "FAULT_ENV", "JOURNAL_PATTERN", "TEMP_PATTERN", "atomic_path",
+           "check_output", "check_outputs", "output_error", "output_set", "pid_alive", "recover",
+           "signals_held", "sweep_orphans", "write_text_atomic"]
 
 TEMP_PATTERN = re.compile(r"^\.(?P<base>.+)\.agcctl-(?P<pid>\d+)-[0-9a-f]{8}\.tmp$")
 """Names of temporary files, staging and probe folders: ``.NAME.agcctl-PID-XXXXXXXX.tmp``."""

@@ -30,16 +30,8 @@ from agcctl.metrics import NULL_REASONS, config_metrics
 from agcctl.model.loop import Plant, PlantState
 from agcctl.sim.simulate import simulate
 
-__all__ = [
-    "COMMAND_GROUP",
-    "COMMAND_MODULES",
-    "build_parser",
-    "cmd_config_keys",
-    "cmd_lqr",
-    "cmd_simulate",
-    "main",
-    "plugin_commands",
-]
+__all__ = ["COMMAND_GROUP", "COMMAND_MODULES", "build_parser", "cmd_config_keys", "cmd_lqr",
+           "cmd_simulate", "main", "plugin_commands"]
 
 _startup.done()  # Ctrl-C from here on: run_command (one line, exit 130)
 

@@ -13,20 +13,9 @@ from agcctl.cli_options import add_config, add_pjm_dir
 from agcctl.config import Range, load_config, option_type
 from agcctl.data.readers import RepairOptions, SignalData, read_signals, write_canonical
 
-__all__ = [
-    "EVALUATIONS",
-    "FILL_GAP_S",
-    "LOOP_CONFIG",
-    "RECORD_DAYS",
-    "SEED",
-    "SPLIT_CHOICES",
-    "add_commands",
-    "cmd_calibrate",
-    "cmd_import",
-    "cmd_info",
-    "cmd_real_ace",
-    "cmd_reconstruct",
-]
+__all__ = ["EVALUATIONS", "FILL_GAP_S", "LOOP_CONFIG", "RECORD_DAYS", "SEED", "SPLIT_CHOICES",
+           "add_commands", "cmd_calibrate", "cmd_import", "cmd_info", "cmd_real_ace",
+           "cmd_reconstruct"]
 
 SPLIT_CHOICES = ("all", "train", "test_2016", "test_2020")
 

@@ -47,19 +47,8 @@ from agcctl.training.initial import window_starts
 from agcctl.training.train import evaluations_per_window, search_params, train
 from agcctl.training.tuning import check_grid, tune_soc_weight
 
-__all__ = [
-    "EXIT_DRIFT",
-    "RTOL",
-    "TABLE_FILES",
-    "TABLE_SET",
-    "TRACE_DAY",
-    "WORKERS",
-    "add_commands",
-    "cmd_regress",
-    "cmd_table",
-    "cmd_train",
-    "parse_weights",
-]
+__all__ = ["EXIT_DRIFT", "RTOL", "TABLE_FILES", "TABLE_SET", "TRACE_DAY", "WORKERS", "add_commands",
+           "cmd_regress", "cmd_table", "cmd_train", "parse_weights"]
 
 EXIT_DRIFT = 1
 """Exit code of ``agcctl regress`` when the run drifted from the baseline."""

@@ -26,21 +26,9 @@ import sys
 import threading
 from collections.abc import Callable, Iterator
 
-__all__ = [
-    "AgcctlError",
-    "ConfigError",
-    "DataError",
-    "EXIT_INTERRUPTED",
-    "EXIT_USAGE",
-    "OptionError",
-    "OutputError",
-    "Terminated",
-    "TrainingError",
-    "exit_now_if_interrupted",
-    "os_error_line",
-    "os_reason",
-    "run_command",
-]
+__all__ = ["AgcctlError", "ConfigError", "DataError", "EXIT_INTERRUPTED", "EXIT_USAGE",
+           "OptionError", "OutputError", "Terminated", "TrainingError", "exit_now_if_interrupted",
+           "os_error_line", "os_reason", "run_command"]
 
 EXIT_USAGE = 2
 """Exit code of a command that ended on a user error."""

@@ -32,21 +32,9 @@ from agcctl.atomic import atomic_path
 from agcctl.config import SOC_WEIGHT, TICKS, Config, config_to_dict
 from agcctl.errors import ConfigError
 
-__all__ = [
-    "COMPATIBILITY_LOOKUP_KEYS",
-    "COMPATIBILITY_SECTIONS",
-    "FORMAT",
-    "FORMAT_VERSION",
-    "METADATA_FIELDS",
-    "TableFile",
-    "check_compatible",
-    "check_metadata",
-    "compatibility_key",
-    "fingerprint",
-    "make_table_file",
-    "read_table_file",
-    "save_table",
-]
+__all__ = ["COMPATIBILITY_LOOKUP_KEYS", "COMPATIBILITY_SECTIONS", "FORMAT", "FORMAT_VERSION",
+           "METADATA_FIELDS", "TableFile", "check_compatible", "check_metadata",
+           "compatibility_key", "fingerprint", "make_table_file", "read_table_file", "save_table"]
 
 FORMAT = "agcctl-fsoc-table"
 FORMAT_VERSION = 1

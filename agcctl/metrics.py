@@ -20,23 +20,10 @@ from agcctl.config import Config
 from agcctl.pjm_score import performance_score
 from agcctl.series import finite_series
 
-__all__ = [
-    "NULL_REASONS",
-    "REQUIRED_SERIES",
-    "SECONDS_PER_HOUR",
-    "SOC_LIMIT_TOL",
-    "ace2_mean",
-    "ace_p99_abs",
-    "ace_rms",
-    "compute_metrics",
-    "config_metrics",
-    "e2_mean",
-    "equivalent_full_cycles",
-    "pjm_metrics",
-    "share_at_soc_limits",
-    "soc_deviation",
-    "throughput_mwh",
-]
+__all__ = ["NULL_REASONS", "REQUIRED_SERIES", "SECONDS_PER_HOUR", "SOC_LIMIT_TOL", "ace2_mean",
+           "ace_p99_abs", "ace_rms", "compute_metrics", "config_metrics", "e2_mean",
+           "equivalent_full_cycles", "pjm_metrics", "share_at_soc_limits", "soc_deviation",
+           "throughput_mwh"]
 
 REQUIRED_SERIES = ("p_ace", "regd", "pe", "soc")
 """Columns that :func:`compute_metrics` needs."""

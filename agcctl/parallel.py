@@ -21,17 +21,8 @@ from tqdm import tqdm
 
 from agcctl.errors import AgcctlError
 
-__all__ = [
-    "DaskExecutor",
-    "Executor",
-    "LocalExecutor",
-    "SCHEDULER_SCHEMES",
-    "SCHEDULER_TIMEOUT_S",
-    "available_cores",
-    "check_scheduler_address",
-    "make_executor",
-    "progress_enabled",
-]
+__all__ = ["DaskExecutor", "Executor", "LocalExecutor", "SCHEDULER_SCHEMES", "SCHEDULER_TIMEOUT_S",
+           "available_cores", "check_scheduler_address", "make_executor", "progress_enabled"]
 
 SCHEDULER_TIMEOUT_S = 3.0
 """How long to wait for a Dask scheduler to answer before giving up."""

@@ -44,13 +44,8 @@ from numpy.lib.stride_tricks import sliding_window_view
 
 from agcctl.series import finite_series
 
-__all__ = [
-    "CONSTANT_TOL",
-    "LOW_STD_THRESHOLD",
-    "PerformanceScore",
-    "SHIFT_RULES",
-    "performance_score",
-]
+__all__ = ["CONSTANT_TOL", "LOW_STD_THRESHOLD", "PerformanceScore", "SHIFT_RULES",
+           "performance_score"]
 
 CONSTANT_TOL = 1e-9
 """Tolerance (normalized units, fraction of C_d) under which a window is 'constant'."""

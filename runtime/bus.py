@@ -24,16 +24,8 @@ from typing import Protocol
 
 from agcctl.errors import AgcctlError
 
-__all__ = [
-    "FrameLink",
-    "MessageLink",
-    "NOT_A_DATA_FRAME",
-    "SFF_MASK",
-    "SocketcanLink",
-    "frame_link",
-    "open_bus",
-    "open_link",
-]
+__all__ = ["FrameLink", "MessageLink", "NOT_A_DATA_FRAME", "SFF_MASK", "SocketcanLink",
+           "frame_link", "open_bus", "open_link"]
 
 SFF_MASK = 0x7FF
 """Mask of an 11-bit (standard) CAN id."""

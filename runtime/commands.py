@@ -27,23 +27,10 @@ from agcctl.errors import AgcctlError, DataError, run_command
 from agcctl.series import finite_series
 from agcctl.timebase import SECONDS_PER_DAY, day_ticks
 
-__all__ = [
-    "EMULATOR_DURATION",
-    "REPLAY_TICKS",
-    "RUNTIME_CONFIG",
-    "STATUS_LINE_INTERVAL_S",
-    "add_bus_options",
-    "add_commands",
-    "add_vcan_commands",
-    "build_emulator_parser",
-    "build_replay_parser",
-    "bus_settings",
-    "cmd_emulator",
-    "cmd_replay",
-    "cmd_vcan_up",
-    "load_ace_input",
-    "main",
-]
+__all__ = ["EMULATOR_DURATION", "REPLAY_TICKS", "RUNTIME_CONFIG", "STATUS_LINE_INTERVAL_S",
+           "add_bus_options", "add_commands", "add_vcan_commands", "build_emulator_parser",
+           "build_replay_parser", "bus_settings", "cmd_emulator", "cmd_replay", "cmd_vcan_up",
+           "load_ace_input", "main"]
 
 STATUS_LINE_INTERVAL_S = 0.5
 """Refresh interval of the live status line (s)."""

@@ -22,18 +22,8 @@ from typing import NamedTuple
 
 from agcctl.errors import ConfigError
 
-__all__ = [
-    "CRC_INIT",
-    "CRC_POLY",
-    "CRC_TABLE",
-    "CRC_XOR_OUT",
-    "FrameCodec",
-    "FrameError",
-    "SignalLayout",
-    "codec_source",
-    "crc8",
-    "load_codecs",
-]
+__all__ = ["CRC_INIT", "CRC_POLY", "CRC_TABLE", "CRC_XOR_OUT", "FrameCodec", "FrameError",
+           "SignalLayout", "codec_source", "crc8", "load_codecs"]
 
 CRC_POLY = 0x1D
 """CRC-8 SAE J1850 polynomial x^8 + x^4 + x^3 + x^2 + 1."""

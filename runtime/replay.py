@@ -53,16 +53,8 @@ from runtime.messages import (
 from runtime.ticklog import EventLog, TickLog
 from runtime.timing import TickTimes, wait_until
 
-__all__ = [
-    "BES_COLUMN",
-    "MODE_NAMES",
-    "NAN_COLUMNS",
-    "REJECT_REASONS",
-    "Replay",
-    "STATE_COLUMNS",
-    "log_columns",
-    "state_from_row",
-]
+__all__ = ["BES_COLUMN", "MODE_NAMES", "NAN_COLUMNS", "REJECT_REASONS", "Replay", "STATE_COLUMNS",
+           "log_columns", "state_from_row"]
 
 STATE_COLUMNS = tuple(f"next_{name}" for name in PLANT_STATE)
 """Log columns holding the plant's state after the tick (what a resume starts from):

@@ -45,18 +45,8 @@ from runtime.outdir import FolderLock
 from runtime.replay import BES_COLUMN, NAN_COLUMNS, Replay, log_columns, state_from_row
 from runtime.ticklog import EventLog, LogTail, TickLog, scan_log
 
-__all__ = [
-    "EVENTS_FILE",
-    "KILL_ENV",
-    "LOG_FILE",
-    "PAUSE_ENV",
-    "RUN_FILE",
-    "RUN_IDENTITY",
-    "SUMMARY_FILE",
-    "SUMMARY_NULL_REASONS",
-    "run_identity",
-    "run_replay",
-]
+__all__ = ["EVENTS_FILE", "KILL_ENV", "LOG_FILE", "PAUSE_ENV", "RUN_FILE", "RUN_IDENTITY",
+           "SUMMARY_FILE", "SUMMARY_NULL_REASONS", "run_identity", "run_replay"]
 
 LOG_FILE = "ticks.csv"
 EVENTS_FILE = "events.jsonl"

@@ -31,16 +31,8 @@ from typing import Any
 from agcctl.errors import AgcctlError
 from agcctl.json_text import json_text
 
-__all__ = [
-    "EventLog",
-    "LogTail",
-    "TEXT_COLUMNS",
-    "TEXT_VALUES",
-    "TickLog",
-    "parse_row",
-    "read_events",
-    "scan_log",
-]
+__all__ = ["EventLog", "LogTail", "TEXT_COLUMNS", "TEXT_VALUES", "TickLog", "parse_row",
+           "read_events", "scan_log"]
 
 TEXT_VALUES = {"mode": frozenset({"regulate", "standby"}),
                "status": frozenset({"ok", "missing", "fault", "jump"})}

@@ -11,15 +11,5 @@ from agcctl.controllers.lqr import LqrController
 from agcctl.controllers.pjm import PjmController
 from agcctl.controllers.registry import LAWS, build_controller, get_law, register_law
 
-__all__ = [
-    "LAWS",
-    "AgcController",
-    "Controller",
-    "LookupController",
-    "LqrController",
-    "Observation",
-    "PjmController",
-    "build_controller",
-    "get_law",
-    "register_law",
-]
+__all__ = ["LAWS", "AgcController", "Controller", "LookupController", "LqrController",
+           "Observation", "PjmController", "build_controller", "get_law", "register_law"]

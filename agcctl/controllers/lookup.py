@@ -16,15 +16,8 @@ from agcctl.fsoc_file import check_compatible, read_table_file
 from agcctl.model.agc import AgcParams, integral_gain
 from agcctl.model.plant import JIT, clip
 
-__all__ = [
-    "LookupController",
-    "LookupParams",
-    "load_table",
-    "lookup_law",
-    "lookup_params",
-    "lookup_regd",
-    "soc_bin",
-]
+__all__ = ["LookupController", "LookupParams", "load_table", "lookup_law", "lookup_params",
+           "lookup_regd", "soc_bin"]
 
 
 class LookupParams(NamedTuple):

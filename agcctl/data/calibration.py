@@ -42,30 +42,11 @@ from agcctl.errors import ConfigError
 from agcctl.model.loop import Plant, PlantState
 from agcctl.sim.simulate import simulate
 
-__all__ = [
-    "ACF_LAGS_S",
-    "CALIBRATION_CONFIG",
-    "CalibrationResult",
-    "FIGURES",
-    "FITTED",
-    "PRE_2017_PJM",
-    "RealRecord",
-    "STATISTICS",
-    "Statistic",
-    "SurrogateRecord",
-    "WARM_UP_S",
-    "WITHIN",
-    "calibrate",
-    "format_report",
-    "objective",
-    "real_record",
-    "rega_statistics",
-    "regd_statistics",
-    "relative_error",
-    "save_figures",
-    "surrogate_record",
-    "update_params_toml",
-]
+__all__ = ["ACF_LAGS_S", "CALIBRATION_CONFIG", "CalibrationResult", "FIGURES", "FITTED",
+           "PRE_2017_PJM", "RealRecord", "STATISTICS", "Statistic", "SurrogateRecord", "WARM_UP_S",
+           "WITHIN", "calibrate", "format_report", "objective", "real_record", "rega_statistics",
+           "regd_statistics", "relative_error", "save_figures", "surrogate_record",
+           "update_params_toml"]
 
 PRE_2017_PJM = PjmConfig(conditional=False, neutrality_horizon_s=900.0)
 """PJM RegD law before 9 Jan 2017: neutrality always on, over 15 minutes."""

@@ -14,19 +14,8 @@ import pandas as pd
 from agcctl.data.readers import read_signals
 from agcctl.errors import DataError
 
-__all__ = [
-    "DEFAULT_PJM_DIR",
-    "HOURLY_MILEAGE",
-    "PJM_DIR_ENV",
-    "REGA_2017",
-    "REGD_2016",
-    "REGD_2020",
-    "pjm_dir",
-    "pjm_file",
-    "read_hourly_mileage",
-    "read_rega",
-    "read_regd",
-]
+__all__ = ["DEFAULT_PJM_DIR", "HOURLY_MILEAGE", "PJM_DIR_ENV", "REGA_2017", "REGD_2016",
+           "REGD_2020", "pjm_dir", "pjm_file", "read_hourly_mileage", "read_rega", "read_regd"]
 
 DEFAULT_PJM_DIR = Path(__file__).resolve().parents[3] / "shared" / "data" / "pjm"
 """``../shared/data/pjm`` relative to the repository root."""

@@ -38,14 +38,8 @@ from agcctl.data.synthetic import (
 from agcctl.model.loop import Plant, PlantState
 from agcctl.sim.simulate import simulate
 
-__all__ = [
-    "CONDITIONAL_SINCE",
-    "DEFAULT_REAL_SEED",
-    "SPLIT_DAYS",
-    "era_config",
-    "real_ace",
-    "real_data_splits",
-]
+__all__ = ["CONDITIONAL_SINCE", "DEFAULT_REAL_SEED", "SPLIT_DAYS", "era_config", "real_ace",
+           "real_data_splits"]
 
 CONDITIONAL_SINCE = pd.Timestamp("2017-01-09")
 """PJM's conditional-neutrality RegD in force from this day; before it, 15-min neutrality."""

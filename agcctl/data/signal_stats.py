@@ -12,17 +12,8 @@ import numpy as np
 import scipy.signal
 import scipy.stats
 
-__all__ = [
-    "AT_LIMIT",
-    "PSD_BANDS_S",
-    "PSD_SEGMENT_TICKS",
-    "autocorrelation",
-    "band_powers",
-    "distribution",
-    "hourly_mileage",
-    "normality_tests",
-    "power_spectrum",
-]
+__all__ = ["AT_LIMIT", "PSD_BANDS_S", "PSD_SEGMENT_TICKS", "autocorrelation", "band_powers",
+           "distribution", "hourly_mileage", "normality_tests", "power_spectrum"]
 
 AT_LIMIT = 0.999
 """|signal| at or above which a normalized sample counts as "at ±1"."""

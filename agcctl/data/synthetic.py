@@ -41,23 +41,10 @@ from agcctl.errors import ConfigError
 from agcctl.resources import data_dir
 from agcctl.timebase import SECONDS_PER_DAY, day_ticks
 
-__all__ = [
-    "DEFAULT_SEED",
-    "DEFAULT_START",
-    "DEFAULT_TOML",
-    "Events",
-    "SECONDS_PER_HOUR",
-    "SyntheticAceParams",
-    "default_dataset",
-    "draw_events",
-    "elementwise",
-    "event_shape",
-    "generate_ace",
-    "load_synthetic_params",
-    "nominal_std_mw",
-    "render_events",
-    "train_test_split",
-]
+__all__ = ["DEFAULT_SEED", "DEFAULT_START", "DEFAULT_TOML", "Events", "SECONDS_PER_HOUR",
+           "SyntheticAceParams", "default_dataset", "draw_events", "elementwise", "event_shape",
+           "generate_ace", "load_synthetic_params", "nominal_std_mw", "render_events",
+           "train_test_split"]
 
 DEFAULT_TOML = data_dir() / "synthetic.toml"
 """The shipped ``data/synthetic.toml`` (:mod:`agcctl.resources`)."""

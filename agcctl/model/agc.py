@@ -14,15 +14,8 @@ import numba
 from agcctl.config import AgcConfig, GeneratorConfig
 from agcctl.model.plant import JIT, clip
 
-__all__ = [
-    "AgcParams",
-    "agc_params",
-    "integral_gain",
-    "integrator_step",
-    "pi_command",
-    "rega_step",
-    "regulate",
-]
+__all__ = ["AgcParams", "agc_params", "integral_gain", "integrator_step", "pi_command", "rega_step",
+           "regulate"]
 
 
 class AgcParams(NamedTuple):

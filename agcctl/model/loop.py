@@ -40,16 +40,8 @@ from agcctl.model.plant import (
     generator_step,
 )
 
-__all__ = [
-    "LOOP_STATE",
-    "PLANT_STATE",
-    "Plant",
-    "PlantState",
-    "check_rega_path",
-    "command",
-    "respond",
-    "settle",
-]
+__all__ = ["LOOP_STATE", "PLANT_STATE", "Plant", "PlantState", "check_rega_path", "command",
+           "respond", "settle"]
 
 
 class Plant(NamedTuple):
@@ -99,16 +91,16 @@ class PlantState:
     soc: float
     integral: float
 
+    def as_array(self) -> np.ndarray:
+        """Return the state in :data:`PLANT_STATE` order as float64."""
+        return np.array([getattr(self, name) for name in PLANT_STATE])
+
     @classmethod
     def from_config(cls, cfg: Config) -> PlantState:
         """Initial state: Pg = s = generator.initial_mw, Pe = 0, S = initial SoC, I = 0."""
         pg = cfg.generator.initial_mw
         return cls(pg=pg, setpoint=pg, pe=0.0,
                    soc=cfg.bes.initial_soc_fraction * cfg.bes.energy_mwh, integral=0.0)
-
-    def as_array(self) -> np.ndarray:
-        """Return the state in :data:`PLANT_STATE` order as float64."""
-        return np.array([getattr(self, name) for name in PLANT_STATE])
 
 
 PLANT_STATE: tuple[str, ...] = tuple(f.name for f in fields(PlantState))

@@ -14,16 +14,8 @@ import numba
 
 from agcctl.config import BesConfig, GeneratorConfig
 
-__all__ = [
-    "BesParams",
-    "GeneratorParams",
-    "JIT",
-    "bes_params",
-    "bes_step",
-    "clip",
-    "generator_params",
-    "generator_step",
-]
+__all__ = ["BesParams", "GeneratorParams", "JIT", "bes_params", "bes_step", "clip",
+           "generator_params", "generator_step"]
 
 JIT = {"cache": True, "nogil": True}
 """Options for every compiled function: cached on disk, releases the GIL."""

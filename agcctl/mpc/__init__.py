@@ -11,17 +11,6 @@ from agcctl.mpc.model import MpcModel, Prediction
 from agcctl.mpc.oracle import OracleResult, solve_oracle
 from agcctl.mpc.run import MpcRun, mpc_table_column, regrets, simulate_mpc
 
-__all__ = [
-    "HindsightForecast",
-    "MpcController",
-    "MpcModel",
-    "MpcRun",
-    "MpcStats",
-    "OracleResult",
-    "Prediction",
-    "mpc_table_column",
-    "regrets",
-    "simulate_mpc",
-    "soc_weight_of",
-    "solve_oracle",
-]
+__all__ = ["HindsightForecast", "MpcController", "MpcModel", "MpcRun", "MpcStats", "OracleResult",
+           "Prediction", "mpc_table_column", "regrets", "simulate_mpc", "soc_weight_of",
+           "solve_oracle"]

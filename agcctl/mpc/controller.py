@@ -44,16 +44,8 @@ from agcctl.mpc.qp import (
 )
 from agcctl.mpc.rollout import ClipPattern
 
-__all__ = [
-    "ALIGNMENT_TOL_MW",
-    "CLIP_SETTLED_MW",
-    "COST_SETTLED_RTOL",
-    "MAX_EVENTS",
-    "MpcController",
-    "MpcStats",
-    "osqp_settings",
-    "soc_weight_of",
-]
+__all__ = ["ALIGNMENT_TOL_MW", "CLIP_SETTLED_MW", "COST_SETTLED_RTOL", "MAX_EVENTS",
+           "MpcController", "MpcStats", "osqp_settings", "soc_weight_of"]
 
 ALIGNMENT_TOL_MW = 1e-6
 """Largest |w[k] − (P_ace − Pg − Pe)| (MW, plus 1e-12 relative) accepted as the same tick."""

@@ -34,20 +34,9 @@ import osqp
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-__all__ = [
-    "CompiledQp",
-    "NON_FINITE_STATUS",
-    "NO_LIMIT_S",
-    "OsqpSettings",
-    "POLISH_FAILED",
-    "SETTINGS_REJECTED_STATUS",
-    "SOLVED",
-    "SOLVE_ERROR_STATUS",
-    "START_REJECTED_STATUS",
-    "SolveInfo",
-    "TIME_LIMIT_STATUS",
-    "UPDATE_REJECTED_STATUS",
-]
+__all__ = ["CompiledQp", "NON_FINITE_STATUS", "NO_LIMIT_S", "OsqpSettings", "POLISH_FAILED",
+           "SETTINGS_REJECTED_STATUS", "SOLVED", "SOLVE_ERROR_STATUS", "START_REJECTED_STATUS",
+           "SolveInfo", "TIME_LIMIT_STATUS", "UPDATE_REJECTED_STATUS"]
 
 SOLVED = osqp.SolverStatus.OSQP_SOLVED
 TIME_LIMIT_STATUS = "run time limit reached"

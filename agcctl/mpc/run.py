@@ -17,15 +17,8 @@ from agcctl.mpc.controller import MpcController, MpcStats
 from agcctl.mpc.forecast import HindsightForecast
 from agcctl.sim.simulate import SimResult, simulate, simulate_reference
 
-__all__ = [
-    "BASELINES",
-    "MpcRun",
-    "mpc_table_column",
-    "objective",
-    "regrets",
-    "replay_ticks",
-    "simulate_mpc",
-]
+__all__ = ["BASELINES", "MpcRun", "mpc_table_column", "objective", "regrets", "replay_ticks",
+           "simulate_mpc"]
 
 BASELINES = tuple(LAWS)
 """The causal controllers an MPC run is compared with."""

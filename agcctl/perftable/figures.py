@@ -28,17 +28,8 @@ from agcctl.sim.simulate import simulate_fast  # noqa: E402
 from agcctl.timebase import day_ticks  # noqa: E402
 from agcctl.training.tuning import TuningResult  # noqa: E402
 
-__all__ = [
-    "LABELS",
-    "RMS_TICKS",
-    "TICKS_PER_DAY",
-    "check_trace_day",
-    "moving_rms",
-    "plot_fsoc",
-    "plot_pareto",
-    "plot_regret",
-    "plot_trace",
-]
+__all__ = ["LABELS", "RMS_TICKS", "TICKS_PER_DAY", "check_trace_day", "moving_rms", "plot_fsoc",
+           "plot_pareto", "plot_regret", "plot_trace"]
 
 TICKS_PER_DAY = day_ticks(1, DATA_STEP_S)
 """Ticks of one day at Δ = 2 s."""

@@ -9,15 +9,8 @@ from agcctl.data.synthetic import default_dataset, train_test_split
 from agcctl.errors import DataError
 from agcctl.inputs import AceSeries, load_ace_frame
 
-__all__ = [
-    "PROFILES",
-    "Profile",
-    "REAL_TESTS",
-    "SplitData",
-    "load_real_splits",
-    "load_split",
-    "load_training",
-]
+__all__ = ["PROFILES", "Profile", "REAL_TESTS", "SplitData", "load_real_splits", "load_split",
+           "load_training"]
 
 
 @dataclass(frozen=True)

@@ -16,18 +16,8 @@ from typing import Any
 from agcctl.errors import AgcctlError
 from agcctl.resources import data_dir
 
-__all__ = [
-    "ATOL",
-    "BASELINE_DIR",
-    "DEFAULT_RTOL",
-    "Drift",
-    "ROW_KEYS",
-    "SUMMARIZED_LIST",
-    "baseline_document",
-    "baseline_path",
-    "compare",
-    "load_baseline",
-]
+__all__ = ["ATOL", "BASELINE_DIR", "DEFAULT_RTOL", "Drift", "ROW_KEYS", "SUMMARIZED_LIST",
+           "baseline_document", "baseline_path", "compare", "load_baseline"]
 
 DEFAULT_RTOL = 1e-9
 """Default relative tolerance on every number.

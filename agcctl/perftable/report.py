@@ -19,26 +19,10 @@ from agcctl.perftable.paper import paper_values
 from agcctl.perftable.run import BUILTIN_COLUMNS, TableRun
 from agcctl.training.train import code_version
 
-__all__ = [
-    "BASELINES",
-    "INDICES",
-    "MPC_NOTE",
-    "REGRET_HEADING",
-    "REGRET_WIDTHS",
-    "columns",
-    "format_text",
-    "has_regrets",
-    "improvement_pct",
-    "regret_cells",
-    "regret_heads",
-    "run_document",
-    "size_label",
-    "table_rows",
-    "to_csv",
-    "to_json",
-    "to_markdown",
-    "write_reports",
-]
+__all__ = ["BASELINES", "INDICES", "MPC_NOTE", "REGRET_HEADING", "REGRET_WIDTHS", "columns",
+           "format_text", "has_regrets", "improvement_pct", "regret_cells", "regret_heads",
+           "run_document", "size_label", "table_rows", "to_csv", "to_json", "to_markdown",
+           "write_reports"]
 
 INDICES = {"ace2_mean": ("ACE² ×10³ MW²", 1e-3), "e2_mean": ("e² MWh²", 1.0)}
 """The two indices of the table: key -> (heading, display scale)."""

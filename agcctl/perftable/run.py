@@ -45,17 +45,8 @@ from agcctl.training.train import (
 )
 from agcctl.training.tuning import TuningResult, check_grid, tune_soc_weight
 
-__all__ = [
-    "BUILTIN_COLUMNS",
-    "ColumnFn",
-    "SizeResult",
-    "TableCache",
-    "TableRun",
-    "default_cache_dir",
-    "run_size",
-    "run_table",
-    "test_metrics",
-]
+__all__ = ["BUILTIN_COLUMNS", "ColumnFn", "SizeResult", "TableCache", "TableRun",
+           "default_cache_dir", "run_size", "run_table", "test_metrics"]
 
 ColumnFn = Callable[[Config, np.ndarray, float, np.ndarray], Mapping[str, float]]
 """An extra table column: ``fn(cfg, test_ace, soc_weight, f_soc) -> metrics`` with at least

@@ -29,14 +29,8 @@ from agcctl.model.plant import bes_step
 from agcctl.series import finite_series
 from agcctl.sim.compiled import COLUMNS, STATE, closed_loop, closed_loop_uncached
 
-__all__ = [
-    "Quantization",
-    "SimResult",
-    "compiled",
-    "simulate",
-    "simulate_fast",
-    "simulate_reference",
-]
+__all__ = ["Quantization", "SimResult", "compiled", "simulate", "simulate_fast",
+           "simulate_reference"]
 
 
 @dataclass

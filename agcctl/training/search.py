@@ -35,17 +35,8 @@ from agcctl.controllers.lookup import LookupParams, lookup_regd
 from agcctl.model.loop import LOOP_STATE, Plant, command, respond
 from agcctl.model.plant import JIT
 
-__all__ = [
-    "GOLDEN",
-    "LANES",
-    "SearchParams",
-    "WINDOW_STATE",
-    "dense_grid_minimum",
-    "lookup_tick",
-    "search_block",
-    "solve_windows",
-    "window_costs",
-]
+__all__ = ["GOLDEN", "LANES", "SearchParams", "WINDOW_STATE", "dense_grid_minimum", "lookup_tick",
+           "search_block", "solve_windows", "window_costs"]
 
 LANES = 32
 """Windows evaluated side by side in one pass of :func:`window_costs`."""

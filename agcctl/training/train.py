@@ -27,19 +27,9 @@ from agcctl.training.fit import FittedTable, fit_table
 from agcctl.training.initial import initial_states, window_starts
 from agcctl.training.search import WINDOW_STATE, SearchParams, solve_windows
 
-__all__ = [
-    "CHUNK_WINDOWS",
-    "FINGERPRINT_QUANTUM_MW",
-    "TrainedTable",
-    "code_version",
-    "data_fingerprint",
-    "evaluations_per_window",
-    "search_params",
-    "solve",
-    "solve_chunk",
-    "train",
-    "training_settings",
-]
+__all__ = ["CHUNK_WINDOWS", "FINGERPRINT_QUANTUM_MW", "TrainedTable", "code_version",
+           "data_fingerprint", "evaluations_per_window", "search_params", "solve", "solve_chunk",
+           "train", "training_settings"]
 
 CHUNK_WINDOWS = 1024
 """Windows per unit of parallel work (fixed, so results never depend on the worker count)."""

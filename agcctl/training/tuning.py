@@ -25,16 +25,8 @@ from agcctl.parallel import Executor, LocalExecutor
 from agcctl.sim.simulate import simulate_fast
 from agcctl.training.train import train
 
-__all__ = [
-    "BENCHMARKS",
-    "TuningPoint",
-    "TuningResult",
-    "check_grid",
-    "knee_distance",
-    "loop_indices",
-    "pareto_mask",
-    "tune_soc_weight",
-]
+__all__ = ["BENCHMARKS", "TuningPoint", "TuningResult", "check_grid", "knee_distance",
+           "loop_indices", "pareto_mask", "tune_soc_weight"]
 
 BENCHMARKS = ("pjm", "lqr")
 """Controllers whose indices on the training data are recorded beside the grid."""

@@ -24,18 +24,8 @@ import subprocess
 import sys
 import time
 
-__all__ = [
-    "CAN_FRAME",
-    "PING_ID",
-    "PONG_ID",
-    "PyCanBus",
-    "RawBus",
-    "SFF_MASK",
-    "echo",
-    "main",
-    "open_bus",
-    "ping",
-]
+__all__ = ["CAN_FRAME", "PING_ID", "PONG_ID", "PyCanBus", "RawBus", "SFF_MASK", "echo", "main",
+           "open_bus", "ping"]
 
 PING_ID = 0x100
 PONG_ID = 0x101
