@@ -26,15 +26,14 @@ from agcctl.controllers.base import AgcController
 from agcctl.controllers.lookup import LookupController, soc_bin
 from agcctl.controllers.registry import apply_law
 from agcctl.errors import AgcctlError
-from agcctl.model.loop import PLANT_STATE, Plant, command, respond
+from agcctl.model.linear import LINEAR_STATE, linear_plant
+from agcctl.model.loop import Plant, command, respond
 
-__all__ = ["LinearLoop", "STEP_TICKS", "frequency_response", "linear_plant", "linearize",
-           "loop_report", "margins"]
+__all__ = ["LinearLoop", "STEP_TICKS", "frequency_response", "linearize", "loop_report",
+           "margins"]
 
 STEP_TICKS = 1800
 """Ticks of the w-step response the report summarizes (one hour at 2 s)."""
-
-_STATE = tuple(n for n in PLANT_STATE if n != "setpoint") + ("rega",)
 
 
 @dataclass(frozen=True)
@@ -81,17 +80,6 @@ class LinearLoop:
         return control.ss(self.a_open, self.b_open, -self.c_open, -self.d_open, self.dt_s)
 
 
-def linear_plant(plant: Plant) -> Plant:
-    """The plant with its limits removed and its SoC update made linear (see module doc)."""
-    inf = math.inf
-    slope = 0.5 * (plant.bes.inv_eta_d + plant.bes.eta_c)
-    return plant._replace(
-        gen=plant.gen._replace(deadband_mw=0.0, ramp_mw_per_tick=inf, capacity_mw=inf),
-        bes=plant.bes._replace(power_mw=inf, soc_min_mwh=-inf, soc_max_mwh=inf, eta_c=slope,
-                               eta_d=1.0 / slope, inv_eta_d=slope, inv_eta_c=1.0 / slope),
-        agc=plant.agc._replace(rega_cap_mw=inf))
-
-
 def _linear_law(controller: AgcController, soc_mwh: float) -> tuple[tuple, np.ndarray]:
     """The law's parameters without its clips, and its table held at the operating SoC."""
     params = controller.params
@@ -126,10 +114,10 @@ def linearize(controller: AgcController, plant: Plant, soc_fraction: float = 0.5
     lin = linear_plant(plant)
     soc0 = soc_fraction * plant.bes.energy_mwh
     params, table = _linear_law(controller, soc0)
-    names = _STATE + type(controller).state_names
+    names = LINEAR_STATE + type(controller).state_names
     n = len(names)
     x0 = np.zeros(n)
-    x0[_STATE.index("soc")] = soc0
+    x0[LINEAR_STATE.index("soc")] = soc0
 
     def tick(x: np.ndarray, w: float, u: float | None) -> tuple[np.ndarray, float, float]:
         pg, pe, soc, integral, rega = x[:5]

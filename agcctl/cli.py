@@ -94,9 +94,11 @@ def build_parser() -> argparse.ArgumentParser:
     sim.set_defaults(func=cmd_simulate)
 
     lqr = sub.add_parser(
-        "lqr", help="print the LQR gain (preset, control.lqr and control.dlqr designs)",
-        description="Print the LQR RegD gain K on x = [P_ace, RegA, K_i*I, e]: the paper's "
-        "preset, the control.lqr design and the control.dlqr design of the config's model.",
+        "lqr", help="print the LQR gain of every design (preset, lqr, dlqr, sampled, loop)",
+        description="Print the LQR RegD gain K on x = [P_ace, RegA, K_i*I, e] (and the last "
+        "RegD): the paper's preset, control.lqr and control.dlqr on the paper's design "
+        "model, dlqr with the one-tick BES delay, and dlqr on the simulator's own 2-s loop "
+        "(docs/lqr.md).",
     )
     add_config(lqr)
     lqr.set_defaults(func=cmd_lqr)
@@ -141,8 +143,11 @@ def cmd_lqr(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     rows = {"preset (paper)": np.asarray(cfg.lqr.preset_gain, dtype=float),
             "control.lqr": design_gain(cfg, "lqr"),
-            "control.dlqr (ZOH)": design_gain(cfg, "dlqr")}
-    print(f"{cfg.name}: RegD = -K x, x = [{', '.join(STATE_NAMES)}]")
+            "control.dlqr (ZOH)": design_gain(cfg, "dlqr"),
+            "sampled (ZOH+delay)": design_gain(cfg, "sampled"),
+            "loop (2-s loop)": design_gain(cfg, "loop")}
+    print(f"{cfg.name}: RegD = -K x, x = [{', '.join(STATE_NAMES)}, regd_prev] "
+          "(regd_prev: the last RegD, for the designs with the one-tick delay)")
     for label, k in rows.items():
         print(f"  {label:20s} " + "  ".join(f"{v:10.4f}" for v in k))
     print(f"in use (lqr.gain_source = {cfg.lqr.gain_source}): "

@@ -282,7 +282,7 @@ class PjmConfig:
     )
 
 
-GAIN_SOURCES = ("preset", "lqr", "dlqr")
+GAIN_SOURCES = ("preset", "lqr", "dlqr", "sampled", "loop")
 
 
 def _gain_source(value: str) -> bool:
@@ -302,7 +302,9 @@ class LqrConfig:
     """LQR RegD law (paper §II-D) and the model it is designed on."""
 
     gain_source: str = config_field(
-        "preset", "", "preset (paper's K), lqr (control.lqr) or dlqr (ZOH + control.dlqr)",
+        "preset", "", "preset (paper's K), lqr (control.lqr), dlqr (ZOH + control.dlqr), "
+        "sampled (ZOH + the one-tick BES delay + control.dlqr) or loop (control.dlqr on the "
+        "simulator's 2-s loop)",
         _gain_source, "one of " + ", ".join(GAIN_SOURCES),
     )
     preset_gain: tuple = config_field(

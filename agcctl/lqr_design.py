@@ -24,10 +24,16 @@ import numpy as np
 from agcctl.config import Config
 from agcctl.errors import ConfigError
 
-__all__ = ["DESIGN_KEYS", "STATE_NAMES", "controller_gain", "design_gain", "design_matrices"]
+__all__ = ["DESIGN_KEYS", "DESIGN_METHODS", "STATE_NAMES", "controller_gain", "delayed",
+           "design_gain", "design_matrices", "loop_gain"]
 
 STATE_NAMES = ("p_ace", "rega", "ki_integral", "e")
 """Names of the LQR state vector's entries."""
+
+DESIGN_METHODS = {"lqr": "control.lqr", "dlqr": "control.dlqr",
+                  "sampled": "control.dlqr with the one-tick delay",
+                  "loop": "control.dlqr on the 2-s loop"}
+"""The designs of :func:`design_gain` and what each runs."""
 
 DESIGN_KEYS = ("agc.kp", "lqr.inertia_s", "lqr.design_rega_time_constant_s",
                "lqr.design_ki_per_s", "lqr.q_rega", "lqr.q_soc", "bes.power_mw",
@@ -69,12 +75,15 @@ def design_gain(cfg: Config, method: str = "lqr") -> np.ndarray:
 
     Args:
         cfg: Configuration (see :func:`design_matrices`).
-        method: ``"lqr"`` for ``control.lqr`` on the continuous model, or ``"dlqr"`` for
+        method: ``"lqr"`` for ``control.lqr`` on the continuous model, ``"dlqr"`` for
             ``control.dlqr`` on its zero-order-hold discretization at the tick Δ (Q and R
-            multiplied by Δ so the per-tick cost approximates the integral).
+            multiplied by Δ so the per-tick cost approximates the integral), or
+            ``"sampled"``: the same discretization augmented with the one-tick delay of the
+            BES (:func:`delayed`).
 
     Returns:
-        K as a length-4 float array on x = [P_ace, RegA, K_i·I, e].
+        K as a float array on x = [P_ace, RegA, K_i·I, e] (length 4), for ``"sampled"``
+        with a fifth entry on the RegD commanded at the last tick.
 
     Raises:
         ValueError: If ``method`` is unknown.
@@ -86,10 +95,11 @@ def design_gain(cfg: Config, method: str = "lqr") -> np.ndarray:
     import control  # imported here: it is slow to import and only design needs it
     import scipy.signal
 
-    if method not in ("lqr", "dlqr"):
-        raise ValueError(f"unknown LQR design method {method!r}; expected 'lqr' or 'dlqr'")
+    if method not in DESIGN_METHODS:
+        raise ValueError(f"unknown LQR design method {method!r}; expected one of "
+                         + ", ".join(map(repr, DESIGN_METHODS)))
     a, b, q, r = design_matrices(cfg)
-    name = {"lqr": "control.lqr", "dlqr": "control.dlqr"}[method]
+    name = DESIGN_METHODS[method]
     try:
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore")  # the result is checked below instead
@@ -97,10 +107,14 @@ def design_gain(cfg: Config, method: str = "lqr") -> np.ndarray:
                 raise ArithmeticError("the design matrices are not finite")
             if method == "lqr":
                 k, _, _ = control.lqr(a, b, q, r)
+            elif method == "loop":
+                k = loop_gain(cfg, q, r)
             else:
                 dt = cfg.simulation.dt_s
                 ad, bd, *_ = scipy.signal.cont2discrete((a, b, np.eye(4), np.zeros((4, 1))),
                                                          dt, method="zoh")
+                if method == "sampled":
+                    ad, bd, q = delayed(ad, bd, q)
                 k, _, _ = control.dlqr(ad, bd, q * dt, r * dt)
         k = np.asarray(k, dtype=float).ravel()
         if not np.all(np.isfinite(k)):
@@ -112,6 +126,73 @@ def design_gain(cfg: Config, method: str = "lqr") -> np.ndarray:
             f"{message}); its model and weights come from {', '.join(DESIGN_KEYS)}: change "
             "them, or use lqr.gain_source = \"preset\"") from None
     return k
+
+
+def delayed(ad: np.ndarray, bd: np.ndarray, q: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Augment a discrete design model with a one-tick actuator delay.
+
+    In the simulated loop the BES delivers during tick k the RegD commanded at tick k − 1
+    (docs/model.md, 'Tick order'). With the commanded RegD of the last tick as a fifth state,
+    ``x⁺ = Ad x + Bd u_prev``, ``u_prev⁺ = u``; the delayed command itself is not weighted.
+
+    Args:
+        ad: Discrete A (n×n).
+        bd: Discrete B (n×1).
+        q: State weight (n×n).
+
+    Returns:
+        The augmented ``(A, B, Q)``: (n+1)×(n+1), (n+1)×1, (n+1)×(n+1).
+
+    """
+    n = ad.shape[0]
+    a_aug = np.zeros((n + 1, n + 1))
+    a_aug[:n, :n] = ad
+    a_aug[:n, n:] = bd
+    b_aug = np.zeros((n + 1, 1))
+    b_aug[n, 0] = 1.0
+    q_aug = np.zeros((n + 1, n + 1))
+    q_aug[:n, :n] = q
+    return a_aug, b_aug, q_aug
+
+
+def loop_gain(cfg: Config, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """``control.dlqr`` on the simulator's own 2-s loop, mapped onto the law's features.
+
+    The plant is the loop's tick with its limits removed (:func:`agcctl.model.linear.
+    plant_matrices`): x = [Pg, Pe, S, I, RegA[k−1]] driven by the BES command u. The paper's
+    weights act on the law's features [P_ace, RegA, K_i·I, e] = F x, so the state weight is
+    FᵀQF, R as given, both per tick (× Δ). The BES delivers the command of the last tick
+    (Pe[k] = u[k−1] without limits), so [F; Pe] maps x one-to-one onto what the law sees,
+    with its own last RegD standing for Pe: the full-state gain K_x becomes the law's five
+    gains K_x [F; e_Pe]⁻¹.
+
+    Args:
+        cfg: Configuration (plant, tick, storage size).
+        q: The paper's Q on [P_ace, RegA, K_i·I, e] (4×4).
+        r: R (1×1).
+
+    Returns:
+        K (length 5) on [P_ace, RegA, K_i·I, e, RegD[k−1]].
+
+    Raises:
+        ArithmeticError: If the features do not determine the state (K_i = 0 or β = 1).
+
+    """
+    import control
+
+    from agcctl.model.linear import LINEAR_STATE, plant_matrices
+    from agcctl.model.loop import Plant
+
+    plant = Plant.from_config(cfg)
+    a, b, f = plant_matrices(plant, 0.5 * cfg.bes.energy_mwh)
+    dt = cfg.simulation.dt_s
+    k_x, _, _ = control.dlqr(a, b, f.T @ q @ f * dt, r * dt)
+    pe_row = np.eye(len(LINEAR_STATE))[LINEAR_STATE.index("pe")]
+    seen = np.vstack([f, pe_row])
+    if abs(np.linalg.det(seen)) < 1e-12:
+        raise ArithmeticError("the law's features do not determine the loop state")
+    return np.asarray(k_x, dtype=float) @ np.linalg.inv(seen)
 
 
 def controller_gain(cfg: Config) -> np.ndarray:

@@ -52,7 +52,7 @@ def test_analyze_json_plot_and_bad_input_on_the_command_line(tmp_path):
     assert done.returncode == 0, done.stderr
     report = json.loads(done.stdout)
     assert {"poles", "spectral_radius", "gain_margin_db", "phase_margin_deg"} <= set(report)
-    assert report["spectral_radius"] < 1.0 and len(report["poles"]) == 5
+    assert report["spectral_radius"] < 1.0 and len(report["poles"]) == 6  # + RegD[k−1]
     assert sorted(p.name for p in (tmp_path / "fig").iterdir()) == ["bode.png", "nyquist.png",
                                                                     "poles.png"]
     for args, message in ((("--controller", "mpc"), "'mpc' has no linear form"),

@@ -18,36 +18,48 @@ __all__ = ["LqrController", "LqrParams", "lqr_law", "lqr_params"]
 
 
 class LqrParams(NamedTuple):
-    """Gain of the LQR law on x = [P_ace, RegA, K_i·I, e] and the quantities it needs."""
+    """Gain of the LQR law on x = [P_ace, RegA, K_i·I, e] and the quantities it needs.
+
+    ``k_delay`` is the gain on the last RegD, non-zero only for a design with the one-tick
+    delay.
+    """
 
     k_ace: float
     k_rega: float
     k_integral: float
     k_soc: float
+    k_delay: float
     ki: float
     soc_mid_mwh: float
     regd_cap_mw: float
 
 
 def lqr_params(gain, agc: AgcParams, energy_mwh: float, power_mw: float) -> LqrParams:
-    """Pack a length-4 gain with the RegA integral gain, E/2 and the RegD clip C_d."""
+    """Pack a gain of 4 entries (5 with the delay term) with K_i, E/2 and the RegD clip C_d."""
     k = [float(v) for v in gain]
-    if len(k) != 4:
-        raise ValueError(f"LQR gain must have 4 entries, got {len(k)}")
-    return LqrParams(k[0], k[1], k[2], k[3], agc.ki, energy_mwh / 2.0, power_mw)
+    if len(k) not in (4, 5):
+        raise ValueError(f"LQR gain must have 4 or 5 entries, got {len(k)}")
+    delay = k[4] if len(k) == 5 else 0.0
+    return LqrParams(k[0], k[1], k[2], k[3], delay, agc.ki, energy_mwh / 2.0, power_mw)
 
 
 @numba.njit(**JIT)
 def lqr_law(p_ace: float, integral: float, soc: float, rega: float, p_agc: float,
             s0: float, s1: float, p: LqrParams, table: np.ndarray
             ) -> tuple[float, float, float]:
-    """RegD[k] = clip(−(K1·P_ace + K2·RegA + K3·K_i·I + K4·e), ±C_d), e = S − E/2.
+    """RegD[k] = clip(−(K1·P_ace + K2·RegA + K3·K_i·I + K4·e + K5·RegD[k−1]), ±C_d).
 
-    The law has no state: ``s0``, ``s1`` pass through; ``p_agc`` and ``table`` are unused.
+    e = S − E/2; ``s0`` is RegD[k−1], the law's own last command (K5 = 0 but for a gain
+    designed with the one-tick delay, ``lqr.gain_source = "sampled"``; the term is then
+    skipped, so the other designs compute what they computed without it). ``s1`` passes
+    through; ``p_agc`` and ``table`` are unused.
     """
     u = -(p.k_ace * p_ace + p.k_rega * rega + p.k_integral * (p.ki * integral)
           + p.k_soc * (soc - p.soc_mid_mwh))
-    return clip(u, p.regd_cap_mw), s0, s1
+    if p.k_delay != 0.0:
+        u -= p.k_delay * s0
+    regd = clip(u, p.regd_cap_mw)
+    return regd, regd, s1
 
 
 @register_law
@@ -57,6 +69,7 @@ class LqrController(AgcController):
     name = "lqr"
     law = lqr_law
     params_type = LqrParams
+    state_names = ("regd_prev",)
 
     @classmethod
     def from_config(cls, cfg: Config, agc: AgcParams,

@@ -1,0 +1,75 @@
+"""The loop's plant without its limits, as a linear system at the tick Δ.
+
+Both the loop analysis (:mod:`agcctl.analysis`) and the LQR design on the sampled loop
+(``lqr.gain_source = "loop"``, :mod:`agcctl.lqr_design`) use it. The matrices are the tick's
+own differences: :func:`agcctl.model.loop.command` and :func:`agcctl.model.loop.respond`
+run on :func:`linear_plant`, which is affine, for unit steps of each state and input.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from agcctl.model.loop import PLANT_STATE, Plant, command, respond
+
+__all__ = ["LINEAR_STATE", "linear_plant", "plant_matrices"]
+
+LINEAR_STATE = tuple(n for n in PLANT_STATE if n != "setpoint") + ("rega",)
+"""State of the linear plant: ``pg, pe, soc, integral, rega`` (RegA[k−1]); without a
+deadband the generator's setpoint is RegA itself."""
+
+
+def linear_plant(plant: Plant) -> Plant:
+    """The plant with its limits removed and its SoC update made linear.
+
+    No generator deadband, ramp or capacity limit, no RegA clip, no BES power limit or SoC
+    bounds; the BES's two efficiencies (η_d on discharge, η_c on charge: a kink at zero
+    power) are replaced by the mean slope (1/η_d + η_c)/2 of the SoC update.
+    """
+    inf = math.inf
+    slope = 0.5 * (plant.bes.inv_eta_d + plant.bes.eta_c)
+    return plant._replace(
+        gen=plant.gen._replace(deadband_mw=0.0, ramp_mw_per_tick=inf, capacity_mw=inf),
+        bes=plant.bes._replace(power_mw=inf, soc_min_mwh=-inf, soc_max_mwh=inf, eta_c=slope,
+                               eta_d=1.0 / slope, inv_eta_d=slope, inv_eta_c=1.0 / slope),
+        agc=plant.agc._replace(rega_cap_mw=inf))
+
+
+def plant_matrices(plant: Plant, soc_mwh: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The linear plant driven by the BES command u, and what the LQR law observes.
+
+    Args:
+        plant: Plant parameters (their limits are removed here).
+        soc_mwh: Operating SoC (the point the differences are taken at).
+
+    Returns:
+        ``(A, B, F)``: x[k+1] = A x[k] + B u[k] on x = :data:`LINEAR_STATE` (u reaches the
+        BES and the integrator's RegD term), and the features the LQR law multiplies by its
+        gain at tick k with w = 0: [P_ace, RegA[k], K_i·I, e] = F x[k] (e about ``soc_mwh``).
+
+    """
+    lin = linear_plant(plant)
+    n = len(LINEAR_STATE)
+    x0 = np.zeros(n)
+    x0[LINEAR_STATE.index("soc")] = soc_mwh
+
+    def tick(x: np.ndarray, u: float) -> tuple[np.ndarray, np.ndarray]:
+        pg, pe, soc, integral, rega = x
+        p_ace, _, rega = command(0.0, pg, pe, integral, rega, lin)
+        features = np.array([p_ace, rega, lin.agc.ki * integral, soc - soc_mwh])
+        pg, _, pe, soc, integral = respond(pg, rega, soc, integral, p_ace, rega, u, lin)
+        return np.array([pg, pe, soc, integral, rega]), features
+
+    base, f0 = tick(x0, 0.0)
+    a = np.empty((n, n))
+    f = np.empty((4, n))
+    for j in range(n):
+        step = x0.copy()
+        step[j] += 1.0
+        nxt, fj = tick(step, 0.0)
+        a[:, j], f[:, j] = nxt - base, fj - f0
+    b = (tick(x0, 1.0)[0] - base)[:, None]
+    return a, b, f
