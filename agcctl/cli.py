@@ -20,7 +20,7 @@ from agcctl.atomic import atomic_path, check_outputs, output_set, write_text_ato
 from agcctl.cli_options import add_ace_input, add_config, add_renamed_option
 from agcctl.config import describe_fields, load_config
 from agcctl.controllers import build_controller
-from agcctl.controllers.lookup import load_table
+from agcctl.controllers.lookup import command_line_table, load_table
 from agcctl.controllers.registry import LAWS
 from agcctl.errors import EXIT_USAGE, exit_now_if_interrupted, run_command
 from agcctl.inputs import load_ace
@@ -115,7 +115,11 @@ def build_parser() -> argparse.ArgumentParser:
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run ``agcctl simulate``."""
     cfg = load_config(args.config)
-    table = None if args.fsoc is None else load_table(args.fsoc, cfg.lookup.bins, cfg)
+    table, fsoc = None, ""
+    if args.controller == "lookup":
+        table, fsoc = command_line_table(cfg, args.fsoc)
+    elif args.fsoc is not None:  # refused by build_controller: the law has no table
+        table = load_table(args.fsoc, cfg.lookup.bins, cfg)
     controller = build_controller(cfg, args.controller, table)
     ace = load_ace(args.data, args.split)
     out = args.out or Path("out") / f"simulate-{cfg.name}-{args.controller}"
@@ -125,13 +129,16 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                       fast=not args.reference)
     metrics = config_metrics(cfg, result.frame())
     summary = {"config": cfg.name, "controller": args.controller, "data": ace.source,
-               "split": ace.split, "ticks": len(result), "metrics": metrics}
+               "split": ace.split, "ticks": len(result), "metrics": metrics,
+               **({"fsoc": fsoc} if fsoc else {})}
     with output_set(out) as stage:  # series and metrics: both new or both old
         with atomic_path(stage / "series.parquet") as tmp:
             result.frame(start=ace.start).to_parquet(tmp)
         write_text_atomic(stage / "metrics.json", json_text(summary, NULL_REASONS))
     print(f"{cfg.name} · {args.controller} · {ace.source} [{ace.split}] · "
           f"{len(result):,} ticks")
+    if fsoc:
+        print(f"  {fsoc}")
     for key, value in metrics.items():
         print(f"  {key:24s} {value:14.6g}")
     print(f"wrote {out / 'series.parquet'} and {out / 'metrics.json'}")

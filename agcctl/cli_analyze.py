@@ -13,7 +13,7 @@ from agcctl.atomic import atomic_path, check_outputs, output_set
 from agcctl.cli_options import add_config
 from agcctl.config import FRACTION_RANGE, load_config, option_type
 from agcctl.controllers import build_controller
-from agcctl.controllers.lookup import load_table
+from agcctl.controllers.lookup import command_line_table, load_table
 from agcctl.controllers.registry import LAWS
 from agcctl.errors import AgcctlError
 from agcctl.json_text import json_text
@@ -54,10 +54,15 @@ def cmd_analyze(args: argparse.Namespace) -> int:
                           f"{', '.join(LAWS)} (the MPC re-solves a QP every tick)")
     if args.plot is not None:
         check_outputs(*(args.plot / name for name in FIGURES))
-    table = None if args.fsoc is None else load_table(args.fsoc, cfg.lookup.bins, cfg)
+    table, fsoc = None, ""
+    if args.controller == "lookup":
+        table, fsoc = command_line_table(cfg, args.fsoc)
+    elif args.fsoc is not None:  # refused by build_controller: the law has no table
+        table = load_table(args.fsoc, cfg.lookup.bins, cfg)
     loop = linearize(build_controller(cfg, args.controller, table), Plant.from_config(cfg),
                      args.soc)
-    report = {"config": cfg.name, "soc_fraction": args.soc, **loop_report(loop)}
+    report = {"config": cfg.name, "soc_fraction": args.soc, **({"fsoc": fsoc} if fsoc else {}),
+              **loop_report(loop)}
     if args.plot is not None:
         with output_set(args.plot) as stage:
             plot_loop(loop, report, stage)
@@ -77,6 +82,8 @@ def _show(value: float | None, unit: str) -> str:
 def _print(report: dict) -> None:
     print(f"{report['config']} · {report['controller']} · linear sampled loop at Δ, "
           f"SoC {report['soc_fraction']:g} E")
+    if "fsoc" in report:
+        print(f"  {report['fsoc']}")
     print(f"  state: {', '.join(report['state'])}")
     print("  poles (z):")
     for (re, im), zeta in zip(report["poles"], report["damping"]):

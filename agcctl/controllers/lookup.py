@@ -15,9 +15,11 @@ from agcctl.errors import ConfigError
 from agcctl.fsoc_file import check_compatible, read_table_file
 from agcctl.model.agc import AgcParams, integral_gain
 from agcctl.model.plant import JIT, clip
+from agcctl.resources import data_dir
+from agcctl.timebase import SECONDS_PER_DAY
 
-__all__ = ["LookupController", "LookupParams", "load_table", "lookup_law", "lookup_params",
-           "lookup_regd", "soc_bin"]
+__all__ = ["LookupController", "LookupParams", "SHIPPED_FOLDER", "command_line_table", "load_table",
+           "lookup_law", "lookup_params", "lookup_regd", "shipped_table_path", "soc_bin"]
 
 
 class LookupParams(NamedTuple):
@@ -75,6 +77,56 @@ def load_table(path: str | Path, bins: int, cfg: Config | None = None) -> np.nda
     if not np.all(np.isfinite(table)) or np.any(table < 0):
         raise ConfigError(f"{path}: f_SoC table must hold finite gains >= 0")
     return table
+
+
+SHIPPED_FOLDER = "fsoc"
+"""Folder of ``data/`` with the trained f_SoC of each shipped size (``<config name>.npz``)."""
+
+
+def shipped_table_path(cfg: Config) -> Path:
+    """Where the trained f_SoC of ``cfg``'s size ships (it may not exist)."""
+    return data_dir() / SHIPPED_FOLDER / f"{cfg.name}.npz"
+
+
+def command_line_table(cfg: Config, fsoc: str | Path | None) -> tuple[np.ndarray | None, str]:
+    """The f_SoC the command line's lookup controller runs, and what it is, in words.
+
+    ``--fsoc FILE`` first, then ``lookup.fsoc_file``; without either, the trained table that
+    ships for the config's size (trained by ``agcctl table --profile full``), if it was
+    trained for this very plant and law; else the constant ``lookup.constant_gain``. The
+    library's :func:`agcctl.controllers.build_controller` keeps the config's own rule
+    (``lookup.fsoc_file`` or the constant).
+
+    Args:
+        cfg: Configuration.
+        fsoc: The ``--fsoc`` file, or None.
+
+    Returns:
+        ``(table, description)``; table None means the config's own rule.
+
+    Raises:
+        ConfigError: If ``fsoc`` cannot be used (see :func:`load_table`).
+
+    """
+    if fsoc is not None:
+        return load_table(fsoc, cfg.lookup.bins, cfg), f"f_SoC from {fsoc}"
+    if cfg.lookup.fsoc_file:
+        return None, f"f_SoC from lookup.fsoc_file = {cfg.lookup.fsoc_file}"
+    constant = f"constant f_SoC = lookup.constant_gain = {cfg.lookup.constant_gain:g} MW/MWh"
+    path = shipped_table_path(cfg)
+    if not path.is_file():
+        return None, f"{constant} (no trained table ships for {cfg.name!r})"
+    stored = read_table_file(path)
+    try:
+        check_compatible(stored, cfg, path)
+    except ConfigError:
+        return None, (f"{constant} (the table shipped for {cfg.name!r} was trained for "
+                      "another plant or law)")
+    meta = stored.metadata or {}
+    days = meta.get("data", {}).get("ticks", 0) * cfg.simulation.dt_s / SECONDS_PER_DAY
+    return stored.f_soc, (f"trained f_SoC shipped with agcctl ({path.name}: "
+                          f"{days:g} training days of {meta.get('data', {}).get('source', '?')},"
+                          f" w_e = {meta.get('soc_weight', float('nan')):g})")
 
 
 @numba.njit(**JIT)
