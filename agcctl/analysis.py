@@ -26,7 +26,7 @@ from agcctl.controllers.base import AgcController
 from agcctl.controllers.lookup import LookupController, soc_bin
 from agcctl.controllers.registry import apply_law
 from agcctl.errors import AgcctlError
-from agcctl.model.linear import LINEAR_STATE, linear_plant
+from agcctl.model.linear import LINEAR_STATE, differences, linear_plant
 from agcctl.model.loop import Plant, command, respond
 
 __all__ = ["LinearLoop", "STEP_TICKS", "frequency_response", "linearize", "loop_report",
@@ -119,37 +119,27 @@ def linearize(controller: AgcController, plant: Plant, soc_fraction: float = 0.5
     x0 = np.zeros(n)
     x0[LINEAR_STATE.index("soc")] = soc0
 
-    def tick(x: np.ndarray, w: float, u: float | None) -> tuple[np.ndarray, float, float]:
-        pg, pe, soc, integral, rega = x[:5]
-        s = [*x[5:], 0.0, 0.0]
+    def tick(xwu: np.ndarray, open_loop: bool) -> np.ndarray:
+        """[x[k+1], P_ace[k], the law's RegD[k]] from [x[k], w[k], u[k]].
+
+        Closed loop: the BES gets the law's RegD (u unused); open loop: it gets u.
+        """
+        pg, pe, soc, integral, rega = xwu[:5]
+        s = [*xwu[5:n], 0.0, 0.0]
+        w, u = xwu[n:]
         p_ace, p_agc, rega = command(w, pg, pe, integral, rega, lin)
         regd, s0, s1 = apply_law(params, p_ace, integral, soc, rega, p_agc, s[0], s[1], table)
-        sent = regd if u is None else u
+        sent = u if open_loop else regd
         pg, _, pe, soc, integral = respond(pg, rega, soc, integral, p_ace, rega, sent, lin)
-        return np.array([pg, pe, soc, integral, rega, s0, s1][:n]), p_ace, regd
+        return np.array([pg, pe, soc, integral, rega, s0, s1][:n] + [p_ace, regd])
 
-    def columns(u: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        base, y0, r0 = tick(x0, 0.0, u)
-        a = np.empty((n, n))
-        c_ace, c_regd = np.empty(n), np.empty(n)
-        for j in range(n):
-            step = x0.copy()
-            step[j] += 1.0
-            nxt, y, r = tick(step, 0.0, u)
-            a[:, j], c_ace[j], c_regd[j] = nxt - base, y - y0, r - r0
-        return a, base, c_ace, c_regd
-
-    a, base, c, _ = columns(None)
-    nxt, y1, _ = tick(x0, 1.0, None)
-    _, y0, _ = tick(x0, 0.0, None)
-    b = (nxt - base)[:, None]
-    a_open, base_open, _, c_open = columns(0.0)
-    nxt_u, _, r_u = tick(x0, 0.0, 1.0)
-    _, _, r0 = tick(x0, 0.0, 0.0)
-    b_open = (nxt_u - base_open)[:, None]
-    loop = LinearLoop(controller.name, names, a, b, c[None, :], np.array([[y1 - y0]]),
-                      a_open, b_open, c_open[None, :], np.array([[r_u - r0]]), plant.dt_s,
-                      soc_fraction)
+    point = np.concatenate([x0, [0.0, 0.0]])
+    closed = differences(lambda v: tick(v, False), point)
+    broken = differences(lambda v: tick(v, True), point)
+    loop = LinearLoop(controller.name, names, closed[:n, :n], closed[:n, n:n + 1],
+                      closed[n:n + 1, :n], closed[n:n + 1, n:n + 1],
+                      broken[:n, :n], broken[:n, n + 1:], broken[n + 1:, :n],
+                      broken[n + 1:, n + 1:], plant.dt_s, soc_fraction)
     bad = [m for m in ("a", "b", "a_open", "b_open", "c_open")
            if not np.all(np.isfinite(getattr(loop, m)))]
     if bad:

@@ -9,12 +9,13 @@ run on :func:`linear_plant`, which is affine, for unit steps of each state and i
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
 from agcctl.model.loop import PLANT_STATE, Plant, command, respond
 
-__all__ = ["LINEAR_STATE", "linear_plant", "plant_matrices"]
+__all__ = ["LINEAR_STATE", "differences", "linear_plant", "plant_matrices"]
 
 LINEAR_STATE = tuple(n for n in PLANT_STATE if n != "setpoint") + ("rega",)
 """State of the linear plant: ``pg, pe, soc, integral, rega`` (RegA[k−1]); without a
@@ -37,6 +38,23 @@ def linear_plant(plant: Plant) -> Plant:
         agc=plant.agc._replace(rega_cap_mw=inf))
 
 
+def differences(f: Callable[[np.ndarray], np.ndarray], x0: np.ndarray) -> np.ndarray:
+    """The matrix of an affine map: column j is f(x0 + e_j) − f(x0).
+
+    Exact for an affine f (up to rounding), which the tick without its limits is.
+
+    Args:
+        f: The map, from a vector like ``x0`` to a vector.
+        x0: The point the differences are taken at.
+
+    Returns:
+        Array of shape (len(f(x0)), len(x0)).
+
+    """
+    base = f(x0)
+    return np.column_stack([f(x0 + unit) - base for unit in np.eye(x0.size)])
+
+
 def plant_matrices(plant: Plant, soc_mwh: float
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The linear plant driven by the BES command u, and what the LQR law observes.
@@ -56,20 +74,13 @@ def plant_matrices(plant: Plant, soc_mwh: float
     x0 = np.zeros(n)
     x0[LINEAR_STATE.index("soc")] = soc_mwh
 
-    def tick(x: np.ndarray, u: float) -> tuple[np.ndarray, np.ndarray]:
-        pg, pe, soc, integral, rega = x
+    def tick(xu: np.ndarray) -> np.ndarray:
+        """[x[k+1], features[k]] from [x[k], u[k]]."""
+        pg, pe, soc, integral, rega, u = xu
         p_ace, _, rega = command(0.0, pg, pe, integral, rega, lin)
-        features = np.array([p_ace, rega, lin.agc.ki * integral, soc - soc_mwh])
+        features = [p_ace, rega, lin.agc.ki * integral, soc - soc_mwh]
         pg, _, pe, soc, integral = respond(pg, rega, soc, integral, p_ace, rega, u, lin)
-        return np.array([pg, pe, soc, integral, rega]), features
+        return np.array([pg, pe, soc, integral, rega, *features])
 
-    base, f0 = tick(x0, 0.0)
-    a = np.empty((n, n))
-    f = np.empty((4, n))
-    for j in range(n):
-        step = x0.copy()
-        step[j] += 1.0
-        nxt, fj = tick(step, 0.0)
-        a[:, j], f[:, j] = nxt - base, fj - f0
-    b = (tick(x0, 1.0)[0] - base)[:, None]
-    return a, b, f
+    m = differences(tick, np.append(x0, 0.0))
+    return m[:n, :n], m[:n, n:], m[n:, :n]
