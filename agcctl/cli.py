@@ -17,10 +17,13 @@ import numpy as np
 
 from agcctl import __version__, _startup, cli_analyze, cli_data, cli_mpc, cli_table
 from agcctl.atomic import atomic_path, check_outputs, output_set, write_text_atomic
-from agcctl.cli_options import add_ace_input, add_config, add_renamed_option
+from agcctl.cli_options import (
+    add_ace_input,
+    add_config,
+    add_renamed_option,
+    command_line_controller,
+)
 from agcctl.config import describe_fields, load_config
-from agcctl.controllers import build_controller
-from agcctl.controllers.lookup import command_line_table, load_table
 from agcctl.controllers.registry import LAWS
 from agcctl.errors import EXIT_USAGE, exit_now_if_interrupted, run_command
 from agcctl.inputs import load_ace
@@ -115,12 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run ``agcctl simulate``."""
     cfg = load_config(args.config)
-    table, fsoc = None, ""
-    if args.controller == "lookup":
-        table, fsoc = command_line_table(cfg, args.fsoc)
-    elif args.fsoc is not None:  # refused by build_controller: the law has no table
-        table = load_table(args.fsoc, cfg.lookup.bins, cfg)
-    controller = build_controller(cfg, args.controller, table)
+    controller, fsoc = command_line_controller(cfg, args.controller, args.fsoc)
     ace = load_ace(args.data, args.split)
     out = args.out or Path("out") / f"simulate-{cfg.name}-{args.controller}"
     check_outputs(out / "series.parquet", out / "metrics.json")  # fail before the work

@@ -10,10 +10,8 @@ import numpy as np
 
 from agcctl.analysis import LinearLoop, frequency_response, linearize, loop_report
 from agcctl.atomic import atomic_path, check_outputs, output_set
-from agcctl.cli_options import add_config
+from agcctl.cli_options import add_config, command_line_controller
 from agcctl.config import FRACTION_RANGE, load_config, option_type
-from agcctl.controllers import build_controller
-from agcctl.controllers.lookup import command_line_table, load_table
 from agcctl.controllers.registry import LAWS
 from agcctl.errors import AgcctlError
 from agcctl.json_text import json_text
@@ -54,13 +52,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
                           f"{', '.join(LAWS)} (the MPC re-solves a QP every tick)")
     if args.plot is not None:
         check_outputs(*(args.plot / name for name in FIGURES))
-    table, fsoc = None, ""
-    if args.controller == "lookup":
-        table, fsoc = command_line_table(cfg, args.fsoc)
-    elif args.fsoc is not None:  # refused by build_controller: the law has no table
-        table = load_table(args.fsoc, cfg.lookup.bins, cfg)
-    loop = linearize(build_controller(cfg, args.controller, table), Plant.from_config(cfg),
-                     args.soc)
+    controller, fsoc = command_line_controller(cfg, args.controller, args.fsoc)
+    loop = linearize(controller, Plant.from_config(cfg), args.soc)
     report = {"config": cfg.name, "soc_fraction": args.soc, **({"fsoc": fsoc} if fsoc else {}),
               **loop_report(loop)}
     if args.plot is not None:

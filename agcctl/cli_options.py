@@ -10,10 +10,15 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from agcctl.config import DEFAULT_SIZE, SIZE_NAMES, SPLITS, say_deprecated
+from agcctl.config import DEFAULT_SIZE, SIZE_NAMES, SPLITS, Config, say_deprecated
 
-__all__ = ["add_ace_input", "add_config", "add_no_progress", "add_pjm_dir", "add_renamed_option"]
+if TYPE_CHECKING:
+    from agcctl.controllers.base import AgcController
+
+__all__ = ["add_ace_input", "add_config", "add_no_progress", "add_pjm_dir", "add_renamed_option",
+           "command_line_controller"]
 
 
 def add_config(parser: argparse.ArgumentParser, what: str = "") -> None:
@@ -84,3 +89,30 @@ def add_renamed_option(parser: argparse.ArgumentParser, old: str, new: str) -> N
             setattr(namespace, dest, values)
 
     parser.add_argument(old, dest=dest, action=Renamed, help=argparse.SUPPRESS)
+
+
+def command_line_controller(cfg: Config, name: str, fsoc: str | None
+                            ) -> tuple[AgcController, str]:
+    """The controller of ``--controller NAME [--fsoc FILE]``, and the f_SoC it runs, in words.
+
+    The lookup law's f_SoC follows :func:`agcctl.controllers.lookup.command_line_table`; a
+    file given to another law is read (so a bad file is named) and then refused by
+    :func:`agcctl.controllers.build_controller`, which says the law has no table.
+
+    Args:
+        cfg: Configuration.
+        name: A registered law.
+        fsoc: The ``--fsoc`` file, or None.
+
+    Returns:
+        ``(controller, description)``; the description is empty for a law without f_SoC.
+
+    """
+    from agcctl.controllers import build_controller  # imported here: numba, slow to load
+    from agcctl.controllers.lookup import command_line_table, load_table
+
+    if name == "lookup":
+        table, said = command_line_table(cfg, fsoc)
+        return build_controller(cfg, name, table), said
+    table = None if fsoc is None else load_table(fsoc, cfg.lookup.bins, cfg)
+    return build_controller(cfg, name, table), ""
