@@ -8,8 +8,9 @@ its value at the operating SoC, and the BES's two efficiencies replaced by the m
 columns of the state-space matrices are the tick's differences for unit steps of each state
 and input: the linear model is the simulator's equations, not a second derivation of them.
 
-State (after the redundant deadband setpoint is dropped): ``pg, pe, soc, integral, rega`` and
-the law's states; input w; output P_ace. The RegD loop broken at the BES input has input u
+State (after the redundant deadband setpoint is dropped): ``pg, pe, soc, integral,
+ace_seen, rega`` and the law's states; input w; output P_ace (the ACE itself, before the
+measurement filter every controller sees). The RegD loop broken at the BES input has input u
 (the RegD the BES and the integrator receive) and output the law's RegD; it closes with
 u = RegD, so its loop transfer in the negative-feedback convention of python-control is
 L(z) = −RegD/u.
@@ -26,11 +27,11 @@ from agcctl.controllers.base import AgcController
 from agcctl.controllers.lookup import LookupController, soc_bin
 from agcctl.controllers.registry import apply_law
 from agcctl.errors import AgcctlError
-from agcctl.model.linear import LINEAR_STATE, differences, linear_plant
+from agcctl.model.linear import LINEAR_STATE, differences, linear_plant, live_states
 from agcctl.model.loop import Plant, command, respond
 
-__all__ = ["LinearLoop", "STEP_TICKS", "frequency_response", "linearize", "loop_report",
-           "margins"]
+__all__ = ["LinearLoop", "STEP_TICKS", "fast_radius", "frequency_response", "linearize",
+           "loop_report", "margins"]
 
 STEP_TICKS = 1800
 """Ticks of the w-step response the report summarizes (one hour at 2 s)."""
@@ -124,28 +125,46 @@ def linearize(controller: AgcController, plant: Plant, soc_fraction: float = 0.5
 
         Closed loop: the BES gets the law's RegD (u unused); open loop: it gets u.
         """
-        pg, pe, soc, integral, rega = xwu[:5]
-        s = [*xwu[5:n], 0.0, 0.0]
+        m = len(LINEAR_STATE)
+        pg, pe, soc, integral, seen, rega = xwu[:m]
+        s = [*xwu[m:n], 0.0, 0.0]
         w, u = xwu[n:]
-        p_ace, p_agc, rega = command(w, pg, pe, integral, rega, lin)
-        regd, s0, s1 = apply_law(params, p_ace, integral, soc, rega, p_agc, s[0], s[1], table)
+        p_ace, seen, p_agc, rega = command(w, pg, pe, integral, rega, seen, lin)
+        regd, s0, s1 = apply_law(params, seen, integral, soc, rega, p_agc, s[0], s[1], table)
         sent = u if open_loop else regd
-        pg, _, pe, soc, integral = respond(pg, rega, soc, integral, p_ace, rega, sent, lin)
-        return np.array([pg, pe, soc, integral, rega, s0, s1][:n] + [p_ace, regd])
+        pg, _, pe, soc, integral = respond(pg, rega, pe, soc, integral, seen, rega, sent, lin)
+        return np.array([pg, pe, soc, integral, seen, rega, s0, s1][:n] + [p_ace, regd])
 
     point = np.concatenate([x0, [0.0, 0.0]])
     closed = differences(lambda v: tick(v, False), point)
     broken = differences(lambda v: tick(v, True), point)
-    loop = LinearLoop(controller.name, names, closed[:n, :n], closed[:n, n:n + 1],
-                      closed[n:n + 1, :n], closed[n:n + 1, n:n + 1],
-                      broken[:n, :n], broken[:n, n + 1:], broken[n + 1:, :n],
-                      broken[n + 1:, n + 1:], plant.dt_s, soc_fraction)
+    # rows and columns of the live states, then w (or u), then P_ace (or RegD)
+    x = [*live_states(plant), *range(len(LINEAR_STATE), n)]
+    closed, broken = closed[np.ix_([*x, n], [*x, n])], broken[np.ix_([*x, n + 1], [*x, n + 1])]
+    m = len(x)
+    loop = LinearLoop(controller.name, tuple(names[i] for i in x), closed[:m, :m],
+                      closed[:m, m:], closed[m:, :m], closed[m:, m:], broken[:m, :m],
+                      broken[:m, m:], broken[m:, :m], broken[m:, m:], plant.dt_s,
+                      soc_fraction)
     bad = [m for m in ("a", "b", "a_open", "b_open", "c_open")
            if not np.all(np.isfinite(getattr(loop, m)))]
     if bad:
         raise AgcctlError(f"analyze: {controller.name}: the linear model is not finite "
                           f"({', '.join(bad)}); check the controller's gains in the config")
     return loop
+
+
+def fast_radius(poles: np.ndarray) -> float:
+    """Largest |z| of the tick-rate poles: those with |arg z| > π/2 (a period under 4 ticks).
+
+    These are the modes a sampled loop adds (the BES answering a tick late puts one near
+    z = −K^D_p for the proposed law); the slow modes of the RegA path and the integrator lie
+    near z = 1 for every controller, so the spectral radius alone does not show them.
+    0.0 if there are none.
+    """
+    poles = np.asarray(poles, dtype=complex)
+    fast = np.abs(poles[np.abs(np.angle(poles)) > 0.5 * math.pi])
+    return float(fast.max()) if fast.size else 0.0
 
 
 def frequency_response(loop: LinearLoop, omega: np.ndarray) -> np.ndarray:
@@ -200,7 +219,8 @@ def loop_report(loop: LinearLoop, step_ticks: int = STEP_TICKS) -> dict:
         step_ticks: Length of the step response summarized.
 
     Returns:
-        ``poles`` ([re, im] each), ``spectral_radius``, ``damping`` (ζ per pole, from
+        ``poles`` ([re, im] each), ``spectral_radius``, ``fast_radius``
+        (:func:`fast_radius`), ``damping`` (ζ per pole, from
         z = exp(sΔ); None for a pole at 0), the :func:`margins` of L(z), and the P_ace
         response to a unit step of w: ``step_peak`` (largest |P_ace|), ``step_final`` and
         ``step_settling_ticks`` (last tick outside 2 % of the peak).
@@ -223,6 +243,7 @@ def loop_report(loop: LinearLoop, step_ticks: int = STEP_TICKS) -> dict:
         "state": list(loop.state_names),
         "poles": [[float(np.real(p)), float(np.imag(p))] for p in poles],
         "spectral_radius": float(np.max(np.abs(poles))),
+        "fast_radius": fast_radius(poles),
         "damping": [_finite_or_none(z) for z in zeta],
         **margins(loop),
         "step_peak": peak,

@@ -82,7 +82,8 @@ def _print(report: dict) -> None:
     for (re, im), zeta in zip(report["poles"], report["damping"]):
         damping = "—" if zeta is None else f"{zeta:.4f}"
         print(f"    {re:+.6f} {im:+.6f}j   |z| {np.hypot(re, im):.6f}   ζ {damping}")
-    print(f"  spectral radius {report['spectral_radius']:.6f}")
+    print(f"  spectral radius {report['spectral_radius']:.6f}, tick-rate poles within "
+          f"{report['fast_radius']:.6f}")
     print(f"  RegD loop at the BES input: gain margin {_show(report['gain_margin_db'], 'dB')}"
           f", phase margin {_show(report['phase_margin_deg'], 'deg')}")
     print(f"  P_ace after a 1 MW step of w: peak {report['step_peak']:.4f} MW, after "

@@ -125,6 +125,9 @@ POWER = Range(1e-3, POWER_MAX_MW, text="a positive number from 0.001 (1 kW) up t
 TIME_CONSTANT = Range(1e-3, 1e6, text="a positive number from 0.001 up to 1e6 s")
 """Time constants and durations of the model (s): 1 ms to 1e6 s (11.6 days)."""
 
+RESPONSE_TIME = Range(0, 86400, text="a number of seconds from 0 (none) up to 86400 (one day)")
+"""A dynamic response of the loop (the ACE filter, the BES lag): 0 is none."""
+
 TIMEOUT = Range(0, 1e6, low_open=True)
 """Timeouts, periods and budgets of the runtime and the solvers (s): up to 1e6 s."""
 
@@ -243,6 +246,10 @@ class BesConfig:
     discharge_efficiency: float = config_field(
         math.sqrt(0.85), "1", "one-way discharge efficiency η_d", EFFICIENCY_RANGE
     )
+    response_time_constant_s: float = config_field(
+        0.0, "s", "first-order lag T_b of the delivered power behind RegD (0: none)",
+        RESPONSE_TIME,
+    )
 
     @property
     def energy_mwh(self) -> float:
@@ -261,6 +268,10 @@ class AgcConfig:
     integral_time_s: float = config_field(60.0, "s", "integrator time unit τ_I", TIME_CONSTANT)
     rega_time_constant_s: float = config_field(
         150.0, "s", "RegA low-pass time constant T_a", TIME_CONSTANT
+    )
+    ace_filter_time_constant_s: float = config_field(
+        0.0, "s", "first-order ACE measurement filter T_f that every controller sees (0: none)",
+        RESPONSE_TIME,
     )
 
 

@@ -241,7 +241,9 @@ def _check_arrays(f_soc: np.ndarray, counts: np.ndarray | None, raw_mean: np.nda
 def check_compatible(table: TableFile, cfg: Config, source: str | Path) -> None:
     """Refuse a table trained for another plant or lookup law than ``cfg``'s.
 
-    A plain table (no metadata) is accepted as is.
+    A plain table (no metadata) is accepted as is. A key the table's record lacks was not
+    a config key when the table was trained: the table holds for its default (a new key's
+    default is the loop as it was before the key existed).
 
     Raises:
         ConfigError: Naming the first config key that differs.
@@ -253,6 +255,7 @@ def check_compatible(table: TableFile, cfg: Config, source: str | Path) -> None:
     if not isinstance(trained, dict):
         raise ConfigError(f"{source}: table metadata has no compatibility record")
     current = compatibility_key(cfg)
+    trained = {**compatibility_key(Config()), **trained}
     for key in sorted(set(current) | set(trained)):
         if trained.get(key) != current.get(key):
             raise ConfigError(

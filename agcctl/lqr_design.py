@@ -119,6 +119,8 @@ def design_gain(cfg: Config, method: str = "lqr") -> np.ndarray:
         k = np.asarray(k, dtype=float).ravel()
         if not np.all(np.isfinite(k)):
             raise ArithmeticError(f"the gain {k} is not finite")
+    except ConfigError:
+        raise
     except (ValueError, ArithmeticError) as exc:
         message = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
         raise ConfigError(
@@ -177,18 +179,28 @@ def loop_gain(cfg: Config, q: np.ndarray, r: np.ndarray) -> np.ndarray:
 
     Raises:
         ArithmeticError: If the features do not determine the state (K_i = 0 or β = 1).
+        ConfigError: If the loop has an ACE filter or a BES response lag: the law's
+            features and its last RegD no longer determine the loop's state.
 
     """
     import control
 
-    from agcctl.model.linear import LINEAR_STATE, plant_matrices
+    from agcctl.model.linear import LINEAR_STATE, live_states, plant_matrices
     from agcctl.model.loop import Plant
 
+    for key, value in (("agc.ace_filter_time_constant_s", cfg.agc.ace_filter_time_constant_s),
+                       ("bes.response_time_constant_s", cfg.bes.response_time_constant_s)):
+        if value:
+            raise ConfigError(f"{cfg.name}: {key} = {value!r}: lqr.gain_source = \"loop\" needs "
+                              "it 0 (the law's features do not determine a loop with that "
+                              "response)")
     plant = Plant.from_config(cfg)
     a, b, f = plant_matrices(plant, 0.5 * cfg.bes.energy_mwh)
+    keep = live_states(plant)
+    a, b, f = a[np.ix_(keep, keep)], b[keep], f[:, keep]
     dt = cfg.simulation.dt_s
     k_x, _, _ = control.dlqr(a, b, f.T @ q @ f * dt, r * dt)
-    pe_row = np.eye(len(LINEAR_STATE))[LINEAR_STATE.index("pe")]
+    pe_row = np.eye(len(LINEAR_STATE))[LINEAR_STATE.index("pe")][keep]
     seen = np.vstack([f, pe_row])
     if abs(np.linalg.det(seen)) < 1e-12:
         raise ArithmeticError("the law's features do not determine the loop state")

@@ -30,7 +30,7 @@ from scipy.optimize import minimize_scalar
 from agcctl.config import load_config
 from agcctl.controllers import build_controller
 from agcctl.controllers.lookup import lookup_params
-from agcctl.model.loop import Plant, PlantState
+from agcctl.model.loop import PLANT_STATE, Plant, PlantState
 from agcctl.parallel import LocalExecutor
 from agcctl.perftable.profiles import PROFILES, load_split
 from agcctl.sim.simulate import simulate_reference
@@ -43,8 +43,9 @@ SIZE = "size-200mw-15min"
 
 def baseline_cost(cfg, plant, w_window, state, gain, soc_weight):
     ctrl = build_controller(cfg, "lookup", np.full(cfg.lookup.bins, gain))
-    ctrl.reset({"rega": state[5]})
-    result = simulate_reference(ctrl, w_window, plant, PlantState(*state[:5]))
+    n = len(PLANT_STATE)
+    ctrl.reset({"rega": state[n]})
+    result = simulate_reference(ctrl, w_window, plant, PlantState(*state[:n]))
     e = result["soc"] - cfg.bes.energy_mwh / 2
     return float(np.sum(result["p_ace"] ** 2 + soc_weight * e * e))
 

@@ -22,7 +22,7 @@ import time
 from collections.abc import Callable
 
 from agcctl.config import Config
-from agcctl.model.plant import BesParams, bes_params, bes_step, clip
+from agcctl.model.plant import BesParams, bes_params, bes_step, clip, lagged
 from runtime.bus import FrameLink
 from runtime.fastcall import entry_point
 from runtime.messages import (
@@ -54,13 +54,15 @@ class BesEmulator:
         self.messages = messages
         self.bes = bes
         self.soc = float(soc)
+        self.pe = 0.0
         self.mode = 0
         self.counters = {"accepted": 0, "repeated": 0, "heartbeats": 0, "ignored": 0,
                          "rejected_length": 0, "rejected_checksum": 0, "rejected_range": 0,
                          "rejected_stale": 0, "send_errors": 0}
         self._setpoint_id = messages.setpoint.frame_id
-        self._bes_step = entry_point(bes_step, self.soc, 0.0, bes)
+        self._bes_step = entry_point(bes_step, self.soc, 0.0, 0.0, bes)
         self._clip = entry_point(clip, 0.0, bes.power_mw)
+        self._lagged = entry_point(lagged, 0.0, 0.0, bes.response_alpha)
         self._last_sequence: int | None = None
         self._last_frame = b""
         self._last_status = b""
@@ -78,15 +80,18 @@ class BesEmulator:
         messages.check_covers(bes)
         return cls(messages, bes, cfg.bes.initial_soc_fraction * bes.energy_mwh)
 
-    def restore(self, soc: float, last_sequence: int | None) -> None:
+    def restore(self, soc: float, pe: float, last_sequence: int | None) -> None:
         """Continue from a logged state: a local emulator resumed with its replay.
 
         Args:
             soc: The BES's own SoC after the last logged tick (MWh, unrounded).
+            pe: Its delivered power after that tick (MW), where a response lag goes on
+                from (the logged value is the status frame's, rounded to its resolution).
             last_sequence: Sequence of that tick's setpoint (the next one must follow it).
 
         """
         self.soc = float(soc)
+        self.pe = float(pe)
         self._last_sequence = last_sequence
         self._last_frame = self._last_status = b""
 
@@ -119,14 +124,16 @@ class BesEmulator:
                 self.counters["rejected_stale"] += 1
                 return None
         regd = setpoint.regd if setpoint.mode == MODE_REGULATE else 0.0
-        power, soc = self._bes_step(self.soc, regd, self.bes)
-        wanted = self._clip(regd, self.bes.power_mw)
+        power, soc = self._bes_step(self.soc, self.pe, regd, self.bes)
+        # what the response lag alone delivers: below it, an SoC limit holds the power back
+        wanted = self._lagged(self.pe, self._clip(regd, self.bes.power_mw),
+                              self.bes.response_alpha)
         # Status fields: pe, soc, power_limit, soc_low_limit, soc_high_limit, fault, mode,
         # sequence (a plain tuple: cheaper than the NamedTuple in this hot path)
         status = self.messages.status.encode((
             power, soc, abs(regd) > self.bes.power_mw, power < wanted, power > wanted, 0,
             setpoint.mode, setpoint.sequence))
-        self.soc, self.mode = soc, setpoint.mode
+        self.soc, self.pe, self.mode = soc, power, setpoint.mode
         self._last_sequence, self._last_frame, self._last_status = (
             setpoint.sequence, data, status)
         self.counters["accepted"] += 1

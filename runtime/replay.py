@@ -37,6 +37,7 @@ from agcctl.config import RuntimeConfig
 from agcctl.controllers import Observation
 from agcctl.controllers.base import AgcController
 from agcctl.errors import AgcctlError
+from agcctl.model.agc import measure
 from agcctl.model.loop import PLANT_STATE, Plant, PlantState, check_rega_path, settle
 from agcctl.sim.compiled import COLUMNS
 from runtime.bus import FrameLink
@@ -58,7 +59,7 @@ __all__ = ["BES_COLUMN", "MODE_NAMES", "NAN_COLUMNS", "REJECT_REASONS", "Replay"
 
 STATE_COLUMNS = tuple(f"next_{name}" for name in PLANT_STATE)
 """Log columns holding the plant's state after the tick (what a resume starts from):
-``next_pg, next_setpoint, next_pe, next_soc, next_integral``."""
+``next_pg, next_setpoint, next_pe, next_soc, next_integral, next_ace_seen``."""
 
 BES_COLUMN = "bes_soc"
 """Log column of the BES's own (unrounded) SoC after the tick, as the local emulator holds
@@ -172,6 +173,7 @@ class Replay:
                      messages.heartbeat.frame_id)
         check_rega_path(controller, plant)
         self._settle = entry_point(settle, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, plant)
+        self._measure = entry_point(measure, 0.0, 0.0, plant.agc)
 
     def warm_up(self) -> None:
         """Load the controller's compiled functions now, not in the first tick.
@@ -304,8 +306,9 @@ class Replay:
         step, slack = self.soc_step_mwh, self.soc_slack_mwh
         heard = first_tick - 1 if heard is None else heard
         bes_soc = self.bes_soc
-        pg, setpoint, pe, soc, integral = (state.pg, state.setpoint, state.pe, state.soc,
-                                           state.integral)
+        pg, setpoint, pe, soc, integral, seen = (state.pg, state.setpoint, state.pe,
+                                                 state.soc, state.integral, state.ace_seen)
+        measure_ace = self._measure
         t0 = clock()
         started = t0
         for j in range(last - first_tick):
@@ -317,7 +320,8 @@ class Replay:
             if self.bes_ok and start - self.last_heartbeat > cfg.heartbeat_timeout_s:
                 self._fault("heartbeat lost")
             p_ace = w[k] + pg + pe
-            rega, regd_law = controller.step(Observation(p_ace, integral, soc, pg, pe))
+            seen = measure_ace(p_ace, seen, plant.agc)
+            rega, regd_law = controller.step(Observation(seen, integral, soc, pg, pe))
             mode = MODE_REGULATE if self.bes_ok else MODE_STANDBY
             regd = quantize(regd_law) if mode == MODE_REGULATE else 0.0
             sequence = messages.sequence(k, sequence_base)
@@ -351,13 +355,13 @@ class Replay:
                       and got - self.last_heartbeat <= cfg.heartbeat_timeout_s):
                     self._recover()
             self.counters["standby_ticks"] += mode == MODE_STANDBY
-            pg_next, setpoint, integral_next = settle_tick(pg, setpoint, integral, p_ace, rega,
+            pg_next, setpoint, integral_next = settle_tick(pg, setpoint, integral, seen, rega,
                                                            regd, pe_next, plant)
             late = start - due if paced else math.nan
             rtt = got - sent if status is not None else math.nan
             self.log.write((k, wall(), w[k], p_ace, rega, regd, pg, pe, soc, integral, regd_law,
                             MODE_NAMES[mode], outcome, late * 1e3, rtt * 1e3, pg_next, setpoint,
-                            pe_next, soc_next, integral_next,
+                            pe_next, soc_next, integral_next, seen,
                             math.nan if bes_soc is None else bes_soc(),
                             *controller.state().values()))
             pg, pe, soc, integral = pg_next, pe_next, soc_next, integral_next

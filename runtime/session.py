@@ -351,7 +351,7 @@ def _session(cfg: Config, controller, w: np.ndarray, out: Path, plan: _Plan,
         if local_emulator:
             emulator = BesEmulator.from_config(cfg, messages)
             if last is not None:
-                emulator.restore(last[BES_COLUMN], messages.sequence(
+                emulator.restore(last[BES_COLUMN], last["next_pe"], messages.sequence(
                     last["tick"], plan.logged["sequence_base"]))
             local = EmulatorThread(emulator,
                                    open_link(interface, channel, [messages.setpoint.frame_id]),

@@ -123,3 +123,16 @@ def synthetic_w(n: int, seed: int = 0, scale: float = 250.0) -> np.ndarray:
     w = scale * (fast / max(fast.std(), 1e-9) * 0.4 + slow / max(slow.std(), 1e-9))
     w[n // 3: n // 2] += scale
     return w
+
+
+DYNAMICS = {"none": (0.0, 0.0), "filter+lag": (20.0, 3.0)}
+"""Response settings the loop-equality tests run under: (ACE filter T_f, BES lag T_b) in s."""
+
+
+def with_dynamics(cfg: Config, ace_filter_s: float, bes_lag_s: float) -> Config:
+    """``cfg`` with the ACE measurement filter and the BES response lag set."""
+    import dataclasses
+
+    return dataclasses.replace(
+        cfg, agc=dataclasses.replace(cfg.agc, ace_filter_time_constant_s=ace_filter_s),
+        bes=dataclasses.replace(cfg.bes, response_time_constant_s=bes_lag_s))

@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import DYNAMICS, with_dynamics
 from hostile_support import assert_one_line, run_cli
 
 from agcctl.analysis import linearize, loop_report
@@ -20,9 +21,10 @@ FAR_LIMITS = {
 """A plant whose limits a ±20 MW signal never reaches, and whose SoC update is linear."""
 
 
+@pytest.mark.parametrize("dynamics", list(DYNAMICS))
 @pytest.mark.parametrize("name", ["pjm", "lqr", "lookup"])
-def test_the_linear_model_gives_the_simulators_p_ace_for_small_signals(name):
-    cfg = config_from_dict(FAR_LIMITS)
+def test_the_linear_model_gives_the_simulators_p_ace_for_small_signals(name, dynamics):
+    cfg = with_dynamics(config_from_dict(FAR_LIMITS), *DYNAMICS[dynamics])
     plant = Plant.from_config(cfg)
     loop = linearize(build_controller(cfg, name), plant, soc_fraction=0.5)
     w = 20.0 * np.sin(np.arange(3000) / 17.0) + np.random.default_rng(0).normal(0, 5, 3000)

@@ -57,7 +57,7 @@ def bes():
 def test_bes_discharge_with_efficiency():
     p = bes()
     eta = math.sqrt(0.85)
-    pe, soc = bes_step(25.0, 100.0, p)
+    pe, soc = bes_step(25.0, 0.0, 100.0, p)
     assert pe == 100.0
     assert soc == pytest.approx(25.0 - (2 / 3600) * 100.0 / eta)
 
@@ -65,15 +65,15 @@ def test_bes_discharge_with_efficiency():
 def test_bes_charge_with_efficiency():
     p = bes()
     eta = math.sqrt(0.85)
-    pe, soc = bes_step(25.0, -100.0, p)
+    pe, soc = bes_step(25.0, 0.0, -100.0, p)
     assert pe == -100.0
     assert soc == pytest.approx(25.0 + (2 / 3600) * 100.0 * eta)
 
 
 def test_bes_power_clip():
-    pe, _ = bes_step(25.0, 500.0, bes())
+    pe, _ = bes_step(25.0, 0.0, 500.0, bes())
     assert pe == 200.0
-    pe, _ = bes_step(25.0, -500.0, bes())
+    pe, _ = bes_step(25.0, 0.0, -500.0, bes())
     assert pe == -200.0
 
 
@@ -81,7 +81,7 @@ def test_bes_discharge_limited_by_soc():
     p = bes()
     eta = math.sqrt(0.85)
     soc0 = 0.05  # MWh: can deliver at most η (S − 0)·3600/Δ = 83 MW
-    pe, soc = bes_step(soc0, 200.0, p)
+    pe, soc = bes_step(soc0, 0.0, 200.0, p)
     assert pe == pytest.approx(eta * soc0 * 3600 / 2)
     assert soc == pytest.approx(0.0, abs=1e-12)
     assert soc >= 0.0
@@ -91,12 +91,12 @@ def test_bes_charge_limited_by_soc():
     p = bes()
     eta = math.sqrt(0.85)
     soc0 = 50.0 - 0.05
-    pe, soc = bes_step(soc0, -200.0, p)
+    pe, soc = bes_step(soc0, 0.0, -200.0, p)
     assert pe == pytest.approx(-0.05 * 3600 / (eta * 2))
     assert soc == pytest.approx(50.0)
     assert soc <= 50.0
 
 
 def test_bes_empty_delivers_nothing():
-    pe, soc = bes_step(0.0, 50.0, bes())
+    pe, soc = bes_step(0.0, 0.0, 50.0, bes())
     assert pe == 0.0 and soc == 0.0

@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import DYNAMICS, with_dynamics
 
 from agcctl.config import AgcConfig, Config, PjmConfig
 from agcctl.controllers import build_controller
@@ -33,7 +34,9 @@ def w_day() -> np.ndarray:
     return generate_ace(SyntheticAceParams(), 1, seed=3)
 
 
-@pytest.mark.parametrize("cfg", [Config(), PRE_2017], ids=["conditional", "pre-2017"])
+@pytest.mark.parametrize("cfg", [Config(), PRE_2017,
+                                 with_dynamics(Config(), *DYNAMICS["filter+lag"])],
+                         ids=["conditional", "pre-2017", "conditional-filter+lag"])
 @pytest.mark.parametrize(("digits", "tolerance_mw"), [(None, 1e-8), (10, 1e-3)])
 def test_round_trip_recovers_w(w_day, cfg, digits, tolerance_mw):
     sim = closed_loop(cfg, w_day)
@@ -46,7 +49,8 @@ def test_round_trip_recovers_w(w_day, cfg, digits, tolerance_mw):
     error = np.abs(rec.w - w_day[:-1])
     exact = rec.recovered[:-1] & rec.recovered[1:]
     assert exact.mean() > 0.98
-    assert error[:-1][exact].max() < tolerance_mw
+    # inverting the ACE filter divides what the integrator shows by γ: so does its rounding
+    assert error[:-1][exact].max() < tolerance_mw / Plant.from_config(cfg).agc.ace_gamma
     np.testing.assert_allclose(rec.pg, sim["pg"][:-1], atol=1e-9)
     np.testing.assert_allclose(rec.soc, sim["soc"][:-1], atol=1e-3 if digits else 1e-9)
     # where RegA and RegD are both clipped, I is interpolated: P_ace keeps its integral,

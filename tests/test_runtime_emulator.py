@@ -30,10 +30,10 @@ def setpoint(regd, seq, mode=MODE_REGULATE):
 
 def test_each_setpoint_runs_bes_step_on_the_received_regd(emu):
     bes = bes_params(BesConfig(), 2.0)
-    soc = 25.0
+    soc, pe = 25.0, 0.0
     for seq, regd in enumerate([12.34567, -150.0, 199.9, -3.3333333]):
         status = M.decode_status(emu.on_frame(SP, setpoint(regd, seq)))
-        pe, soc = bes_step(soc, Q.regd(regd), bes)
+        pe, soc = bes_step(soc, pe, Q.regd(regd), bes)
         assert emu.soc == soc
         assert (status.pe, status.soc) == (Q.pe(pe), Q.soc(soc))
         assert (status.sequence, status.mode, status.fault) == (seq, MODE_REGULATE, 0)

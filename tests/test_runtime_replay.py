@@ -6,6 +6,7 @@ import os
 
 import numpy as np
 import pytest
+from conftest import DYNAMICS, with_dynamics
 from runtime_support import FakeClock, LoopbackBes, ace_signal, offline_replay, read_log, series
 
 from agcctl.config import BesConfig, Config
@@ -37,9 +38,12 @@ def replay(tmp_path, w, *, cfg=None, controller="lookup", emulator=None, lockste
     return summary, link
 
 
+@pytest.mark.parametrize("dynamics", list(DYNAMICS))
 @pytest.mark.parametrize("controller", ["pjm", "lqr", "lookup"])
-def test_lockstep_replay_equals_the_quantized_simulation_bit_for_bit(tmp_path, controller):
-    cfg = Config(bes=BesConfig(power_mw=100.0, duration_min=5.0))  # small: hits its limits
+def test_lockstep_replay_equals_the_quantized_simulation_bit_for_bit(tmp_path, controller,
+                                                                     dynamics):
+    cfg = with_dynamics(Config(bes=BesConfig(power_mw=100.0, duration_min=5.0)),  # hits limits
+                        *DYNAMICS[dynamics])
     w = ace_signal(3000, seed=1) * 2.5
     summary, _ = replay(tmp_path, w, cfg=cfg, controller=controller)
     rows = read_log(tmp_path / "ticks.csv")

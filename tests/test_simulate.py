@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import synthetic_w
+from conftest import DYNAMICS, synthetic_w, with_dynamics
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -31,10 +31,12 @@ def assert_agree(ref, fast):
     assert ref.final == fast.final
 
 
+@pytest.mark.parametrize("dynamics", list(DYNAMICS))
 @pytest.mark.parametrize("name", ["pjm", "lqr", "lookup"])
 @pytest.mark.parametrize("size", [(200.0, 15.0), (400.0, 15.0), (200.0, 60.0)])
-def test_fast_equals_reference(name, size):
-    cfg = Config(bes=BesConfig(power_mw=size[0], duration_min=size[1]))
+def test_fast_equals_reference(name, size, dynamics):
+    cfg = with_dynamics(Config(bes=BesConfig(power_mw=size[0], duration_min=size[1])),
+                        *DYNAMICS[dynamics])
     w = synthetic_w(20_000, seed=3)
     table = np.linspace(20.0, 1.0, 500) if name == "lookup" else None
     ref, fast, ref_c, fast_c = run_both(cfg, name, w, table)
@@ -50,7 +52,9 @@ def test_agreement_covers_soc_limits_and_clipping():
     assert (np.abs(ref["regd"]) == cfg.bes.power_mw).any()
 
 
-def test_fast_path_continues_like_one_long_run(cfg):
+@pytest.mark.parametrize("dynamics", list(DYNAMICS))
+def test_fast_path_continues_like_one_long_run(dynamics):
+    cfg = with_dynamics(Config(), *DYNAMICS[dynamics])
     w = synthetic_w(6000, seed=5)
     plant = Plant.from_config(cfg)
     c = build_controller(cfg, "pjm")

@@ -4,12 +4,12 @@ import dataclasses
 
 import numpy as np
 import pytest
-from conftest import synthetic_w
+from conftest import DYNAMICS, synthetic_w, with_dynamics
 
 from agcctl.config import load_config
 from agcctl.controllers import build_controller
 from agcctl.controllers.lookup import lookup_params
-from agcctl.model.loop import Plant, PlantState
+from agcctl.model.loop import PLANT_STATE, Plant, PlantState
 from agcctl.sim.simulate import simulate_fast
 from agcctl.training.initial import initial_states, reference_states, window_starts
 from agcctl.training.search import (
@@ -24,9 +24,9 @@ from agcctl.training.train import search_params
 T = 450
 
 
-@pytest.fixture(scope="module")
-def setup():
-    cfg = load_config("size-200mw-15min")
+@pytest.fixture(scope="module", params=list(DYNAMICS))
+def setup(request):
+    cfg = with_dynamics(load_config("size-200mw-15min"), *DYNAMICS[request.param])
     plant = Plant.from_config(cfg)
     law = lookup_params(cfg)
     w = synthetic_w(20_000, seed=3)
@@ -36,8 +36,9 @@ def setup():
 def reference_cost(cfg, plant, w_window, state, gain, soc_weight):
     """J of one window from simulate_fast with a constant table (the shared closed loop)."""
     ctrl = build_controller(cfg, "lookup", np.full(cfg.lookup.bins, gain))
-    ctrl.reset({"rega": state[5]})
-    result = simulate_fast(ctrl, w_window, plant, PlantState(*state[:5]))
+    n = len(PLANT_STATE)
+    ctrl.reset({"rega": state[n]})
+    result = simulate_fast(ctrl, w_window, plant, PlantState(*state[:n]))
     cost = 0.0
     mid = cfg.bes.energy_mwh / 2
     for p_ace, soc in zip(result["p_ace"], result["soc"]):
@@ -51,7 +52,7 @@ def test_window_cost_equals_closed_loop(setup):
     rng = np.random.default_rng(0)
     starts = rng.integers(0, w.size - T - 1, LANES)
     windows = np.stack([w[t: t + T + 1] for t in starts], axis=1)
-    state = np.empty((6, LANES))
+    state = np.empty((len(WINDOW_STATE), LANES))
     state[0] = rng.uniform(-200, 200, LANES)
     state[1] = state[0] + rng.uniform(-5, 5, LANES)
     state[2] = rng.uniform(-150, 150, LANES)
@@ -59,6 +60,7 @@ def test_window_cost_equals_closed_loop(setup):
     state[3, :3] = [0.0, cfg.bes.energy_mwh, cfg.bes.energy_mwh / 2]
     state[4] = rng.uniform(-100, 100, LANES)
     state[5] = rng.uniform(-300, 300, LANES)
+    state[6] = rng.uniform(-300, 300, LANES)
     gains = rng.uniform(0, 100, LANES)
     cost = np.empty(LANES)
     window_costs(np.ascontiguousarray(windows), state, gains, cost, 60.0, plant, law)
@@ -70,7 +72,7 @@ def test_window_cost_equals_closed_loop(setup):
 def test_reference_states_follow_the_closed_loop(setup):
     cfg, plant, law, w = setup
     start = PlantState.from_config(cfg)
-    initial = np.array([start.pg, start.setpoint, start.pe, start.soc, start.integral, 0.0])
+    initial = np.append(start.as_array(), 0.0)
     states = reference_states(w, initial, 8.0, plant, law)
     result = simulate_fast(build_controller(cfg, "lookup", np.full(cfg.lookup.bins, 8.0)), w,
                            plant, start)

@@ -11,8 +11,9 @@ The loop of ``docs/model.md`` is run backwards in two stages:
    and the tick is flagged.
 2. **Remove the unit responses**: the second half of the loop's tick
    (:func:`agcctl.model.loop.respond`: the generator fleet driven by RegA, the BES by RegD, the
-   anti-windup integrator) is solved for ``P_ace[k]`` from ``I[k]`` and ``I[k+1]``, and
-   ``w[k] = P_ace[k] − Pg[k] − Pe[k]``.
+   anti-windup integrator) is solved for the ACE the AGC saw, ``P̃_ace[k]``, from ``I[k]`` and
+   ``I[k+1]``; the ACE measurement filter is inverted for ``P_ace[k]`` (they are the same
+   without a filter), and ``w[k] = P_ace[k] − Pg[k] − Pe[k]``.
 
 Both stages are compiled kernels that call the plant, AGC and PJM-law functions, so the
 reconstruction inverts exactly the equations the simulator runs.
@@ -46,8 +47,8 @@ class LoopStart:
         rega_prev: RegA filter state RegA[−1] (MW).
         regd_fast: PJM law's low-passed remainder F[−1] (MW).
         regd_energy: PJM law's energy integral N[0] (MW·s).
-        plant: Generator output, deadband setpoint, BES power and SoC at tick 0
-            (``integral`` is not used: I comes from the signals).
+        plant: Generator output, deadband setpoint, BES power, SoC and the ACE filter at
+            tick 0 (``integral`` is not used: I comes from the signals).
 
     """
 
@@ -121,16 +122,20 @@ def _recover_kernel(rega: np.ndarray, regd: np.ndarray, agc: AgcParams, pjm: Pjm
 @numba.njit(**JIT)
 def _responses_kernel(integral: np.ndarray, rega: np.ndarray, regd: np.ndarray,
                       plant: Plant, pg: float, setpoint: float, pe: float, soc: float,
-                      out: np.ndarray) -> None:
+                      seen_prev: float, out: np.ndarray) -> None:
     """Stage 2: rows of ``out`` are w, P_ace, Pg, Pe, S for ticks 0 … m−1.
 
-    The loop's own second half (:func:`agcctl.model.loop.respond`) run at P_ace = 0: I[k+1] is
-    affine in P_ace[k] with slope Δ/τ_I, so P_ace[k] follows from the observed I[k+1].
+    The loop's own second half (:func:`agcctl.model.loop.respond`) run at P̃_ace = 0: I[k+1]
+    is affine in P̃_ace[k] with slope Δ/τ_I, so P̃_ace[k] follows from the observed I[k+1],
+    and P_ace[k] = P̃_ace[k−1] + (P̃_ace[k] − P̃_ace[k−1])/γ from the filter's update.
     """
+    gamma = plant.agc.ace_gamma
     for k in range(out.shape[1]):
-        pg_next, setpoint, pe_next, soc_next, base = respond(pg, setpoint, soc, integral[k],
-                                                             0.0, rega[k], regd[k], plant)
-        p_ace = (integral[k + 1] - base) / plant.agc.integral_step
+        pg_next, setpoint, pe_next, soc_next, base = respond(
+            pg, setpoint, pe, soc, integral[k], 0.0, rega[k], regd[k], plant)
+        seen = (integral[k + 1] - base) / plant.agc.integral_step
+        p_ace = seen if gamma == 1.0 else seen_prev + (seen - seen_prev) / gamma
+        seen_prev = seen
         out[0, k] = p_ace - pg - pe
         out[1, k] = p_ace
         out[2, k] = pg
@@ -197,7 +202,8 @@ def remove_responses(integral: np.ndarray, rega_mw: np.ndarray, regd_mw: np.ndar
         rega_mw: RegA (MW), at least m ticks; drives the modelled generator fleet.
         regd_mw: RegD (MW), at least m ticks; drives the modelled BES.
         cfg: Configuration (generator, BES, AGC).
-        start: Pg, setpoint and SoC at tick 0; default :meth:`LoopStart.at_rest`.
+        start: Pg, setpoint, Pe, SoC and the ACE filter at tick 0; default
+            :meth:`LoopStart.at_rest`.
         recovered: Stage 1's flags (length ≥ m); default all True.
 
     Returns:
@@ -217,7 +223,8 @@ def remove_responses(integral: np.ndarray, rega_mw: np.ndarray, regd_mw: np.ndar
     plant = Plant.from_config(cfg)
     out = np.empty((5, m))
     _responses_kernel(integral, rega[:m], regd[:m], plant, start.plant.pg,
-                      start.plant.setpoint, start.plant.pe, start.plant.soc, out)
+                      start.plant.setpoint, start.plant.pe, start.plant.soc,
+                      start.plant.ace_seen, out)
     flags = np.ones(m, dtype=bool) if recovered is None else np.asarray(recovered[:m], bool)
     return Reconstruction(out[0], out[1], integral[:m].copy(), out[2], out[3], out[4], flags)
 

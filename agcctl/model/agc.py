@@ -12,10 +12,10 @@ from typing import NamedTuple
 import numba
 
 from agcctl.config import AgcConfig, GeneratorConfig
-from agcctl.model.plant import JIT, clip
+from agcctl.model.plant import JIT, clip, lag_factor, lagged
 
-__all__ = ["AgcParams", "agc_params", "integral_gain", "integrator_step", "pi_command", "rega_step",
-           "regulate"]
+__all__ = ["AgcParams", "agc_params", "integral_gain", "integrator_step", "measure", "pi_command",
+           "rega_step", "regulate"]
 
 
 class AgcParams(NamedTuple):
@@ -26,6 +26,7 @@ class AgcParams(NamedTuple):
     integral_step: float
     rega_beta: float
     rega_cap_mw: float
+    ace_gamma: float
 
 
 def integral_gain(ki_per_min: float, integral_time_s: float) -> float:
@@ -46,7 +47,8 @@ def agc_params(cfg: AgcConfig, gen: GeneratorConfig, dt_s: float) -> AgcParams:
 
     Returns:
         K_p, K_i (per integrator unit), the integrator increment factor Δ/τ_I, the exact
-        low-pass factor β = 1 − exp(−Δ/T_a) and the RegA clip C_a.
+        low-pass factor β = 1 − exp(−Δ/T_a), the RegA clip C_a and the ACE filter's factor
+        γ = 1 − exp(−Δ/T_f) (1 without a filter).
 
     """
     return AgcParams(
@@ -55,7 +57,17 @@ def agc_params(cfg: AgcConfig, gen: GeneratorConfig, dt_s: float) -> AgcParams:
         integral_step=dt_s / cfg.integral_time_s,
         rega_beta=1.0 - math.exp(-dt_s / cfg.rega_time_constant_s),
         rega_cap_mw=gen.capacity_mw,
+        ace_gamma=lag_factor(dt_s, cfg.ace_filter_time_constant_s),
     )
+
+
+@numba.njit(**JIT)
+def measure(p_ace: float, seen_prev: float, p: AgcParams) -> float:
+    """The ACE the AGC sees: P̃_ace[k] = P̃_ace[k−1] + γ (P_ace[k] − P̃_ace[k−1]).
+
+    Without the filter (γ = 1) it is P_ace[k] itself.
+    """
+    return lagged(seen_prev, p_ace, p.ace_gamma)
 
 
 @numba.njit(**JIT)

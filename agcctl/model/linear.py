@@ -15,11 +15,11 @@ import numpy as np
 
 from agcctl.model.loop import PLANT_STATE, Plant, command, respond
 
-__all__ = ["LINEAR_STATE", "differences", "linear_plant", "plant_matrices"]
+__all__ = ["LINEAR_STATE", "differences", "linear_plant", "live_states", "plant_matrices"]
 
 LINEAR_STATE = tuple(n for n in PLANT_STATE if n != "setpoint") + ("rega",)
-"""State of the linear plant: ``pg, pe, soc, integral, rega`` (RegA[k−1]); without a
-deadband the generator's setpoint is RegA itself."""
+"""State of the linear plant: ``pg, pe, soc, integral, ace_seen, rega`` (P̃_ace[k−1] and
+RegA[k−1]); without a deadband the generator's setpoint is RegA itself."""
 
 
 def linear_plant(plant: Plant) -> Plant:
@@ -36,6 +36,16 @@ def linear_plant(plant: Plant) -> Plant:
         bes=plant.bes._replace(power_mw=inf, soc_min_mwh=-inf, soc_max_mwh=inf, eta_c=slope,
                                eta_d=1.0 / slope, inv_eta_d=slope, inv_eta_c=1.0 / slope),
         agc=plant.agc._replace(rega_cap_mw=inf))
+
+
+def live_states(plant: Plant) -> list[int]:
+    """Indices of the :data:`LINEAR_STATE` entries that are states of ``plant``'s loop.
+
+    Without an ACE filter P̃_ace[k] = P_ace[k], so its state is dead (nothing reads it):
+    it is left out, and the loop's order is what it was before the filter existed.
+    """
+    return [i for i, name in enumerate(LINEAR_STATE)
+            if name != "ace_seen" or plant.agc.ace_gamma != 1.0]
 
 
 def differences(f: Callable[[np.ndarray], np.ndarray], x0: np.ndarray) -> np.ndarray:
@@ -76,11 +86,11 @@ def plant_matrices(plant: Plant, soc_mwh: float
 
     def tick(xu: np.ndarray) -> np.ndarray:
         """[x[k+1], features[k]] from [x[k], u[k]]."""
-        pg, pe, soc, integral, rega, u = xu
-        p_ace, _, rega = command(0.0, pg, pe, integral, rega, lin)
-        features = [p_ace, rega, lin.agc.ki * integral, soc - soc_mwh]
-        pg, _, pe, soc, integral = respond(pg, rega, soc, integral, p_ace, rega, u, lin)
-        return np.array([pg, pe, soc, integral, rega, *features])
+        pg, pe, soc, integral, seen, rega, u = xu
+        _, seen, _, rega = command(0.0, pg, pe, integral, rega, seen, lin)
+        features = [seen, rega, lin.agc.ki * integral, soc - soc_mwh]
+        pg, _, pe, soc, integral = respond(pg, rega, pe, soc, integral, seen, rega, u, lin)
+        return np.array([pg, pe, soc, integral, seen, rega, *features])
 
     m = differences(tick, np.append(x0, 0.0))
     return m[:n, :n], m[:n, n:], m[n:, :n]

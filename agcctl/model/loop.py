@@ -5,11 +5,13 @@ training's window search, the MPC's rollout and prediction, the real-time replay
 reconstruction's inverse) is put together from the two compiled halves of a tick
 (docs/model.md, 'Tick order'), with the RegD law in between:
 
-- :func:`command` observes P_ace[k] = w[k] + Pg[k] + Pe[k] and runs the shared RegA path:
-  P_agc[k] = −K_p·P_ace[k] − K_i·I[k], RegA[k] the clipped low-pass of P_agc;
-- the law gives RegD[k] from P_ace, I, S, RegA and P_agc (and its own states);
+- :func:`command` observes P_ace[k] = w[k] + Pg[k] + Pe[k], passes it through the ACE
+  measurement filter (P̃_ace[k]; P_ace[k] itself without a filter) and runs the shared RegA
+  path: P_agc[k] = −K_p·P̃_ace[k] − K_i·I[k], RegA[k] the clipped low-pass of P_agc;
+- the law gives RegD[k] from P̃_ace, I, S, RegA and P_agc (and its own states);
 - :func:`respond` advances the plant and the integrator: Pg[k+1] from RegA[k], Pe[k+1] and
-  S[k+1] from RegD[k], then I[k+1] (paper eq. 10). :func:`settle` is the same without the
+  S[k+1] from RegD[k] (through the BES's response lag, if any), then I[k+1] (paper eq. 10,
+  on P̃_ace). :func:`settle` is the same without the
   BES, for loops whose BES answers from elsewhere (a CAN frame, a quantized reading, the
   MPC's model of a delivered RegD).
 
@@ -29,7 +31,7 @@ import numpy as np
 
 from agcctl.config import Config
 from agcctl.errors import AgcctlError
-from agcctl.model.agc import AgcParams, agc_params, integrator_step, regulate
+from agcctl.model.agc import AgcParams, agc_params, integrator_step, measure, regulate
 from agcctl.model.plant import (
     JIT,
     BesParams,
@@ -82,6 +84,8 @@ class PlantState:
         pe: BES delivered power Pe (MW).
         soc: BES state of charge S (MWh).
         integral: Anti-windup integrator I (MW·min).
+        ace_seen: The ACE measurement filter's output of the previous tick P̃_ace[k−1]
+            (MW); unused without a filter.
 
     """
 
@@ -90,6 +94,7 @@ class PlantState:
     pe: float
     soc: float
     integral: float
+    ace_seen: float
 
     def as_array(self) -> np.ndarray:
         """Return the state in :data:`PLANT_STATE` order as float64."""
@@ -97,14 +102,15 @@ class PlantState:
 
     @classmethod
     def from_config(cls, cfg: Config) -> PlantState:
-        """Initial state: Pg = s = generator.initial_mw, Pe = 0, S = initial SoC, I = 0."""
+        """Initial state: Pg = s = generator.initial_mw, Pe = 0, S = S[0], I = 0, P̃_ace = 0."""
         pg = cfg.generator.initial_mw
         return cls(pg=pg, setpoint=pg, pe=0.0,
-                   soc=cfg.bes.initial_soc_fraction * cfg.bes.energy_mwh, integral=0.0)
+                   soc=cfg.bes.initial_soc_fraction * cfg.bes.energy_mwh, integral=0.0,
+                   ace_seen=0.0)
 
 
 PLANT_STATE: tuple[str, ...] = tuple(f.name for f in fields(PlantState))
-"""The plant's part of the loop state: ``pg, setpoint, pe, soc, integral``."""
+"""The plant's part of the loop state: ``pg, setpoint, pe, soc, integral, ace_seen``."""
 
 LOOP_STATE: tuple[str, ...] = (*PLANT_STATE, "rega")
 """The loop state at the start of a tick: the plant's part, then the RegA filter RegA[k−1]."""
@@ -128,9 +134,9 @@ def check_rega_path(controller: object, plant: Plant) -> None:
 
 
 @numba.njit(**JIT)
-def command(w_k: float, pg: float, pe: float, integral: float, rega: float,
-            plant: Plant) -> tuple[float, float, float]:
-    """First half of tick k: observe P_ace and run the shared RegA path.
+def command(w_k: float, pg: float, pe: float, integral: float, rega: float, seen: float,
+            plant: Plant) -> tuple[float, float, float, float]:
+    """First half of tick k: observe P_ace, filter it and run the shared RegA path.
 
     Args:
         w_k: Uncorrected ACE w[k] (MW).
@@ -138,19 +144,22 @@ def command(w_k: float, pg: float, pe: float, integral: float, rega: float,
         pe: BES power Pe[k] as the controller sees it (MW).
         integral: Integrator I[k].
         rega: RegA[k−1] (MW).
+        seen: The ACE filter's P̃_ace[k−1] (MW).
         plant: Plant parameters.
 
     Returns:
-        ``(P_ace[k], P_agc[k], RegA[k])``.
+        ``(P_ace[k], P̃_ace[k], P_agc[k], RegA[k])``: the ACE, the ACE every controller
+        sees (P_ace[k] without a filter), the PI command and RegA.
 
     """
     p_ace = w_k + pg + pe
-    p_agc, rega = regulate(p_ace, integral, rega, plant.agc)
-    return p_ace, p_agc, rega
+    seen = measure(p_ace, seen, plant.agc)
+    p_agc, rega = regulate(seen, integral, rega, plant.agc)
+    return p_ace, seen, p_agc, rega
 
 
 @numba.njit(**JIT)
-def settle(pg: float, setpoint: float, integral: float, p_ace: float, rega: float,
+def settle(pg: float, setpoint: float, integral: float, seen: float, rega: float,
            regd: float, pe_next: float, plant: Plant) -> tuple[float, float, float]:
     """Second half of tick k for a BES that answers from elsewhere: generators, integrator.
 
@@ -158,7 +167,7 @@ def settle(pg: float, setpoint: float, integral: float, p_ace: float, rega: floa
         pg: Pg[k] (MW).
         setpoint: Deadband setpoint s[k−1] (MW).
         integral: I[k].
-        p_ace: P_ace[k] (MW).
+        seen: P̃_ace[k], the ACE the AGC sees (MW).
         rega: RegA[k] (MW).
         regd: RegD[k] as the BES received it (MW).
         pe_next: Pe[k+1] as the loop sees it (MW).
@@ -169,12 +178,12 @@ def settle(pg: float, setpoint: float, integral: float, p_ace: float, rega: floa
 
     """
     pg_next, setpoint = generator_step(pg, setpoint, rega, plant.gen)
-    integral = integrator_step(integral, p_ace, rega, regd, pg_next, pe_next, plant.agc)
+    integral = integrator_step(integral, seen, rega, regd, pg_next, pe_next, plant.agc)
     return pg_next, setpoint, integral
 
 
 @numba.njit(**JIT)
-def respond(pg: float, setpoint: float, soc: float, integral: float, p_ace: float,
+def respond(pg: float, setpoint: float, pe: float, soc: float, integral: float, seen: float,
             rega: float, regd: float, plant: Plant
             ) -> tuple[float, float, float, float, float]:
     """Second half of tick k: the BES, the generators and the integrator.
@@ -182,9 +191,10 @@ def respond(pg: float, setpoint: float, soc: float, integral: float, p_ace: floa
     Args:
         pg: Pg[k] (MW).
         setpoint: Deadband setpoint s[k−1] (MW).
+        pe: Pe[k] (MW), where the BES's response lag starts.
         soc: S[k] (MWh).
         integral: I[k].
-        p_ace: P_ace[k] (MW).
+        seen: P̃_ace[k], the ACE the AGC sees (MW).
         rega: RegA[k] (MW).
         regd: RegD[k], the BES's command (MW).
         plant: Plant parameters.
@@ -193,7 +203,7 @@ def respond(pg: float, setpoint: float, soc: float, integral: float, p_ace: floa
         ``(Pg[k+1], s[k], Pe[k+1], S[k+1], I[k+1])``.
 
     """
-    pe_next, soc_next = bes_step(soc, regd, plant.bes)
-    pg_next, setpoint, integral = settle(pg, setpoint, integral, p_ace, rega, regd, pe_next,
+    pe_next, soc_next = bes_step(soc, pe, regd, plant.bes)
+    pg_next, setpoint, integral = settle(pg, setpoint, integral, seen, rega, regd, pe_next,
                                          plant)
     return pg_next, setpoint, pe_next, soc_next, integral

@@ -15,7 +15,7 @@ import numba
 from agcctl.config import BesConfig, GeneratorConfig
 
 __all__ = ["BesParams", "GeneratorParams", "JIT", "bes_params", "bes_step", "clip",
-           "generator_params", "generator_step"]
+           "generator_params", "generator_step", "lag_factor", "lagged"]
 
 JIT = {"cache": True, "nogil": True}
 """Options for every compiled function: cached on disk, releases the GIL."""
@@ -43,6 +43,21 @@ class BesParams(NamedTuple):
     ticks_per_h: float
     inv_eta_d: float
     inv_eta_c: float
+    response_alpha: float
+
+
+def lag_factor(dt_s: float, time_constant_s: float) -> float:
+    """Factor of the exact first-order lag over one tick: 1 − exp(−Δ/T), 1.0 for T = 0 (none).
+
+    Args:
+        dt_s: Tick length Δ (s).
+        time_constant_s: Time constant T (s); 0 means no lag.
+
+    Returns:
+        The share of the gap to its input a lagged value closes per tick.
+
+    """
+    return 1.0 if time_constant_s == 0.0 else 1.0 - math.exp(-dt_s / time_constant_s)
 
 
 def generator_params(cfg: GeneratorConfig, dt_s: float) -> GeneratorParams:
@@ -74,8 +89,9 @@ def bes_params(cfg: BesConfig, dt_s: float) -> BesParams:
         dt_s: Tick length Δ in seconds.
 
     Returns:
-        Power and energy ratings, SoC bounds in MWh, efficiencies, Δ in hours and the
-        reciprocals the step multiplies by (ticks per hour, 1/η_d, 1/η_c).
+        Power and energy ratings, SoC bounds in MWh, efficiencies, Δ in hours, the
+        reciprocals the step multiplies by (ticks per hour, 1/η_d, 1/η_c) and the response
+        lag's factor α_b = 1 − exp(−Δ/T_b) (1 without a lag).
 
     """
     energy = cfg.energy_mwh
@@ -90,6 +106,7 @@ def bes_params(cfg: BesConfig, dt_s: float) -> BesParams:
         ticks_per_h=3600.0 / dt_s,
         inv_eta_d=1.0 / cfg.discharge_efficiency,
         inv_eta_c=1.0 / cfg.charge_efficiency,
+        response_alpha=lag_factor(dt_s, cfg.response_time_constant_s),
     )
 
 
@@ -97,6 +114,18 @@ def bes_params(cfg: BesConfig, dt_s: float) -> BesParams:
 def clip(x: float, bound: float) -> float:
     """Clip ``x`` to ``[-bound, bound]``."""
     return min(max(x, -bound), bound)
+
+
+@numba.njit(**JIT)
+def lagged(previous: float, target: float, factor: float) -> float:
+    """One tick of a first-order lag: ``previous + factor·(target − previous)``.
+
+    A factor of exactly 1 (no lag) returns ``target`` itself, so a loop without the lag
+    computes the very numbers it computed before the lag existed.
+    """
+    if factor == 1.0:
+        return target
+    return previous + factor * (target - previous)
 
 
 @numba.njit(**JIT)
@@ -122,22 +151,25 @@ def generator_step(
 
 
 @numba.njit(**JIT)
-def bes_step(soc: float, regd: float, p: BesParams) -> tuple[float, float]:
+def bes_step(soc: float, pe: float, regd: float, p: BesParams) -> tuple[float, float]:
     """Advance the BES one tick.
 
     Args:
         soc: State of charge S[k] (MWh).
+        pe: Power Pe[k] it delivered over the last tick (MW); the response lag starts there.
         regd: Command RegD[k] (MW, positive = discharge).
         p: BES parameters.
 
     Returns:
-        ``(Pe[k+1], S[k+1])``. Delivered power P = clip(RegD, ±C_d), limited so that SoC
-        stays within [S_min, S_max] during the tick; S[k+1] = S[k] − Δ_h (max(P, 0)/η_d −
-        η_c max(−P, 0)). S[k+1] is clamped to its bounds to absorb floating-point rounding
-        of the limited case (the clamp moves it by at most a few ulp).
+        ``(Pe[k+1], S[k+1])``. Delivered power P = clip(RegD, ±C_d) through the first-order
+        response lag (P = Pe[k] + α_b (clip(RegD, ±C_d) − Pe[k]); P = clip(RegD, ±C_d)
+        without it), limited so that SoC stays within [S_min, S_max] during the tick;
+        S[k+1] = S[k] − Δ_h (max(P, 0)/η_d − η_c max(−P, 0)). S[k+1] is clamped to its
+        bounds to absorb floating-point rounding of the limited case (the clamp moves it by
+        at most a few ulp).
 
     """
-    power = clip(regd, p.power_mw)
+    power = lagged(pe, clip(regd, p.power_mw), p.response_alpha)
     if power > 0.0:
         power = min(power, p.eta_d * (soc - p.soc_min_mwh) * p.ticks_per_h)
         soc_next = soc - p.tick_h * power * p.inv_eta_d

@@ -167,7 +167,8 @@ class MpcController:
             and clip pattern from; None takes them from the convex relaxation.
 
     Raises:
-        AgcctlError: If w_e is negative, or ``initial_regd`` is not N finite values.
+        AgcctlError: If w_e is negative, ``initial_regd`` is not N finite values, or the
+            loop has an ACE filter or a BES response lag (the MPC's model has neither).
     """
 
     name = "mpc"
@@ -176,6 +177,12 @@ class MpcController:
     def __init__(self, cfg: Config, forecast: HindsightForecast,
                  soc_weight: float | None = None, initial_regd: np.ndarray | None = None
                  ) -> None:
+        dynamic = [f"{key} = {value!r}" for key, value in (
+            ("agc.ace_filter_time_constant_s", cfg.agc.ace_filter_time_constant_s),
+            ("bes.response_time_constant_s", cfg.bes.response_time_constant_s)) if value]
+        if dynamic:
+            raise AgcctlError(f"mpc: {', '.join(dynamic)}: the MPC's model has no ACE filter "
+                              "or BES response lag; set them to 0 for the MPC")
         self.cfg = cfg
         self.plant = Plant.from_config(cfg)
         self.forecast = forecast

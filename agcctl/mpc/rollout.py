@@ -28,15 +28,17 @@ def _clip_pattern(regd: np.ndarray, w: np.ndarray, pg: float, pe: float, soc: fl
 
     ``regd[t]`` is RegD[k+1+t] and ``w[t]`` is w[k+1+t]; the state is that of tick k+1.
     ``plant`` is the plant with its deadband set to zero; ``linear`` the same without ramp,
-    capacity and RegA limits.
+    capacity and RegA limits. The MPC runs only loops without an ACE filter or a BES
+    response lag (:class:`~agcctl.mpc.controller.MpcController` refuses them), so the
+    filter's state is not carried.
     """
     setpoint = rega
     for t in range(regd.shape[0]):
         rega_prev = rega
-        p_ace, p_agc, rega = command(w[t], pg, pe, integral, rega, plant)
+        _, seen, p_agc, rega = command(w[t], pg, pe, integral, rega, 0.0, plant)
         rega_clip[t] = rega_step(rega_prev, p_agc, linear.agc) - rega
         pg_linear, _ = generator_step(pg, setpoint, rega, linear.gen)
-        pg, setpoint, pe, soc, integral = respond(pg, setpoint, soc, integral, p_ace, rega,
+        pg, setpoint, pe, soc, integral = respond(pg, setpoint, pe, soc, integral, seen, rega,
                                                   regd[t], plant)
         pg_clip[t] = pg_linear - pg
 
@@ -76,7 +78,7 @@ class ClipPattern:
         """
         regd = np.ascontiguousarray(regd_mw, dtype=np.float64)
         w = np.ascontiguousarray(w_mw, dtype=np.float64)
-        pe1, soc1 = bes_step(soc0_mwh, regd[0], self._plant.bes)
+        pe1, soc1 = bes_step(soc0_mwh, 0.0, regd[0], self._plant.bes)  # no response lag
         n = regd.shape[0] - 1
         rega_clip, pg_clip = np.empty(n), np.empty(n)
         _clip_pattern(regd[1:], w[:n], pg1_mw, pe1, soc1, integral1, rega0_mw, self._plant,

@@ -39,11 +39,12 @@ def _closed_loop(w: np.ndarray, plant: Plant, params: tuple, table: np.ndarray,
         out: Array of shape (8, len(w)) receiving the :data:`COLUMNS` series.
 
     """
-    pg, setpoint, pe, soc, integral, rega, s0, s1 = (
-        state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7])
+    pg, setpoint, pe, soc, integral, seen, rega, s0, s1 = (
+        state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7],
+        state[8])
     for k in range(w.shape[0]):
-        p_ace, p_agc, rega = command(w[k], pg, pe, integral, rega, plant)
-        regd, s0, s1 = apply_law(params, p_ace, integral, soc, rega, p_agc, s0, s1, table)
+        p_ace, seen, p_agc, rega = command(w[k], pg, pe, integral, rega, seen, plant)
+        regd, s0, s1 = apply_law(params, seen, integral, soc, rega, p_agc, s0, s1, table)
         out[0, k] = w[k]
         out[1, k] = p_ace
         out[2, k] = rega
@@ -52,10 +53,10 @@ def _closed_loop(w: np.ndarray, plant: Plant, params: tuple, table: np.ndarray,
         out[5, k] = pe
         out[6, k] = soc
         out[7, k] = integral
-        pg, setpoint, pe, soc, integral = respond(pg, setpoint, soc, integral, p_ace, rega,
-                                                  regd, plant)
-    state[0], state[1], state[2], state[3] = pg, setpoint, pe, soc
-    state[4], state[5], state[6], state[7] = integral, rega, s0, s1
+        pg, setpoint, pe, soc, integral = respond(pg, setpoint, pe, soc, integral, seen,
+                                                  rega, regd, plant)
+    state[0], state[1], state[2], state[3], state[4] = pg, setpoint, pe, soc, integral
+    state[5], state[6], state[7], state[8] = seen, rega, s0, s1
 
 
 closed_loop = numba.njit(**JIT)(_closed_loop)

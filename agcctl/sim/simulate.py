@@ -24,7 +24,8 @@ from agcctl.controllers.base import AgcController
 from agcctl.controllers.registry import LAWS, built_in
 from agcctl.data.readers import ACE_LIMIT_MW
 from agcctl.errors import AgcctlError
-from agcctl.model.loop import Plant, PlantState, check_rega_path, settle
+from agcctl.model.agc import measure
+from agcctl.model.loop import PLANT_STATE, Plant, PlantState, check_rega_path, settle
 from agcctl.model.plant import bes_step
 from agcctl.series import finite_series
 from agcctl.sim.compiled import COLUMNS, STATE, closed_loop, closed_loop_uncached
@@ -140,21 +141,22 @@ def simulate_reference(controller: Controller, w: np.ndarray, plant: Plant,
     check_rega_path(controller, plant)
     w = _as_ace(w)
     out = _series(w.shape[0])
-    pg, setpoint, pe, soc, integral = (state.pg, state.setpoint, state.pe, state.soc,
-                                       state.integral)
+    pg, setpoint, pe, soc, integral, seen = (state.pg, state.setpoint, state.pe, state.soc,
+                                             state.integral, state.ace_seen)
     q_regd, q_pe, q_soc = ((quantize.regd, quantize.pe, quantize.soc) if quantize
                            else (_same, _same, _same))
     pe_seen, soc_seen = q_pe(pe), q_soc(soc)
     for k in range(w.shape[0]):
         p_ace = w[k] + pg + pe_seen
-        rega, regd = controller.step(Observation(p_ace, integral, soc_seen, pg, pe_seen))
+        seen = measure(p_ace, seen, plant.agc)
+        rega, regd = controller.step(Observation(seen, integral, soc_seen, pg, pe_seen))
         regd = q_regd(regd)
         out[:, k] = (w[k], p_ace, rega, regd, pg, pe_seen, soc_seen, integral)
-        pe, soc = bes_step(soc, regd, plant.bes)
+        pe, soc = bes_step(soc, pe, regd, plant.bes)
         pe_seen, soc_seen = q_pe(pe), q_soc(soc)
-        pg, setpoint, integral = settle(pg, setpoint, integral, p_ace, rega, regd, pe_seen,
+        pg, setpoint, integral = settle(pg, setpoint, integral, seen, rega, regd, pe_seen,
                                         plant)
-    return SimResult(_checked(out), PlantState(pg, setpoint, pe, soc, integral),
+    return SimResult(_checked(out), PlantState(pg, setpoint, pe, soc, integral, seen),
                      controller.state(), plant.dt_s)
 
 
@@ -197,14 +199,15 @@ def simulate_fast(controller: AgcController, w: np.ndarray, plant: Plant,
     out = _series(w.shape[0])
     names = type(controller).state_names
     cs = controller.state()
+    n = len(PLANT_STATE)
     loop_state = np.zeros(len(STATE))
-    loop_state[:5] = state.as_array()
-    loop_state[5] = cs["rega"]
-    loop_state[6:6 + len(names)] = [cs[n] for n in names]
+    loop_state[:n] = state.as_array()
+    loop_state[n] = cs["rega"]
+    loop_state[n + 1:n + 1 + len(names)] = [cs[name] for name in names]
     kernel = closed_loop if built_in(type(controller)) else closed_loop_uncached
     kernel(w, plant, controller.params, controller.table, loop_state, out)
-    controller.reset({"rega": loop_state[5], **dict(zip(names, loop_state[6:]))})
-    return SimResult(_checked(out), PlantState(*loop_state[:5]), controller.state(),
+    controller.reset({"rega": loop_state[n], **dict(zip(names, loop_state[n + 1:]))})
+    return SimResult(_checked(out), PlantState(*loop_state[:n]), controller.state(),
                      plant.dt_s)
 
 

@@ -34,17 +34,17 @@ def reference_states(w: np.ndarray, initial: np.ndarray, gain: float, plant: Pla
         law: Lookup law parameters.
 
     Returns:
-        Array of shape (6, len(w)): column k is the state entering tick k.
+        Array of shape (7, len(w)): column k is the state entering tick k.
 
     """
     out = np.empty((len(WINDOW_STATE), w.shape[0]))
-    pg, setpoint, pe, soc, integral, rega = (initial[0], initial[1], initial[2], initial[3],
-                                             initial[4], initial[5])
+    pg, setpoint, pe, soc, integral, seen, rega = (
+        initial[0], initial[1], initial[2], initial[3], initial[4], initial[5], initial[6])
     for k in range(w.shape[0]):
-        out[0, k], out[1, k], out[2, k] = pg, setpoint, pe
-        out[3, k], out[4, k], out[5, k] = soc, integral, rega
-        _, pg, setpoint, pe, soc, integral, rega = lookup_tick(
-            w[k], pg, setpoint, pe, soc, integral, rega, gain, plant, law)
+        out[0, k], out[1, k], out[2, k], out[3, k] = pg, setpoint, pe, soc
+        out[4, k], out[5, k], out[6, k] = integral, seen, rega
+        _, pg, setpoint, pe, soc, integral, seen, rega = lookup_tick(
+            w[k], pg, setpoint, pe, soc, integral, seen, rega, gain, plant, law)
     return out
 
 
@@ -99,11 +99,11 @@ def initial_states(w: np.ndarray, t0: np.ndarray, cfg: Config, plant: Plant,
         law: Lookup law parameters of ``cfg``.
 
     Returns:
-        Array of shape (6, len(t0)).
+        Array of shape (7, len(t0)).
 
     """
     start = PlantState.from_config(cfg)
-    initial = np.array([start.pg, start.setpoint, start.pe, start.soc, start.integral, 0.0])
+    initial = np.append(start.as_array(), 0.0)  # the RegA filter starts at 0
     run = reference_states(w, initial, cfg.training.reference_gain, plant, law)
     states = np.ascontiguousarray(run[:, t0])
     if cfg.training.initial_soc == "stratified":

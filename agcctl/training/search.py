@@ -73,22 +73,23 @@ class SearchParams(NamedTuple):
 
 @numba.njit(**JIT)
 def lookup_tick(w_k: float, pg: float, setpoint: float, pe: float, soc: float,
-                integral: float, rega: float, gain: float, plant: Plant, law: LookupParams
-                ) -> tuple[float, float, float, float, float, float, float]:
+                integral: float, seen: float, rega: float, gain: float, plant: Plant,
+                law: LookupParams
+                ) -> tuple[float, float, float, float, float, float, float, float]:
     """One tick of the closed loop with the lookup law at a constant recharge gain.
 
     The tick of :mod:`agcctl.model.loop` with the lookup law between its halves; the same
     numbers as :func:`agcctl.sim.compiled.closed_loop` with a constant f_SoC table.
 
     Returns:
-        ``(P_ace[k], Pg[k+1], s[k], Pe[k+1], S[k+1], I[k+1], RegA[k])``.
+        ``(P_ace[k], Pg[k+1], s[k], Pe[k+1], S[k+1], I[k+1], P̃_ace[k], RegA[k])``.
 
     """
-    p_ace, _, rega = command(w_k, pg, pe, integral, rega, plant)
-    regd = lookup_regd(p_ace, integral, soc, gain, law)
-    pg, setpoint, pe, soc, integral = respond(pg, setpoint, soc, integral, p_ace, rega, regd,
-                                              plant)
-    return p_ace, pg, setpoint, pe, soc, integral, rega
+    p_ace, seen, _, rega = command(w_k, pg, pe, integral, rega, seen, plant)
+    regd = lookup_regd(seen, integral, soc, gain, law)
+    pg, setpoint, pe, soc, integral = respond(pg, setpoint, pe, soc, integral, seen, rega,
+                                              regd, plant)
+    return p_ace, pg, setpoint, pe, soc, integral, seen, rega
 
 
 @numba.njit(**JIT)
@@ -98,7 +99,7 @@ def window_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray, cost
 
     Args:
         windows: Uncorrected ACE of shape (T + 1, L): column j holds w[t0_j … t0_j + T].
-        state: Initial states of shape (6, L), rows :data:`WINDOW_STATE`.
+        state: Initial states of shape (7, L), rows :data:`WINDOW_STATE`.
         gains: K_e per lane (MW/MWh), length L.
         cost: Output, J per lane, length L.
         soc_weight: w_e.
@@ -112,16 +113,17 @@ def window_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray, cost
     pe = state[2].copy()
     soc = state[3].copy()
     integral = state[4].copy()
-    rega = state[5].copy()
+    seen = state[5].copy()
+    rega = state[6].copy()
     mid = law.soc_mid_mwh
     for j in range(lanes):
         cost[j] = 0.0
     for k in range(n_ticks - 1):
         for j in range(lanes):
             e = soc[j] - mid
-            p_ace, pg[j], setpoint[j], pe[j], soc[j], integral[j], rega[j] = lookup_tick(
-                windows[k, j], pg[j], setpoint[j], pe[j], soc[j], integral[j], rega[j],
-                gains[j], plant, law)
+            (p_ace, pg[j], setpoint[j], pe[j], soc[j], integral[j], seen[j],
+             rega[j]) = lookup_tick(windows[k, j], pg[j], setpoint[j], pe[j], soc[j],
+                                    integral[j], seen[j], rega[j], gains[j], plant, law)
             cost[j] += p_ace * p_ace + soc_weight * e * e
     for j in range(lanes):
         p_ace = windows[n_ticks - 1, j] + pg[j] + pe[j]
@@ -230,7 +232,7 @@ def search_block(windows: np.ndarray, state: np.ndarray, search: SearchParams,
 
     Args:
         windows: ACE windows of shape (T + 1, L).
-        state: Initial states of shape (6, L).
+        state: Initial states of shape (7, L).
         search: Search settings and w_e.
         plant: Plant parameters.
         law: Lookup law parameters.
@@ -280,7 +282,7 @@ def solve_windows(w: np.ndarray, t0: np.ndarray, state: np.ndarray, window_ticks
     Args:
         w: Uncorrected ACE (MW); window i uses w[t0[i] … t0[i] + T].
         t0: Window starts, int64.
-        state: Initial states of shape (6, len(t0)), rows :data:`WINDOW_STATE`.
+        state: Initial states of shape (7, len(t0)), rows :data:`WINDOW_STATE`.
         window_ticks: T.
         search: Search settings and w_e.
         plant: Plant parameters.

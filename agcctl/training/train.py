@@ -68,7 +68,7 @@ def solve(w: np.ndarray, t0: np.ndarray, states: np.ndarray, cfg: Config, search
     Args:
         w: Training ACE (MW).
         t0: Window starts.
-        states: Initial states of shape (6, len(t0)).
+        states: Initial states of shape (7, len(t0)).
         cfg: Configuration (plant, law, window length).
         search: Search settings and w_e.
         executor: Where the chunks run.
