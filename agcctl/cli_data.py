@@ -13,9 +13,9 @@ from agcctl.cli_options import add_config, add_pjm_dir
 from agcctl.config import Range, load_config, option_type
 from agcctl.data.readers import RepairOptions, SignalData, read_signals, write_canonical
 
-__all__ = ["EVALUATIONS", "FILL_GAP_S", "LOOP_CONFIG", "RECORD_DAYS", "SEED", "SPLIT_CHOICES",
-           "add_commands", "cmd_calibrate", "cmd_import", "cmd_info", "cmd_real_ace",
-           "cmd_reconstruct"]
+__all__ = ["CALIBRATION_LOOP", "ERA_CHOICES", "EVALUATIONS", "FILL_GAP_S", "LOOP_CONFIG",
+           "RECORD_DAYS", "SEED", "SPLIT_CHOICES", "add_commands", "cmd_calibrate", "cmd_import",
+           "cmd_info", "cmd_real_ace", "cmd_reconstruct"]
 
 SPLIT_CHOICES = ("all", "train", "test_2016", "test_2020")
 
@@ -34,6 +34,13 @@ SEED = Range(0, 2**32 - 1, integer=True)
 
 LOOP_CONFIG = "loop configuration: capacities C_a, C_d, AGC, PJM law"
 """What ``data reconstruct`` and ``data real-ace`` read from ``--config``."""
+
+CALIBRATION_LOOP = ("loop the surrogate drives: capacities C_a, C_d, AGC, T_d (the era sets "
+                    "the neutrality law)")
+"""What ``data calibrate`` reads from ``--config``."""
+
+ERA_CHOICES = ("2016", "2020")
+"""``data calibrate --era``: the keys of :data:`agcctl.data.calibration.ERAS`."""
 
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
@@ -84,9 +91,13 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
 
     cal = sub.add_parser(
         "calibrate", help="fit the surrogate to the real PJM files and report",
-        description="Fit the surrogate generator so that the pre-2017 PJM loop it drives "
-        "gives RegD/RegA statistics like the real files; print real vs surrogate, the "
-        "normality tests, and save PSD, histogram and autocorrelation figures.")
+        description="Fit the surrogate generator so that the PJM loop it drives, under the "
+        "RegD law of the era, gives RegD/RegA statistics like the era's real files (2016: "
+        "pre-2017 law, RegD 2016-03-01..07; 2020: post-2017 conditional neutrality, RegD "
+        "2020-07-16/17/22); print real vs surrogate, the normality tests, and save PSD, "
+        "histogram and autocorrelation figures.")
+    cal.add_argument("--era", choices=ERA_CHOICES, default="2016",
+                     help="PJM RegD law and real RegD days to match (default 2016)")
     cal.add_argument("--params", type=Path, default=None,
                      help="starting parameters (default data/synthetic.toml)")
     cal.add_argument("--no-fit", action="store_true", help="only report the given parameters")
@@ -102,6 +113,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
                      help="folder for psd.png, histogram.png, autocorrelation.png")
     cal.add_argument("--write-params", type=Path, default=None, metavar="TOML",
                      help="write the fitted values into this parameter file (keeps comments)")
+    add_config(cal, CALIBRATION_LOOP)
     add_pjm_dir(cal)
     cal.set_defaults(func=cmd_calibrate)
 
@@ -180,23 +192,26 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from agcctl.data.signal_stats import normality_tests
     from agcctl.data.synthetic import default_dataset, load_synthetic_params
 
+    era = cal.ERAS[args.era]
+    loop = era.loop_config(load_config(args.config) if args.config else None)
     check_outputs(*(args.figures / name for name in cal.FIGURES))  # fail before the fit
     if args.write_params:
         check_output(args.write_params)
-    real = cal.real_record(args.pjm_dir)
+    real = cal.real_record(args.pjm_dir, era=era)
     params = load_synthetic_params(args.params)
     if not args.no_fit:
         fit = cal.calibrate(real.stats, params, args.fit_days, args.fit_seed,
-                            args.max_evaluations)
+                            args.max_evaluations, era, loop)
         params = fit.params
         print(f"fit: {fit.evaluations} records of {args.fit_days} days (seed {args.fit_seed}), "
               f"objective {fit.start_objective:.4g} -> {fit.objective:.4g}")
         print("fitted: " + ", ".join(f"{name} = {getattr(params, name):g}"
                                      for name in cal.FITTED))
-    check = cal.surrogate_record(params, args.check_days, args.check_seed)
-    print(f"\nreal vs surrogate (PJM pre-2017 loop, {args.check_days} days, seed "
-          f"{args.check_seed}; objective {cal.objective(check.stats, real.stats):.4g})")
-    print(cal.format_report(real.stats, check.stats))
+    check = cal.surrogate_record(params, args.check_days, args.check_seed, loop)
+    print(f"\nreal vs surrogate (era {era.name}: PJM {era.law} loop, {args.check_days} days, "
+          f"seed {args.check_seed}; objective "
+          f"{cal.objective(check.stats, real.stats, era.statistics):.4g})")
+    print(cal.format_report(real.stats, check.stats, era))
     tests = normality_tests(default_dataset(params=params)["ace_mw"].to_numpy())
     print(f"\nnormality of the 45-day surrogate ACE: Jarque-Bera p = {tests['jarque_bera_p']:.3g}, "
           f"Lilliefors p = {tests['lilliefors_p']:.3g} (reject at p < 0.001: "

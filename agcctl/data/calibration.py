@@ -1,11 +1,12 @@
 """Calibration of the surrogate ACE generator against PJM's real regulation signals.
 
-The surrogate ACE drives the PJM controller (pre-2017 rule: unconditional neutrality over
-15 min, the rule in force for the March 2016 RegD days), and the statistics of the RegD
-and RegA it produces are compared with those of the real files
-(``docs/synthetic-data.md``). A few generator parameters are fitted by Nelder–Mead on a
-short simulated record with a fixed seed (common random numbers, so the objective is a
-deterministic function of the parameters).
+The surrogate ACE drives the PJM controller under the RegD law of an :class:`Era` (2016:
+the pre-2017 rule, unconditional neutrality over 15 min, in force for the March 2016 RegD
+days; 2020: the post-2017 conditional neutrality of the real July 2020 RegD days), and the
+statistics of the RegD and RegA it produces are compared with those of that era's real
+files (``docs/synthetic-data.md``). A few generator parameters are fitted by Nelder–Mead
+on a short simulated record with a fixed seed (common random numbers, so the objective is
+a deterministic function of the parameters).
 """
 
 from __future__ import annotations
@@ -42,17 +43,18 @@ from agcctl.errors import ConfigError
 from agcctl.model.loop import Plant, PlantState
 from agcctl.sim.simulate import simulate
 
-__all__ = ["ACF_LAGS_S", "CALIBRATION_CONFIG", "CalibrationResult", "FIGURES", "FITTED",
-           "PRE_2017_PJM", "RealRecord", "STATISTICS", "Statistic", "SurrogateRecord", "WARM_UP_S",
-           "WITHIN", "calibrate", "format_report", "objective", "real_record", "rega_statistics",
+__all__ = ["ACF_LAGS_S", "CALIBRATION_CONFIG", "CalibrationResult", "ERAS", "ERA_2016",
+           "ERA_2020", "Era", "FIGURES", "FITTED", "POST_2017_PJM", "PRE_2017_PJM", "RealRecord",
+           "STATISTICS", "Statistic", "SurrogateRecord", "WARM_UP_S", "WITHIN", "calibrate",
+           "era_statistics", "format_report", "objective", "real_record", "rega_statistics",
            "regd_statistics", "relative_error", "save_figures", "surrogate_record",
            "update_params_toml"]
 
 PRE_2017_PJM = PjmConfig(conditional=False, neutrality_horizon_s=900.0)
 """PJM RegD law before 9 Jan 2017: neutrality always on, over 15 minutes."""
 
-CALIBRATION_CONFIG = Config(name="calibration-pre-2017", pjm=PRE_2017_PJM)
-"""The loop the surrogate drives: default 400 MW RegA, 200 MW / 15 min BES, pre-2017 PJM."""
+POST_2017_PJM = PjmConfig()
+"""PJM RegD law since 9 Jan 2017: the project's default, conditional neutrality over 30 min."""
 
 WARM_UP_S = 3600.0
 """Simulated time discarded before the statistics (the loop starts at rest)."""
@@ -85,24 +87,111 @@ class Statistic:
 
 
 _BAND_NAMES = (">10 min", "10-2 min", "2 min-30 s", "30-4 s")
-STATISTICS: tuple[Statistic, ...] = (
-    Statistic("regd_mileage", "RegD hourly mileage, mean (2-s days 2016-03-01..07)", 2.0),
-    Statistic("regd_mileage_march", "RegD hourly mileage, mean (hourly file, March 2016)", 1.0),
-    Statistic("regd_mileage_std", "RegD hourly mileage, std across hours (2-s days)", 0.5),
-    Statistic("regd_std", "RegD/C_d standard deviation (2-s days)", 2.0),
-    Statistic("regd_kurtosis", "RegD/C_d excess kurtosis (2-s days)", 1.0),
-    Statistic("regd_at_limit", "RegD/C_d share of samples at +-1 (2-s days)", 1.0),
-    *(Statistic(f"regd_acf_{lag:g}s", f"RegD autocorrelation at {lag:g} s (2-s days)", 1.0)
-      for lag in ACF_LAGS_S),
-    *(Statistic(f"regd_psd_{i}", f"RegD power in periods {name} (p.u.^2, 2-s days)",
-                0.5 if i < 3 else 0.1)
-      for i, name in enumerate(_BAND_NAMES)),
-    Statistic("rega_mileage_march", "RegA hourly mileage, mean (hourly file, March 2016)", 0.25),
-    Statistic("rega_std", "RegA/C_a standard deviation (2017-08-01/02 16-24 h)", 0.25),
-    Statistic("rega_kurtosis", "RegA/C_a excess kurtosis (2017-08-01/02 16-24 h)", 0.0),
-    Statistic("rega_at_limit", "RegA/C_a share of samples at +-1 (2017-08-01/02 16-24 h)", 0.0),
-)
-"""Every statistic of the report, in report order."""
+_REGA_2017 = "2017-08-01/02 16-24 h"
+
+
+def era_statistics(regd_days: str, omit: Sequence[str] = ()) -> tuple[Statistic, ...]:
+    """The statistics of a report whose real RegD covers ``regd_days``, in report order.
+
+    Args:
+        regd_days: The real RegD days, for the labels (e.g. ``2016-03-01..07``).
+        omit: Keys left out (statistics without a real counterpart in the era).
+
+    Returns:
+        RegD mileage, distribution, autocorrelation and spectrum statistics, the hourly
+        mileage of PJM's March 2016 file and the RegA statistics of the 2017-08 record,
+        less ``omit``.
+
+    """
+    every = (
+        Statistic("regd_mileage", f"RegD hourly mileage, mean (2-s days {regd_days})", 2.0),
+        Statistic("regd_mileage_march", "RegD hourly mileage, mean (hourly file, March 2016)",
+                  1.0),
+        Statistic("regd_mileage_std", "RegD hourly mileage, std across hours (2-s days)", 0.5),
+        Statistic("regd_std", "RegD/C_d standard deviation (2-s days)", 2.0),
+        Statistic("regd_kurtosis", "RegD/C_d excess kurtosis (2-s days)", 1.0),
+        Statistic("regd_at_limit", "RegD/C_d share of samples at +-1 (2-s days)", 1.0),
+        *(Statistic(f"regd_acf_{lag:g}s", f"RegD autocorrelation at {lag:g} s (2-s days)", 1.0)
+          for lag in ACF_LAGS_S),
+        *(Statistic(f"regd_psd_{i}", f"RegD power in periods {name} (p.u.^2, 2-s days)",
+                    0.5 if i < 3 else 0.1)
+          for i, name in enumerate(_BAND_NAMES)),
+        Statistic("rega_mileage_march", "RegA hourly mileage, mean (hourly file, March 2016)",
+                  0.25),
+        Statistic("rega_mileage", f"RegA hourly mileage, mean ({_REGA_2017})", 0.0),
+        Statistic("rega_std", f"RegA/C_a standard deviation ({_REGA_2017})", 0.25),
+        Statistic("rega_kurtosis", f"RegA/C_a excess kurtosis ({_REGA_2017})", 0.0),
+        Statistic("rega_at_limit", f"RegA/C_a share of samples at +-1 ({_REGA_2017})", 0.0),
+    )
+    unknown = set(omit) - {s.key for s in every}
+    if unknown:
+        raise ValueError(f"unknown statistic(s) {', '.join(sorted(unknown))}")
+    return tuple(s for s in every if s.key not in omit)
+
+
+@dataclass(frozen=True)
+class Era:
+    """A period of PJM's RegD rule: the law the loop runs, its real record, its statistics.
+
+    Attributes:
+        name: What ``--era`` takes (the year of the real RegD days).
+        law: ``pre-2017`` or ``post-2017``, for the report.
+        pjm: The RegD law; its ``conditional`` and ``neutrality_horizon_s`` replace the
+            loop configuration's (:meth:`loop_config`).
+        regd_file: The real RegD file (:mod:`agcctl.data.pjm_files`).
+        regd_days: Its days, for labels.
+        hourly_month: Month of PJM's hourly mileage file (``HOURLY_MILEAGE``) that matches
+            the RegD days, or None where the file has none.
+        statistics: The compared statistics, in report order.
+        omitted: ``(key, why)`` of each statistic the era cannot compare (the report says).
+
+    """
+
+    name: str
+    law: str
+    pjm: PjmConfig
+    regd_file: str
+    regd_days: str
+    hourly_month: str | None
+    statistics: tuple[Statistic, ...]
+    omitted: tuple[tuple[str, str], ...]
+
+    def loop_config(self, cfg: Config | None = None) -> Config:
+        """The loop the surrogate drives: ``cfg`` (default sizes) under this era's law."""
+        cfg = cfg or Config(name=f"calibration-{self.law}")
+        return dataclasses.replace(cfg, pjm=dataclasses.replace(
+            cfg.pjm, conditional=self.pjm.conditional,
+            neutrality_horizon_s=self.pjm.neutrality_horizon_s))
+
+
+def _era(name: str, law: str, pjm: PjmConfig, regd_file: str, regd_days: str,
+         hourly_month: str | None, omitted: tuple[tuple[str, str], ...]) -> Era:
+    return Era(name, law, pjm, regd_file, regd_days, hourly_month,
+               era_statistics(regd_days, [key for key, _ in omitted]), omitted)
+
+
+ERA_2016 = _era(
+    "2016", "pre-2017", PRE_2017_PJM, pjm_files.REGD_2016, "2016-03-01..07", "2016-03",
+    (("rega_mileage", "the March 2016 hourly file gives RegA mileage of the RegD days' own "
+      "month (rega_mileage_march)"),))
+"""The March 2016 RegD week under the pre-2017 law (the calibration of data/synthetic.toml)."""
+
+ERA_2020 = _era(
+    "2020", "post-2017", POST_2017_PJM, pjm_files.REGD_2020, "2020-07-16/17/22", None,
+    (("regd_mileage_march", "PJM's hourly mileage file ends 2017-02: no hourly RegD "
+      "mileage of 2020 (regd_mileage, from the 2-s days, remains)"),
+     ("rega_mileage_march", "PJM's hourly mileage file ends 2017-02: no RegA mileage of "
+      "2020; rega_mileage of the 2017-08 RegA (post-2017, weight 0) is reported instead")))
+"""The July 2020 RegD days under the post-2017 conditional-neutrality law."""
+
+ERAS = {era.name: era for era in (ERA_2016, ERA_2020)}
+"""The eras by ``--era`` name."""
+
+CALIBRATION_CONFIG = ERA_2016.loop_config()
+"""The loop the surrogate drives: default 400 MW RegA, 200 MW / 15 min BES, pre-2017 PJM."""
+
+STATISTICS: tuple[Statistic, ...] = ERA_2016.statistics
+"""Every statistic of the 2016 report, in report order."""
 
 
 def _days(series: pd.Series) -> list[np.ndarray]:
@@ -111,7 +200,7 @@ def _days(series: pd.Series) -> list[np.ndarray]:
 
 
 def regd_statistics(regd: Sequence[np.ndarray], dt_s: float) -> dict[str, float]:
-    """The RegD statistics of :data:`STATISTICS` from per-day normalized segments."""
+    """The RegD statistics of :func:`era_statistics` from per-day normalized segments."""
     mileage = hourly_mileage(regd, int(round(SECONDS_PER_HOUR / dt_s)))
     dist = distribution(regd)
     lags = [int(round(lag / dt_s)) for lag in ACF_LAGS_S]
@@ -125,44 +214,57 @@ def regd_statistics(regd: Sequence[np.ndarray], dt_s: float) -> dict[str, float]
     return out
 
 
-def rega_statistics(rega: Sequence[np.ndarray]) -> dict[str, float]:
-    """The RegA distribution statistics from normalized segments."""
+def rega_statistics(rega: Sequence[np.ndarray], dt_s: float = 2.0) -> dict[str, float]:
+    """The RegA statistics (hourly mileage, distribution) from normalized segments."""
     dist = distribution(rega)
-    return {"rega_std": dist["std"], "rega_kurtosis": dist["kurtosis"],
-            "rega_at_limit": dist["at_limit"]}
+    mileage = hourly_mileage(rega, int(round(SECONDS_PER_HOUR / dt_s)))
+    return {"rega_mileage": float(mileage.mean()), "rega_std": dist["std"],
+            "rega_kurtosis": dist["kurtosis"], "rega_at_limit": dist["at_limit"]}
 
 
 @dataclass(frozen=True)
 class RealRecord:
-    """The real signals and statistics the surrogate is calibrated to."""
+    """The real signals and statistics the surrogate is calibrated to.
+
+    Attributes:
+        regd: Per-day normalized RegD of the era's real file.
+        rega: The normalized RegA segments of 2017-08.
+        stats: Every statistic of ``era.statistics``.
+        era: The era the record belongs to.
+
+    """
 
     regd: list[np.ndarray]
     rega: list[np.ndarray]
     stats: dict[str, float]
+    era: Era = ERA_2016
 
 
-def real_record(data_dir: str | Path | None = None, dt_s: float = 2.0) -> RealRecord:
-    """Read the real files and compute the target statistics.
+def real_record(data_dir: str | Path | None = None, dt_s: float = 2.0,
+                era: Era = ERA_2016) -> RealRecord:
+    """Read the real files of an era and compute the target statistics.
 
     Args:
         data_dir: Folder of the real PJM files; default :func:`agcctl.data.pjm_files.pjm_dir`.
         dt_s: Tick length (s).
+        era: Whose RegD days and hourly mileage (default the March 2016 week).
 
     Returns:
-        Per-day RegD segments of 2016-03-01 … 07, the RegA segments of 2017-08, and every
-        statistic of :data:`STATISTICS`.
+        Per-day RegD segments of the era's file, the RegA segments of 2017-08, and every
+        statistic of ``era.statistics``.
 
     Raises:
         DataError: If a real file is missing or invalid.
 
     """
-    regd = _days(pjm_files.read_regd(pjm_files.REGD_2016, data_dir))
+    regd = _days(pjm_files.read_regd(era.regd_file, data_dir))
     rega = _days(pjm_files.read_rega(pjm_files.REGA_2017, data_dir))
-    march = pjm_files.read_hourly_mileage(data_dir).loc["2016-03"].dropna()
-    stats = {**regd_statistics(regd, dt_s), **rega_statistics(rega),
-             "regd_mileage_march": float(march["regd_mileage"].mean()),
-             "rega_mileage_march": float(march["rega_mileage"].mean())}
-    return RealRecord(regd, rega, stats)
+    stats = {**regd_statistics(regd, dt_s), **rega_statistics(rega, dt_s)}
+    if era.hourly_month is not None:
+        month = pjm_files.read_hourly_mileage(data_dir).loc[era.hourly_month].dropna()
+        stats["regd_mileage_march"] = float(month["regd_mileage"].mean())
+        stats["rega_mileage_march"] = float(month["rega_mileage"].mean())
+    return RealRecord(regd, rega, {s.key: stats[s.key] for s in era.statistics}, era)
 
 
 @dataclass(frozen=True)
@@ -185,7 +287,8 @@ def surrogate_record(params: SyntheticAceParams, n_days: float, seed: int,
         cfg: Loop configuration (default :data:`CALIBRATION_CONFIG`).
 
     Returns:
-        Per-day segments and every statistic of :data:`STATISTICS`.
+        Per-day segments and every statistic of :func:`era_statistics` (the hourly-file
+        ones taken from the simulated hours).
 
     """
     dt = params.dt_s
@@ -197,10 +300,9 @@ def surrogate_record(params: SyntheticAceParams, n_days: float, seed: int,
                    PlantState.from_config(cfg))
     regd = (sim["regd"][warm:] / cfg.bes.power_mw).reshape(days, per_day)
     rega = (sim["rega"][warm:] / cfg.generator.capacity_mw).reshape(days, per_day)
-    stats = {**regd_statistics(list(regd), dt), **rega_statistics(list(rega))}
-    ticks_per_hour = int(round(SECONDS_PER_HOUR / dt))
+    stats = {**regd_statistics(list(regd), dt), **rega_statistics(list(rega), dt)}
     stats["regd_mileage_march"] = stats["regd_mileage"]
-    stats["rega_mileage_march"] = float(hourly_mileage(list(rega), ticks_per_hour).mean())
+    stats["rega_mileage_march"] = stats["rega_mileage"]
     return SurrogateRecord(list(regd), list(rega), stats)
 
 
@@ -209,10 +311,11 @@ def relative_error(surrogate: float, real: float) -> float:
     return (surrogate - real) / abs(real)
 
 
-def objective(surrogate: dict[str, float], real: dict[str, float]) -> float:
-    """Weighted sum of squared relative errors over :data:`STATISTICS`."""
+def objective(surrogate: dict[str, float], real: dict[str, float],
+              statistics: Sequence[Statistic] = STATISTICS) -> float:
+    """Weighted sum of squared relative errors over ``statistics`` (default 2016's)."""
     return sum(s.weight * relative_error(surrogate[s.key], real[s.key]) ** 2
-               for s in STATISTICS)
+               for s in statistics)
 
 
 @dataclass(frozen=True)
@@ -238,21 +341,25 @@ def _with(params: SyntheticAceParams, x: np.ndarray) -> SyntheticAceParams:
 
 
 def calibrate(real: dict[str, float], start: SyntheticAceParams, n_days: float = 3,
-              seed: int = 1, max_evaluations: int = 200) -> CalibrationResult:
+              seed: int = 1, max_evaluations: int = 200, era: Era = ERA_2016,
+              cfg: Config | None = None) -> CalibrationResult:
     """Fit :data:`FITTED` by Nelder–Mead in log space on one short record.
 
     Args:
-        real: Target statistics (:func:`real_record`).
+        real: Target statistics (:func:`real_record` of the same era).
         start: Starting parameters (the others stay as they are).
         n_days: Length of the fitting record (days).
         seed: Seed of the fitting record (the same for every evaluation).
         max_evaluations: Budget of simulated records.
+        era: The law the loop runs and the statistics of the objective.
+        cfg: Loop configuration the era's law is put into (default sizes and AGC).
 
     Returns:
         The fitted parameters and the objective before and after.
 
     """
     count = 0
+    loop = era.loop_config(cfg)
 
     def cost(x: np.ndarray) -> float:
         nonlocal count
@@ -261,7 +368,8 @@ def calibrate(real: dict[str, float], start: SyntheticAceParams, n_days: float =
             params = _with(start, x)
         except ValueError:  # a relation between fields is violated: outside the domain
             return 1e6
-        return objective(surrogate_record(params, n_days, seed).stats, real)
+        return objective(surrogate_record(params, n_days, seed, loop).stats, real,
+                         era.statistics)
 
     for name in FITTED:
         if getattr(start, name) <= 0:
@@ -281,19 +389,32 @@ def _rounded(params: SyntheticAceParams) -> SyntheticAceParams:
     return dataclasses.replace(params, **{n: float(f"{getattr(params, n):.4g}") for n in FITTED})
 
 
-def format_report(real: dict[str, float], surrogate: dict[str, float]) -> str:
-    """Side-by-side table: statistic, real, surrogate, relative error, within 15 %, weight."""
+def format_report(real: dict[str, float], surrogate: dict[str, float],
+                  era: Era = ERA_2016) -> str:
+    """Side-by-side table: statistic, real, surrogate, relative error, within 15 %, weight.
+
+    Args:
+        real: Real statistics of the era.
+        surrogate: Surrogate statistics.
+        era: Whose statistics are compared; its omitted ones are listed with the reason.
+
+    Returns:
+        The table, a line per omitted statistic, and last the count within :data:`WITHIN`.
+
+    """
+    statistics = era.statistics
     lines = [f"{'statistic':58s} {'real':>10s} {'surrogate':>10s} {'rel.err':>8s}  within "
              f"{WITHIN:.0%}  weight"]
     misses = []
-    for s in STATISTICS:
+    for s in statistics:
         err = relative_error(surrogate[s.key], real[s.key])
         ok = abs(err) <= WITHIN
         if not ok:
             misses.append(s.key)
         lines.append(f"{s.label:58s} {real[s.key]:10.4g} {surrogate[s.key]:10.4g} "
                      f"{err:+8.1%}  {'yes' if ok else 'NO':>9s}  {s.weight:6g}")
-    lines.append(f"{len(STATISTICS) - len(misses)} of {len(STATISTICS)} within "
+    lines += [f"not compared (era {era.name}): {key}: {why}" for key, why in era.omitted]
+    lines.append(f"{len(statistics) - len(misses)} of {len(statistics)} within "
                  f"{WITHIN:.0%}" + (f"; not: {', '.join(misses)}" if misses else ""))
     return "\n".join(lines)
 
@@ -310,7 +431,7 @@ def save_figures(real: RealRecord, surrogate: SurrogateRecord, out_dir: str | Pa
     or a signal the folder holds the previous three or the new three.
 
     Args:
-        real: Real record.
+        real: Real record (its era names the real RegD days).
         surrogate: Surrogate record.
         out_dir: Output folder (created).
         dt_s: Tick length (s).
@@ -326,12 +447,13 @@ def save_figures(real: RealRecord, surrogate: SurrogateRecord, out_dir: str | Pa
 
     out_dir = Path(out_dir)
     figures = {}
+    real_regd = f"real RegD {real.era.regd_days}"
 
     def save(fig, name: str) -> None:
         figures[name] = fig
 
     fig, ax = plt.subplots(figsize=(7, 4))
-    for label, rec in (("real RegD 2016-03", real), ("surrogate RegD", surrogate)):
+    for label, rec in ((real_regd, real), ("surrogate RegD", surrogate)):
         f, p = power_spectrum(rec.regd, dt_s)
         ax.loglog(f[1:], p[1:], label=label)
     ax.set(xlabel="frequency (Hz)", ylabel="PSD (p.u.$^2$/Hz)", title="RegD power spectrum")
@@ -347,13 +469,13 @@ def save_figures(real: RealRecord, surrogate: SurrogateRecord, out_dir: str | Pa
         ax.set(yscale="log", xlabel=f"{'RegD/C_d' if name == 'regd' else 'RegA/C_a'}",
                ylabel="density")
         ax.legend()
-    axes[0].set_title("RegD (real: 2016-03-01..07)")
-    axes[1].set_title("RegA (real: 2017-08-01/02, 16-24 h)")
+    axes[0].set_title(f"RegD (real: {real.era.regd_days})")
+    axes[1].set_title(f"RegA (real: {_REGA_2017})")
     save(fig, "histogram.png")
 
     fig, ax = plt.subplots(figsize=(7, 4))
     lags = np.arange(0, 451, 5)
-    for label, rec in (("real RegD 2016-03", real), ("surrogate RegD", surrogate)):
+    for label, rec in ((real_regd, real), ("surrogate RegD", surrogate)):
         ax.plot(lags * dt_s, autocorrelation(rec.regd, lags), label=label)
     ax.set(xlabel="lag (s)", ylabel="autocorrelation", title="RegD autocorrelation")
     ax.axhline(0.0, color="0.7", lw=0.8)
