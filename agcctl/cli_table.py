@@ -141,8 +141,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     tb = sub.add_parser(
         "table", help="the performance table of paper Table I for the six sizes",
         description="Tune w_e, train f_SoC (or load cached tables) and run PJM, LQR and "
-        "Proposed on the test split for every size; print the table beside the paper's, "
-        "write CSV, Markdown and JSON, and the figures.",
+        "Proposed on the test split for every size, and the LQR and Proposed designed for the "
+        "2-s loop; print the table beside the paper's, write CSV, Markdown and JSON, and the "
+        "figures.",
     )
     _add_profile(tb)
     _add_sizes(tb)
@@ -150,6 +151,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     _add_weights(tb)
     tb.add_argument("--no-tune", action="store_true",
                     help="use each config's training.soc_weight instead of tuning")
+    tb.add_argument("--no-designed", action="store_true",
+                    help="leave out the columns of the controllers designed for the 2-s loop "
+                    "(lqr_designed, proposed_designed; docs/training.md)")
     tb.add_argument("--cache", metavar="DIR", type=Path, default=None,
                     help=f"cache of tuning results and tables (default {default_cache_dir()})")
     tb.add_argument("--no-cache", action="store_true", help="recompute everything")
@@ -277,15 +281,15 @@ def _configs(sizes: str | None) -> list[Config]:
 
 def _table_run(args: argparse.Namespace, profile: Profile, configs: list[Config],
                cache_dir: Path | None, tune: bool, grid: list[float] | None,
-               data: SplitData, extra_columns: Mapping[str, ColumnFn] | None = None
-               ) -> TableRun:
+               data: SplitData, extra_columns: Mapping[str, ColumnFn] | None = None,
+               design: bool = True) -> TableRun:
     """Connect, check that every size fits its window, then run."""
     with _executing(args) as executor:
         for cfg in configs:
             window_starts(data.train.values.size, cfg.training.window_ticks, 1)
         return run_table(configs, data, profile, cache_dir=cache_dir, executor=executor,
                          tune=tune, grid=grid, extra_columns=extra_columns,
-                         progress=progress_enabled(not args.no_progress))
+                         progress=progress_enabled(not args.no_progress), design=design)
 
 
 def _table_data(args: argparse.Namespace, profile: Profile) -> dict[str, SplitData]:
@@ -349,7 +353,7 @@ def cmd_table(args: argparse.Namespace) -> int:
         for name, data in datasets.items():
             started = time.perf_counter()
             run = _table_run(args, profile, configs, cache_dir, not args.no_tune, grid, data,
-                             mpc)
+                             mpc, not args.no_designed)
             _report_table(args, run, trace_cfg, out / name, time.perf_counter() - started,
                           None if args.no_cache else cache_dir)
     return 0
@@ -372,6 +376,9 @@ def _report_table(args: argparse.Namespace, run: TableRun, trace_cfg: Config, ou
             figures.append(plot_regret(run.sizes, stage / "regret.png"))
         for size in run.sizes:
             save_table(stage / "tables" / f"{size.cfg.name}.npz", size.table)
+            if size.designed_table is not None:  # trained at the designed K^D_p, K^D_I
+                save_table(stage / "tables" / f"{size.cfg.name}-designed.npz",
+                           size.designed_table)
         paths = write_reports(document, stage)
     figures = [out / p.relative_to(stage) for p in figures]
     paths = [out / p.relative_to(stage) for p in paths]

@@ -368,6 +368,10 @@ def _weight_grid(value: list) -> bool:
     return len(value) > 0 and all(SOC_WEIGHT.contains(v) for v in value)
 
 
+def _gain_grid(value: list) -> bool:
+    return len(value) > 0 and all(GAIN.contains(v) for v in value)
+
+
 @dataclass(frozen=True)
 class TrainingConfig:
     """Best-hindsight training of the lookup table (paper §III, docs/training.md)."""
@@ -420,6 +424,18 @@ class TrainingConfig:
     )
     tune_stride: int = config_field(
         60, "ticks", "distance between window starts while tuning w_e", STRIDE
+    )
+    gain_kp_grid: tuple = config_field(
+        (0.25, 0.5, 0.75, 1.0), "1", "K^D_p candidates of the gains designed for the 2-s loop",
+        _gain_grid, f"a non-empty list of numbers >= 0 up to {_show_number(GAIN_MAX)}",
+    )
+    gain_ki_grid: tuple = config_field(
+        (0.4, 0.8), "1/min", "K^D_I candidates of the gains designed for the 2-s loop",
+        _gain_grid, f"a non-empty list of numbers >= 0 up to {_show_number(GAIN_MAX)}",
+    )
+    max_fast_radius: float = config_field(
+        0.9, "1", "largest |z| of the tick-rate poles a designed candidate may have",
+        Range(0, 1, low_open=True),
     )
 
 

@@ -52,7 +52,14 @@ def test_table_writes_reports_figures_and_reuses_the_cache(ace_file, tmp_path, c
     rows = document["rows"]
     assert [r["size"] for r in rows] == SIZES.split(",")
     for row in rows:
-        assert set(row["metrics"]) == {"proposed", "lqr", "pjm"}
+        assert set(row["metrics"]) == {"proposed", "lqr", "pjm", "lqr_designed",
+                                       "proposed_designed"}
+        designed = row["designed"]
+        chosen = next(p for p in designed["points"] if (p["kp"], p["ki_per_min"], p[
+            "soc_weight"]) == (designed["kp"], designed["ki_per_min"], designed["soc_weight"]))
+        assert chosen["stable"] and chosen["fast_radius"] <= 0.9 < max(
+            p["fast_radius"] for p in designed["points"])  # K^D_p = 1 is refused
+        assert designed["trainings"] == sum(p["trained"] for p in designed["points"])
         assert row["soc_weight"] in (10.0, 100.0)
         assert row["tuning"]["chosen"] == row["soc_weight"]
         ace = row["metrics"]
@@ -70,6 +77,9 @@ def test_table_writes_reports_figures_and_reuses_the_cache(ace_file, tmp_path, c
     cfg = load_config("size-400mw-15min")
     table = load_table(out / "tables" / "size-400mw-15min.npz", cfg.lookup.bins, cfg)
     assert table.tolist() == rows[1]["f_soc"]
+    designed = read_table_file(out / "tables" / "size-400mw-15min-designed.npz")
+    assert designed.f_soc.tolist() == rows[1]["designed_f_soc"]
+    assert designed.metadata["compatibility"]["lookup.kp"] == rows[1]["designed"]["kp"]
 
     again = tmp_path / "again"
     assert main(["table", *small_run(ace_file, "--out", str(again), "--cache", str(cache))]) == 0
@@ -78,10 +88,12 @@ def test_table_writes_reports_figures_and_reuses_the_cache(ace_file, tmp_path, c
 
     # a damaged cache entry is recomputed, to the same numbers
     damaged = sorted(cache.glob("table-size-400mw-15min-*.npz"))
-    assert len(damaged) == 1
-    damaged[0].write_bytes(b"truncated")
-    for entry in cache.glob("tuning-size-400mw-15min-*.json"):
-        entry.write_text("{")
+    assert len(damaged) == 2  # at the paper's gains and at the designed ones
+    for entry in damaged:
+        entry.write_bytes(b"truncated")
+    for kind in ("tuning", "gains"):
+        for entry in cache.glob(f"{kind}-size-400mw-15min-*.json"):
+            entry.write_text("{")
     assert main(["table", *small_run(ace_file, "--out", str(again), "--cache", str(cache))]) == 0
     assert cache_line(capsys).endswith(": size-200mw-15min")
     assert json.loads((again / "table.json").read_text())["rows"] == rows

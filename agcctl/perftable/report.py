@@ -65,6 +65,9 @@ def table_rows(run: TableRun) -> list[dict[str, Any]]:
             "f_soc": [float(v) for v in size.table.f_soc],
             "thin_bins": int(size.table.metadata.get("thin_bins", 0)),
             "tuning": None if size.tuning is None else size.tuning.to_dict(),
+            **({} if size.designed is None else {
+                "designed": size.designed.to_dict(),
+                "designed_f_soc": [float(v) for v in size.designed_table.f_soc]}),
         })
     return rows
 

@@ -6,16 +6,24 @@ the test split from the config's initial state. Tuning results and tables are ca
 disk, keyed on the config values they depend on, the training settings, the training
 data's fingerprint and the code version, so a repeated run only evaluates.
 
+With ``design`` (the default of ``agcctl table``) two more columns run controllers designed
+for the 2-s loop: ``lqr_designed`` (``lqr.gain_source = "loop"``, ``control.dlqr`` on the
+simulator's own loop, :mod:`agcctl.lqr_design`) and ``proposed_designed`` (K^D_p, K^D_I and w_e
+chosen together under a bound on the tick-rate poles, :mod:`agcctl.training.gains`, with a
+table trained at those gains).
+
 Further columns (e.g. a hindsight MPC bound) plug in as :data:`ColumnFn` callables.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -36,6 +44,7 @@ from agcctl.model.loop import Plant, PlantState
 from agcctl.parallel import Executor, LocalExecutor
 from agcctl.perftable.profiles import Profile, SplitData
 from agcctl.sim.simulate import simulate_fast
+from agcctl.training.gains import GainTuning, tune_gains, with_lookup_gains
 from agcctl.training.train import (
     TrainedTable,
     code_version,
@@ -45,8 +54,8 @@ from agcctl.training.train import (
 )
 from agcctl.training.tuning import TuningResult, check_grid, tune_soc_weight
 
-__all__ = ["BUILTIN_COLUMNS", "ColumnFn", "SizeResult", "TableCache", "TableRun",
-           "default_cache_dir", "run_size", "run_table", "test_metrics"]
+__all__ = ["BUILTIN_COLUMNS", "ColumnFn", "DESIGNED_COLUMNS", "SizeResult", "TableCache",
+           "TableRun", "default_cache_dir", "run_size", "run_table", "test_metrics"]
 
 ColumnFn = Callable[[Config, np.ndarray, float, np.ndarray], Mapping[str, float]]
 """An extra table column: ``fn(cfg, test_ace, soc_weight, f_soc) -> metrics`` with at least
@@ -56,6 +65,9 @@ trained table."""
 
 BUILTIN_COLUMNS = {"proposed": "lookup", "lqr": "lqr", "pjm": "pjm"}
 """Table columns of the built-in controllers: column name -> controller name."""
+
+DESIGNED_COLUMNS = {"lqr_designed": "lqr", "proposed_designed": "lookup"}
+"""Columns of the controllers designed for the 2-s loop: column name -> controller name."""
 
 
 def default_cache_dir() -> Path:
@@ -75,6 +87,8 @@ class SizeResult:
         metrics: Test-split metrics per column.
         cached: Whether the table came from the cache.
         seconds: Wall time spent on this size.
+        designed: The search of the designed gains (None without the designed columns).
+        designed_table: The f_SoC table trained at the designed gains.
 
     """
 
@@ -85,6 +99,8 @@ class SizeResult:
     metrics: dict[str, dict[str, float]]
     cached: bool
     seconds: float
+    designed: GainTuning | None = None
+    designed_table: TableFile | None = None
 
 
 @dataclass
@@ -153,10 +169,15 @@ class TableCache:
     def tuning(self, cfg: Config, settings: dict, w: np.ndarray,
                compute: Callable[[], TuningResult]) -> TuningResult:
         """The cached tuning result, or ``compute()`` (then stored)."""
-        path = self._path("tuning", cfg, self.key("tuning", cfg, settings, w), ".json")
+        return self.search("tuning", TuningResult, cfg, settings, w, compute)
+
+    def search(self, kind: str, result_type: type, cfg: Config, settings: dict,
+               w: np.ndarray, compute: Callable[[], Any]) -> Any:
+        """A cached search result of ``kind`` (``to_dict``/``from_dict``), or ``compute()``."""
+        path = self._path(kind, cfg, self.key(kind, cfg, settings, w), ".json")
         if path is not None and path.is_file():
             try:
-                return TuningResult.from_dict(json.loads(path.read_text(encoding="utf-8")))
+                return result_type.from_dict(json.loads(path.read_text(encoding="utf-8")))
             except (OSError, ValueError, KeyError, TypeError):
                 pass  # an unreadable entry is recomputed and overwritten
         result = compute()
@@ -182,10 +203,36 @@ class TableCache:
         return trained.table_file(), False
 
 
+def _designed(cfg: Config, data: SplitData, profile: Profile, cache: TableCache,
+              executor: Executor, grid: Sequence[float] | None, progress: bool
+              ) -> tuple[GainTuning, TableFile, dict[str, dict[str, float]]]:
+    """The designed gains, their table and the two designed columns' test metrics."""
+    w_train, test_pieces = data.train.values, data.test.pieces()
+    train_cfg = cfg.training
+    weights = check_grid(train_cfg.soc_weight_grid if grid is None else grid)
+    stride = train_cfg.tune_stride if profile.tune_stride is None else profile.tune_stride
+    settings = {**training_settings(cfg, None, stride), "soc_weight_grid": weights}
+    gains = cache.search("gains", GainTuning, cfg, settings, w_train, lambda: tune_gains(
+        cfg, w_train, kp_grid=train_cfg.gain_kp_grid, ki_grid=train_cfg.gain_ki_grid,
+        soc_weights=weights, stride=stride, max_fast_radius=train_cfg.max_fast_radius,
+        executor=executor, progress=progress))
+    designed = with_lookup_gains(cfg, gains.kp, gains.ki_per_min)
+    table, _ = cache.table(designed, training_settings(designed, gains.soc_weight,
+                                                       profile.stride), w_train,
+                           lambda: train(designed, w_train, soc_weight=gains.soc_weight,
+                                         stride=profile.stride, executor=executor,
+                                         progress=progress, data_source=data.train.source))
+    lqr = dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, gain_source="loop"))
+    metrics = {"lqr_designed": test_metrics(lqr, test_pieces, "lqr"),
+               "proposed_designed": test_metrics(designed, test_pieces, "lookup",
+                                                 table.f_soc)}
+    return gains, table, metrics
+
+
 def run_size(cfg: Config, data: SplitData, profile: Profile, cache: TableCache,
              executor: Executor, *, tune: bool = True, grid: Sequence[float] | None = None,
              extra_columns: Mapping[str, ColumnFn] | None = None,
-             progress: bool = False) -> SizeResult:
+             progress: bool = False, design: bool = False) -> SizeResult:
     """Tune w_e, train the table and evaluate every column for one storage size.
 
     Args:
@@ -198,6 +245,8 @@ def run_size(cfg: Config, data: SplitData, profile: Profile, cache: TableCache,
         grid: w_e grid; None means ``training.soc_weight_grid``.
         extra_columns: Further columns by name.
         progress: Show progress bars.
+        design: Add the columns of the controllers designed for the 2-s loop
+            (:data:`DESIGNED_COLUMNS`).
 
     Returns:
         The size's row of the table.
@@ -222,18 +271,23 @@ def run_size(cfg: Config, data: SplitData, profile: Profile, cache: TableCache,
     metrics = {column: test_metrics(cfg, test_pieces, controller,
                                     table.f_soc if controller == "lookup" else None)
                for column, controller in BUILTIN_COLUMNS.items()}
+    gains = designed_table = None
+    if design:
+        gains, designed_table, designed_metrics = _designed(cfg, data, profile, cache,
+                                                            executor, grid, progress)
+        metrics.update(designed_metrics)
     for column, fn in (extra_columns or {}).items():
         metrics[column] = {k: float(v) for k, v in
                            fn(cfg, test_pieces[0], float(soc_weight), table.f_soc).items()}
     return SizeResult(cfg, float(soc_weight), tuning, table, metrics, cached,
-                      time.perf_counter() - started)
+                      time.perf_counter() - started, gains, designed_table)
 
 
 def run_table(configs: Sequence[Config], data: SplitData, profile: Profile, *,
               cache_dir: str | Path | None = None, executor: Executor | None = None,
               tune: bool = True, grid: Sequence[float] | None = None,
               extra_columns: Mapping[str, ColumnFn] | None = None,
-              progress: bool = False) -> TableRun:
+              progress: bool = False, design: bool = False) -> TableRun:
     """Run :func:`run_size` for every configuration, in order.
 
     Args:
@@ -246,6 +300,7 @@ def run_table(configs: Sequence[Config], data: SplitData, profile: Profile, *,
         grid: w_e grid for every size; None means each config's.
         extra_columns: Further columns by name (see :data:`ColumnFn`).
         progress: Show progress bars.
+        design: Add the designed columns (:data:`DESIGNED_COLUMNS`).
 
     Returns:
         The run with one :class:`SizeResult` per configuration.
@@ -256,5 +311,6 @@ def run_table(configs: Sequence[Config], data: SplitData, profile: Profile, *,
     run = TableRun(profile, data)
     for cfg in configs:
         run.sizes.append(run_size(cfg, data, profile, cache, executor, tune=tune, grid=grid,
-                                  extra_columns=extra_columns, progress=progress))
+                                  extra_columns=extra_columns, progress=progress,
+                                  design=design))
     return run
