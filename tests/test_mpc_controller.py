@@ -4,7 +4,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from conftest import synthetic_w
+from conftest import DYNAMICS, synthetic_w, with_dynamics
 
 from agcctl.config import Config
 from agcctl.controllers import Controller, Observation, build_controller
@@ -43,6 +43,17 @@ def test_beats_every_causal_controller_on_its_own_objective(run, w):
     assert len(run.result) == TICKS
     for name, row in regrets(mpc_cfg(), w, run).items():
         assert row["regret"] > 0, name
+
+
+def test_with_the_loops_response_dynamics_it_still_beats_every_causal_controller(w):
+    cfg = with_dynamics(mpc_cfg(time_budget_s=60.0), *DYNAMICS["filter+lag"])
+    run = simulate_mpc(cfg, w, TICKS)
+    c = run.stats.counts
+    assert c["solve_failures"] == 0 and c["fallback_pjm_moves"] == 0
+    for name, row in regrets(cfg, w, run).items():
+        assert row["regret"] > 0, name
+    # the commands (not the lagged deliveries) are bounded by C_d, to the solver tolerance
+    assert abs(run.result["regd"]).max() <= cfg.bes.power_mw * (1 + 1e-4)
 
 
 def test_counts_solves_and_keeps_plans_complementary(run):

@@ -5,12 +5,12 @@ import dataclasses
 import cvxpy as cp
 import numpy as np
 import pytest
-from conftest import synthetic_w
+from conftest import DYNAMICS, synthetic_w, with_dynamics
 
 from agcctl.config import Config
 from agcctl.controllers import Observation, PjmController
 from agcctl.errors import AgcctlError
-from agcctl.model.agc import integrator_step
+from agcctl.model.agc import integrator_step, measure
 from agcctl.model.loop import Plant, PlantState
 from agcctl.model.plant import generator_step
 from agcctl.mpc.model import MpcModel
@@ -28,30 +28,35 @@ def no_deadband(cfg: Config) -> Config:
 
 
 def known_at_tick0(cfg, plant, state, w, rega_filter):
-    """RegA[0], Pg[1] and I[1] (model's) at tick 0, from the plant's own functions."""
-    obs = Observation(w[0] + state.pg + state.pe, state.integral, state.soc, state.pg,
-                      state.pe)
+    """Observation, RegA[0], Pg[1] and I[1] (model's) at tick 0, from the plant's functions."""
+    seen = measure(w[0] + state.pg + state.pe, state.ace_seen, plant.agc)
+    obs = Observation(seen, state.integral, state.soc, state.pg, state.pe)
     shared = PjmController.from_config(cfg, plant.agc)
     shared.reset({"rega": rega_filter})
     rega, _ = shared.step(obs)
     pg1, _ = generator_step(state.pg, state.setpoint, rega, plant.gen)
     i1 = integrator_step(state.integral, obs.p_ace, rega, 0.0, pg1, 0.0, plant.agc)
-    return rega, pg1, i1
+    return obs, rega, pg1, i1
 
 
-def model_prediction(cfg, w, regd, state, rega_filter=0.0, clips=True):
-    """Fix the plan in the model and solve its equalities for the predicted states."""
+def model_prediction(cfg, w, regd, state, rega_filter=0.0, clips=True, delivered=None):
+    """Fix the plan in the model and solve its equalities for the predicted states.
+
+    ``delivered`` is the BES's Pe[1 … N] for the plan (the model's decisions); None: RegD.
+    """
     plant = Plant.from_config(cfg)
     model = MpcModel(plant, N, 60.0)
     qp = CompiledQp(model.problem, OsqpSettings())
-    rega0, pg1, i1 = known_at_tick0(cfg, plant, state, w, rega_filter)
-    model.set_inputs(w[1:N + 1], pg1, i1, rega0, state.soc)
-    model.set_directions(regd >= 0)
+    obs, rega0, pg1, i1 = known_at_tick0(cfg, plant, state, w, rega_filter)
+    model.set_inputs(w[1:N + 1], pg1, i1, rega0, state.soc, obs.p_ace, state.pe)
+    pe = regd if delivered is None else delivered
+    model.set_directions(pe >= 0)
     if clips:
-        model.set_clips(*ClipPattern(plant)(regd, w[1:N + 1], pg1, state.soc, i1, rega0))
+        model.set_clips(*ClipPattern(plant)(regd, w[1:N + 1], pg1, state.soc, i1, rega0,
+                                            obs.p_ace, state.pe))
     x = np.zeros(qp.n)
     base = plant.bes.power_mw
-    for var, part in ((model.p_d, np.maximum(regd, 0)), (model.p_c, np.maximum(-regd, 0))):
+    for var, part in ((model.p_d, np.maximum(pe, 0)), (model.p_c, np.maximum(-pe, 0))):
         col, _ = qp._columns[var.id]
         x[col:col + N] = part / base
     x = qp.complete(list(model.decisions), x, model.values)
@@ -75,20 +80,29 @@ def compare(pred, sim):
     np.testing.assert_allclose(pred.integral, sim["integral"][1:N], rtol=0, atol=1e-9)
 
 
-def test_model_equals_plant_where_no_nonlinearity_is_active(cfg):
-    cfg = no_deadband(cfg)
+def delivered_by(sim):
+    """Pe[1 … N] the simulated BES delivered."""
+    return np.append(sim["pe"][1:], sim.final.pe)
+
+
+@pytest.mark.parametrize("dynamics", list(DYNAMICS))
+def test_model_equals_plant_where_no_nonlinearity_is_active(dynamics):
+    cfg = no_deadband(with_dynamics(Config(), *DYNAMICS[dynamics]))
     w = 60.0 * np.sin(np.arange(N + 2) / 7.0)
     regd = 40.0 * np.cos(np.arange(N) / 5.0)
-    state = PlantState.from_config(cfg)
+    state = dataclasses.replace(PlantState.from_config(cfg), pe=15.0, ace_seen=-30.0)
     sim = simulated(cfg, w, regd, state)
-    pred, plant = model_prediction(cfg, w, regd, state, clips=False)
+    pred, plant = model_prediction(cfg, w, regd, state, clips=False,
+                                   delivered=delivered_by(sim))
     assert np.max(np.abs(sim["rega"])) < plant.gen.capacity_mw
     assert np.max(np.abs(np.diff(sim["pg"]))) < plant.gen.ramp_mw_per_tick
     compare(pred, sim)
+    np.testing.assert_allclose(pred.regd, regd, rtol=0, atol=1e-9)  # the commands behind Pe
 
 
-def test_model_with_clip_pattern_equals_plant_when_clips_bind(cfg):
-    cfg = no_deadband(cfg)
+@pytest.mark.parametrize("dynamics", list(DYNAMICS))
+def test_model_with_clip_pattern_equals_plant_when_clips_bind(dynamics):
+    cfg = no_deadband(with_dynamics(Config(), *DYNAMICS[dynamics]))
     # wound-up integrator and a large ACE: RegA saturates at −C_a and Pg ramps down
     w = np.full(N + 2, 900.0)
     regd = np.full(N, -150.0)
@@ -98,9 +112,11 @@ def test_model_with_clip_pattern_equals_plant_when_clips_bind(cfg):
     plant = Plant.from_config(cfg)
     assert np.sum(np.abs(sim["rega"]) >= plant.gen.capacity_mw) > N // 2
     assert np.sum(np.abs(np.diff(sim["pg"])) >= plant.gen.ramp_mw_per_tick - 1e-9) > N // 2
-    pred, _ = model_prediction(cfg, w, regd, state, rega_filter=-398.0)
+    pe = delivered_by(sim)
+    pred, _ = model_prediction(cfg, w, regd, state, rega_filter=-398.0, delivered=pe)
     compare(pred, sim)
-    unclipped, _ = model_prediction(cfg, w, regd, state, rega_filter=-398.0, clips=False)
+    unclipped, _ = model_prediction(cfg, w, regd, state, rega_filter=-398.0, clips=False,
+                                    delivered=pe)
     assert np.max(np.abs(unclipped.pg - pred.pg)) > 1.0
 
 

@@ -9,7 +9,7 @@ from hostile_support import assert_one_line, run_cli
 
 from agcctl.config import Config
 from agcctl.controllers import build_controller
-from agcctl.errors import AgcctlError, ConfigError
+from agcctl.errors import ConfigError
 from agcctl.lqr_design import design_gain
 from agcctl.model.agc import measure
 from agcctl.model.loop import Plant, PlantState
@@ -62,13 +62,7 @@ def test_the_controllers_see_the_filtered_ace_the_metrics_the_raw_one():
     assert run.final.ace_seen != 0.0
 
 
-def test_the_mpc_and_the_loop_lqr_design_refuse_a_response_they_do_not_model():
-    from agcctl.mpc.controller import MpcController
-    from agcctl.mpc.forecast import HindsightForecast
-
-    cfg = with_dynamics(Config(), 20.0, 0.0)
-    with pytest.raises(AgcctlError, match=r"^mpc: agc.ace_filter_time_constant_s = 20.0: "):
-        MpcController(cfg, HindsightForecast(np.zeros(2000)))
+def test_the_loop_lqr_design_refuses_a_response_it_does_not_model():
     with pytest.raises(ConfigError, match=r"^default: bes.response_time_constant_s = 3.0: lqr"):
         design_gain(with_dynamics(Config(), 0.0, 3.0), "loop")
 

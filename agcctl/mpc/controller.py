@@ -167,22 +167,15 @@ class MpcController:
             and clip pattern from; None takes them from the convex relaxation.
 
     Raises:
-        AgcctlError: If w_e is negative, ``initial_regd`` is not N finite values, or the
-            loop has an ACE filter or a BES response lag (the MPC's model has neither).
+        AgcctlError: If w_e is negative or ``initial_regd`` is not N finite values.
     """
 
     name = "mpc"
-    state_names = ("tick", "setpoint", "rega", "regd_fast", "regd_energy")
+    state_names = ("tick", "setpoint", "ace_seen", "rega", "regd_fast", "regd_energy")
 
     def __init__(self, cfg: Config, forecast: HindsightForecast,
                  soc_weight: float | None = None, initial_regd: np.ndarray | None = None
                  ) -> None:
-        dynamic = [f"{key} = {value!r}" for key, value in (
-            ("agc.ace_filter_time_constant_s", cfg.agc.ace_filter_time_constant_s),
-            ("bes.response_time_constant_s", cfg.bes.response_time_constant_s)) if value]
-        if dynamic:
-            raise AgcctlError(f"mpc: {', '.join(dynamic)}: the MPC's model has no ACE filter "
-                              "or BES response lag; set them to 0 for the MPC")
         self.cfg = cfg
         self.plant = Plant.from_config(cfg)
         self.forecast = forecast
@@ -222,6 +215,7 @@ class MpcController:
                              f"{list(self.state_names)}")
         self._tick = int(values.get("tick", 0))
         self._setpoint = float(values.get("setpoint", 0.0))
+        self._seen = float(values.get("ace_seen", 0.0))  # P̃_ace[k−1]: checks the observation
         self._pjm.reset({k: values[k] for k in ("rega", "regd_fast", "regd_energy")
                          if k in values})
         self._plan: Prediction | None = None
@@ -231,7 +225,8 @@ class MpcController:
 
     def state(self) -> dict[str, float]:
         """Return the tick index, the setpoint and the RegA/PJM filter states."""
-        return {"tick": float(self._tick), "setpoint": self._setpoint, **self._pjm.state()}
+        return {"tick": float(self._tick), "setpoint": self._setpoint, "ace_seen": self._seen,
+                **self._pjm.state()}
 
     def step(self, obs: Observation) -> tuple[float, float]:
         """Compute ``(RegA[k], RegD[k])`` for the current tick k and advance k.
@@ -251,7 +246,7 @@ class MpcController:
                                                 obs.p_ace, rega, 0.0, 0.0, self.plant)
         replanned = None
         if self._plan is None or self._plan_age >= self.cfg.mpc.replan_ticks:
-            replanned = self._replan(k, obs.soc, pg1, integral1, rega, start)
+            replanned = self._replan(k, obs, pg1, integral1, rega, start)
         if self._plan is not None and self._plan_age < self.horizon:
             regd = float(self._plan.regd[self._plan_age])
             if replanned is False:
@@ -286,14 +281,17 @@ class MpcController:
             raise AgcctlError(f"mpc: tick {k} is past the forecast's last tick "
                               f"{len(self.forecast) - 1}")
         w = self.forecast.at(k)
-        seen = obs.p_ace - obs.pg - obs.pe
+        gamma, last = self.plant.agc.ace_gamma, self._seen
+        self._seen = obs.p_ace
+        p_ace = obs.p_ace if gamma == 1.0 else last + (obs.p_ace - last) / gamma  # unfiltered
+        seen = p_ace - obs.pg - obs.pe
         if abs(seen - w) > ALIGNMENT_TOL_MW + 1e-12 * abs(w):
             raise AgcctlError(
                 f"mpc: observation does not match the forecast at tick {k}: P_ace − Pg − Pe "
                 f"= {seen!r} MW but w[{k}] = {w!r} MW (is the forecast aligned with the "
                 "loop, and does the observation carry pg and pe?)")
 
-    def _replan(self, k: int, soc: float, pg1: float, integral1: float, rega0: float,
+    def _replan(self, k: int, obs: Observation, pg1: float, integral1: float, rega0: float,
                 start: float) -> bool:
         """Solve for a new plan; keep the last good one if the solves fail or time out.
 
@@ -304,7 +302,8 @@ class MpcController:
         stats.counts["replans"] += 1
         model = self.model
         w = self.forecast.window(k, self.horizon)
-        model.set_inputs(w, pg1, integral1, rega0, soc)
+        soc = obs.soc
+        model.set_inputs(w, pg1, integral1, rega0, soc, obs.p_ace, obs.pe)
         mpc = self.cfg.mpc
         first = self._discharging is None
         if first and self.initial_regd is not None:
@@ -329,7 +328,8 @@ class MpcController:
         for _ in range(passes):
             if made and time.perf_counter() - start >= mpc.time_budget_s:
                 break
-            new_clips = self._clips(regd_guess, w, pg1, soc, integral1, rega0)
+            new_clips = self._clips(regd_guess, w, pg1, soc, integral1, rega0, obs.p_ace,
+                                    obs.pe)
             model.set_clips(*new_clips)
             model.set_directions(discharging)
             plan = self._solve(start)
