@@ -25,7 +25,7 @@ from agcctl.config import Config
 from agcctl.errors import ConfigError
 
 __all__ = ["DESIGN_KEYS", "DESIGN_METHODS", "STATE_NAMES", "controller_gain", "delayed",
-           "design_gain", "design_matrices", "loop_gain"]
+           "design_gain", "design_matrices", "loop_gain", "refuse_responses"]
 
 STATE_NAMES = ("p_ace", "rega", "ki_integral", "e")
 """Names of the LQR state vector's entries."""
@@ -89,7 +89,9 @@ def design_gain(cfg: Config, method: str = "lqr") -> np.ndarray:
         ValueError: If ``method`` is unknown.
         ConfigError: If the design has no finite solution (a singular or overflowing
             Riccati equation, e.g. with ``lqr.design_ki_per_s = 0``), naming the keys the
-            design is made of (:data:`DESIGN_KEYS`).
+            design is made of (:data:`DESIGN_KEYS`), or if a 2-s design (``"sampled"``,
+            ``"loop"``) is asked for a loop with an ACE filter or a BES response lag
+            (:func:`refuse_responses`).
 
     """
     import control  # imported here: it is slow to import and only design needs it
@@ -98,6 +100,8 @@ def design_gain(cfg: Config, method: str = "lqr") -> np.ndarray:
     if method not in DESIGN_METHODS:
         raise ValueError(f"unknown LQR design method {method!r}; expected one of "
                          + ", ".join(map(repr, DESIGN_METHODS)))
+    if method in ("sampled", "loop"):
+        refuse_responses(cfg, method)
     a, b, q, r = design_matrices(cfg)
     name = DESIGN_METHODS[method]
     try:
@@ -128,6 +132,26 @@ def design_gain(cfg: Config, method: str = "lqr") -> np.ndarray:
             f"{message}); its model and weights come from {', '.join(DESIGN_KEYS)}: change "
             "them, or use lqr.gain_source = \"preset\"") from None
     return k
+
+
+def refuse_responses(cfg: Config, method: str) -> None:
+    """Refuse a 2-s design for a loop with an ACE filter or a BES response lag.
+
+    The law feeds back [P̃_ace, RegA, K_i·I, e] and its own last RegD; with either dynamic the
+    loop has a state none of them shows (the filter's, or the lagged power), so a full-state
+    design cannot be mapped onto the law, and a design without the dynamic would be for
+    another loop.
+
+    Raises:
+        ConfigError: Naming the key and its value.
+
+    """
+    for key, value in (("agc.ace_filter_time_constant_s", cfg.agc.ace_filter_time_constant_s),
+                       ("bes.response_time_constant_s", cfg.bes.response_time_constant_s)):
+        if value:
+            raise ConfigError(f"{cfg.name}: {key} = {value!r}: lqr.gain_source = \"{method}\" "
+                              "needs it 0 (the law's features do not determine a loop with "
+                              "that response; use \"preset\", \"lqr\" or \"dlqr\")")
 
 
 def delayed(ad: np.ndarray, bd: np.ndarray, q: np.ndarray
@@ -179,8 +203,6 @@ def loop_gain(cfg: Config, q: np.ndarray, r: np.ndarray) -> np.ndarray:
 
     Raises:
         ArithmeticError: If the features do not determine the state (K_i = 0 or β = 1).
-        ConfigError: If the loop has an ACE filter or a BES response lag: the law's
-            features and its last RegD no longer determine the loop's state.
 
     """
     import control
@@ -188,12 +210,6 @@ def loop_gain(cfg: Config, q: np.ndarray, r: np.ndarray) -> np.ndarray:
     from agcctl.model.linear import LINEAR_STATE, live_states, plant_matrices
     from agcctl.model.loop import Plant
 
-    for key, value in (("agc.ace_filter_time_constant_s", cfg.agc.ace_filter_time_constant_s),
-                       ("bes.response_time_constant_s", cfg.bes.response_time_constant_s)):
-        if value:
-            raise ConfigError(f"{cfg.name}: {key} = {value!r}: lqr.gain_source = \"loop\" needs "
-                              "it 0 (the law's features do not determine a loop with that "
-                              "response)")
     plant = Plant.from_config(cfg)
     a, b, f = plant_matrices(plant, 0.5 * cfg.bes.energy_mwh)
     keep = live_states(plant)

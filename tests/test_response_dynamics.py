@@ -62,9 +62,13 @@ def test_the_controllers_see_the_filtered_ace_the_metrics_the_raw_one():
     assert run.final.ace_seen != 0.0
 
 
-def test_the_loop_lqr_design_refuses_a_response_it_does_not_model():
+@pytest.mark.parametrize("method", ["sampled", "loop"])
+def test_the_2s_lqr_designs_refuse_a_response_they_do_not_model(method):
     with pytest.raises(ConfigError, match=r"^default: bes.response_time_constant_s = 3.0: lqr"):
-        design_gain(with_dynamics(Config(), 0.0, 3.0), "loop")
+        design_gain(with_dynamics(Config(), 0.0, 3.0), method)
+    with pytest.raises(ConfigError, match=rf'gain_source = "{method}" needs it 0'):
+        design_gain(with_dynamics(Config(), 10.0, 0.0), method)
+    design_gain(with_dynamics(Config(), 10.0, 3.0), "dlqr")  # the paper's model: no tick
 
 
 @pytest.mark.parametrize("section, key, value", [
