@@ -19,6 +19,7 @@ from agcctl.cli_options import add_config, add_no_progress, add_pjm_dir
 from agcctl.config import DAYS, DAYS_MAX, SIZE_NAMES, Config, Range, load_config, option_type
 from agcctl.errors import ConfigError
 from agcctl.fsoc_file import save_table
+from agcctl.lqr_design import refuse_responses
 from agcctl.parallel import (
     Executor,
     check_scheduler_address,
@@ -283,7 +284,14 @@ def _table_run(args: argparse.Namespace, profile: Profile, configs: list[Config]
                cache_dir: Path | None, tune: bool, grid: list[float] | None,
                data: SplitData, extra_columns: Mapping[str, ColumnFn] | None = None,
                design: bool = True) -> TableRun:
-    """Connect, check that every size fits its window, then run."""
+    """Check that every size fits its window (and the designed LQR), connect, then run."""
+    for cfg in configs:
+        if design:
+            try:
+                refuse_responses(cfg, "loop")  # the lqr_designed column's design
+            except ConfigError as exc:
+                raise ConfigError(f"{exc}; the table's lqr_designed column is that design: "
+                                  "leave the designed columns out with --no-designed") from None
     with _executing(args) as executor:
         for cfg in configs:
             window_starts(data.train.values.size, cfg.training.window_ticks, 1)

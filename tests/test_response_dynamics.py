@@ -83,3 +83,13 @@ def test_a_negative_or_longer_than_a_day_response_is_one_line(tmp_path, section,
     assert_one_line(done.stderr, f"bad.toml: {section}.{key} = ",
                     "expected a number of seconds from 0 (none) up to 86400 (one day)")
     assert not (tmp_path / "out").exists()
+
+
+def test_a_table_of_a_loop_with_a_response_needs_no_designed(tmp_path):
+    (tmp_path / "lag.toml").write_text(
+        "[bes]\npower_mw = 200.0\nduration_min = 15.0\nresponse_time_constant_s = 2.0\n")
+    done = run_cli("table", "--profile", "quick", "--sizes", "lag.toml", "--out", "out",
+                   "--no-cache", cwd=tmp_path)
+    assert done.returncode == 2
+    assert_one_line(done.stderr, "bes.response_time_constant_s = 2.0", "--no-designed")
+    assert not (tmp_path / "out").exists()
