@@ -20,6 +20,7 @@ from agcctl.atomic import atomic_path, check_outputs, output_set, write_text_ato
 from agcctl.cli_options import (
     add_ace_input,
     add_config,
+    add_gains,
     add_renamed_option,
     command_line_controller,
 )
@@ -92,6 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="f_SoC file of the lookup controller (.npz from agcctl train, or "
                      ".csv); default: lookup.fsoc_file of the config")
     add_renamed_option(sim, "--table", "--fsoc")
+    add_gains(sim)
     sim.add_argument("--reference", action="store_true",
                      help="use the tick-by-tick reference path instead of the compiled one")
     sim.set_defaults(func=cmd_simulate)
@@ -118,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run ``agcctl simulate``."""
     cfg = load_config(args.config)
-    controller, fsoc = command_line_controller(cfg, args.controller, args.fsoc)
+    controller, fsoc = command_line_controller(cfg, args.controller, args.fsoc, args.gains)
     ace = load_ace(args.data, args.split)
     out = args.out or Path("out") / f"simulate-{cfg.name}-{args.controller}"
     check_outputs(out / "series.parquet", out / "metrics.json")  # fail before the work

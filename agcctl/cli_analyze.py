@@ -10,7 +10,7 @@ import numpy as np
 
 from agcctl.analysis import LinearLoop, frequency_response, linearize, loop_report
 from agcctl.atomic import atomic_path, check_outputs, output_set
-from agcctl.cli_options import add_config, command_line_controller
+from agcctl.cli_options import add_config, add_gains, command_line_controller
 from agcctl.config import FRACTION_RANGE, load_config, option_type
 from agcctl.controllers.registry import LAWS
 from agcctl.errors import AgcctlError
@@ -36,6 +36,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     help="one of: " + ", ".join(LAWS) + " (default lookup)")
     an.add_argument("--fsoc", metavar="FILE", default=None,
                     help="f_SoC file of the lookup controller; default: lookup.fsoc_file")
+    add_gains(an)
     an.add_argument("--soc", type=option_type("--soc", FRACTION_RANGE), default=0.5,
                     help="operating SoC as a fraction of E, where f_SoC is read (default 0.5)")
     an.add_argument("--json", action="store_true", help="print one JSON object instead")
@@ -52,7 +53,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
                           f"{', '.join(LAWS)} (the MPC re-solves a QP every tick)")
     if args.plot is not None:
         check_outputs(*(args.plot / name for name in FIGURES))
-    controller, fsoc = command_line_controller(cfg, args.controller, args.fsoc)
+    controller, fsoc = command_line_controller(cfg, args.controller, args.fsoc, args.gains)
     loop = linearize(controller, Plant.from_config(cfg), args.soc)
     report = {"config": cfg.name, "soc_fraction": args.soc, **({"fsoc": fsoc} if fsoc else {}),
               **loop_report(loop)}

@@ -13,12 +13,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from agcctl.config import DEFAULT_SIZE, SIZE_NAMES, SPLITS, Config, say_deprecated
+from agcctl.errors import ConfigError
 
 if TYPE_CHECKING:
     from agcctl.controllers.base import AgcController
 
-__all__ = ["add_ace_input", "add_config", "add_no_progress", "add_pjm_dir", "add_renamed_option",
-           "command_line_controller"]
+__all__ = ["GAINS", "add_ace_input", "add_config", "add_gains", "add_no_progress", "add_pjm_dir",
+           "add_renamed_option", "command_line_controller"]
 
 
 def add_config(parser: argparse.ArgumentParser, what: str = "") -> None:
@@ -91,26 +92,50 @@ def add_renamed_option(parser: argparse.ArgumentParser, old: str, new: str) -> N
     parser.add_argument(old, dest=dest, action=Renamed, help=argparse.SUPPRESS)
 
 
-def command_line_controller(cfg: Config, name: str, fsoc: str | None
-                            ) -> tuple[AgcController, str]:
-    """The controller of ``--controller NAME [--fsoc FILE]``, and the f_SoC it runs, in words.
+GAINS = ("paper", "designed")
+"""Choices of ``--gains``: the config's K^D_p, K^D_I, or those designed for the 2-s loop."""
 
-    The lookup law's f_SoC follows :func:`agcctl.controllers.lookup.command_line_table`; a
-    file given to another law is read (so a bad file is named) and then refused by
+
+def add_gains(parser: argparse.ArgumentParser) -> None:
+    """Add ``--gains paper|designed`` (the lookup controller's K^D_p, K^D_I and f_SoC)."""
+    parser.add_argument("--gains", choices=GAINS, default="paper",
+                        help="lookup controller: paper = the config's K^D_p, K^D_I (default); "
+                        "designed = the gains designed for the 2-s loop with their trained "
+                        "f_SoC, shipped per size (docs/training.md)")
+
+
+def command_line_controller(cfg: Config, name: str, fsoc: str | None, gains: str = "paper"
+                            ) -> tuple[AgcController, str]:
+    """The controller of ``--controller NAME [--fsoc FILE] [--gains G]``, and its f_SoC in words.
+
+    The lookup law's f_SoC follows :func:`agcctl.controllers.lookup.command_line_table`, or
+    with ``gains = "designed"`` :func:`agcctl.controllers.lookup.designed_gains`; a file
+    given to another law is read (so a bad file is named) and then refused by
     :func:`agcctl.controllers.build_controller`, which says the law has no table.
 
     Args:
         cfg: Configuration.
         name: A registered law.
         fsoc: The ``--fsoc`` file, or None.
+        gains: ``"paper"`` or ``"designed"`` (lookup only).
 
     Returns:
         ``(controller, description)``; the description is empty for a law without f_SoC.
 
+    Raises:
+        ConfigError: For designed gains of another law, or with ``--fsoc``, or for a size
+            that ships none.
+
     """
     from agcctl.controllers import build_controller  # imported here: numba, slow to load
-    from agcctl.controllers.lookup import command_line_table, load_table
+    from agcctl.controllers.lookup import command_line_table, designed_gains, load_table
 
+    if gains == "designed":
+        if name != "lookup" or fsoc is not None:
+            raise ConfigError("--gains designed: only for --controller lookup, without --fsoc "
+                              "(the designed gains come with their own f_SoC)")
+        designed, table, said = designed_gains(cfg)
+        return build_controller(designed, name, table), said
     if name == "lookup":
         table, said = command_line_table(cfg, fsoc)
         return build_controller(cfg, name, table), said

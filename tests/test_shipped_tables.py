@@ -60,3 +60,43 @@ def test_a_config_without_a_shipped_table_runs_the_constant_and_says_why(tmp_pat
     other.write_text("[bes]\npower_mw = 200.0\nduration_min = 15.0\n[agc]\nki_per_min = 0.3\n")
     table, said = command_line_table(load_config(other), None)
     assert table is None and "was trained for another plant or law" in said
+
+
+@pytest.mark.parametrize("size", SIZE_NAMES)
+def test_every_size_ships_its_designed_gains_stable_in_the_2s_loop(size):
+    from agcctl.analysis import fast_radius, linearize
+    from agcctl.controllers.lookup import designed_gains
+
+    cfg = load_config(size)
+    designed, table, said = designed_gains(cfg)
+    assert (designed.lookup.kp, designed.lookup.ki_per_min) != (cfg.lookup.kp,
+                                                                cfg.lookup.ki_per_min)
+    assert said.startswith("gains designed for the 2-s loop, K^D_p = ")
+    loop = linearize(build_controller(designed, "lookup", table), Plant.from_config(designed))
+    assert fast_radius(np.linalg.eigvals(loop.a)) <= cfg.training.max_fast_radius
+
+
+def test_simulate_and_analyze_run_the_designed_gains_and_say_so(tmp_path):
+    from agcctl.controllers.lookup import designed_gains
+
+    cfg = load_config("size-400mw-15min")
+    rng = np.random.default_rng(6)
+    w = np.cumsum(rng.normal(0, 8, 3000))
+    index = pd.date_range("2026-01-01", periods=w.size, freq="2s", name="timestamp")
+    pd.DataFrame({"ace_mw": w}, index=index).to_csv(tmp_path / "ace.csv")
+    done = run_cli("simulate", "--config", "size-400mw-15min", "--data", "ace.csv", "--split",
+                   "all", "--gains", "designed", "--out", "out", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert "gains designed for the 2-s loop" in done.stdout
+    designed, table, _ = designed_gains(cfg)
+    expected = simulate(build_controller(designed, "lookup", table), w, Plant.from_config(cfg),
+                        PlantState.from_config(cfg))
+    series = pd.read_parquet(tmp_path / "out" / "series.parquet")
+    np.testing.assert_array_equal(series["regd"].to_numpy(), expected["regd"])
+    done = run_cli("analyze", "--config", "size-400mw-15min", "--gains", "designed", "--json",
+                   cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["fast_radius"] <= 0.9
+    refused = run_cli("simulate", "--controller", "pjm", "--gains", "designed", cwd=tmp_path)
+    assert refused.returncode == 2 and "--gains designed: only for --controller lookup" in \
+        refused.stderr

@@ -18,7 +18,8 @@ from agcctl.model.plant import JIT, clip
 from agcctl.resources import data_dir
 from agcctl.timebase import SECONDS_PER_DAY
 
-__all__ = ["LookupController", "LookupParams", "SHIPPED_FOLDER", "command_line_table", "load_table",
+__all__ = ["LookupController", "LookupParams", "SHIPPED_FOLDER", "command_line_table",
+           "designed_gains", "load_table",
            "lookup_law", "lookup_params", "lookup_regd", "shipped_table_path", "soc_bin"]
 
 
@@ -86,6 +87,40 @@ SHIPPED_FOLDER = "fsoc"
 def shipped_table_path(cfg: Config) -> Path:
     """Where the trained f_SoC of ``cfg``'s size ships (it may not exist)."""
     return data_dir() / SHIPPED_FOLDER / f"{cfg.name}.npz"
+
+
+def designed_gains(cfg: Config) -> tuple[Config, np.ndarray, str]:
+    """The gains designed for the 2-s loop that ship for ``cfg``'s size, with their f_SoC.
+
+    ``data/fsoc/<size>-designed.npz`` is the table ``agcctl table --profile full`` trained at
+    the K^D_p and K^D_I it designed (docs/training.md); its compatibility record holds them.
+
+    Returns:
+        ``(config with those gains, f_SoC, description)``.
+
+    Raises:
+        ConfigError: If none ships for the size, or it was trained for another plant.
+
+    """
+    import dataclasses
+
+    path = data_dir() / SHIPPED_FOLDER / f"{cfg.name}-designed.npz"
+    if not path.is_file():
+        raise ConfigError(f"--gains designed: no designed gains ship for {cfg.name!r}; "
+                          "agcctl table writes them (tables/<size>-designed.npz): pass that "
+                          "file with --fsoc and its lookup.kp, lookup.ki_per_min in a config")
+    stored = read_table_file(path)
+    trained = stored.metadata.get("compatibility", {})
+    kp, ki = trained.get("lookup.kp"), trained.get("lookup.ki_per_min")
+    if not all(isinstance(v, (int, float)) for v in (kp, ki)):
+        raise ConfigError(f"{path}: no lookup.kp and lookup.ki_per_min in its metadata")
+    designed = dataclasses.replace(cfg, lookup=dataclasses.replace(
+        cfg.lookup, kp=float(kp), ki_per_min=float(ki)))
+    check_compatible(stored, designed, path)
+    return designed, stored.f_soc, (
+        f"gains designed for the 2-s loop, K^D_p = {kp:g}, K^D_I = {ki:g}/min, with their "
+        f"trained f_SoC shipped with agcctl ({path.name}, w_e = "
+        f"{stored.metadata.get('soc_weight', float('nan')):g})")
 
 
 def command_line_table(cfg: Config, fsoc: str | Path | None) -> tuple[np.ndarray | None, str]:
