@@ -31,12 +31,17 @@ def test_every_size_ships_a_full_profile_table_trained_for_its_own_config(size):
     assert said.startswith(f"trained f_SoC shipped with agcctl ({size}.npz")
 
 
+def write_ace(folder, seed: int, ticks: int) -> np.ndarray:
+    """A random-walk ACE record at 2 s as ``folder/ace.csv``; returns it."""
+    w = np.cumsum(np.random.default_rng(seed).normal(0, 8, ticks))
+    index = pd.date_range("2026-01-01", periods=w.size, freq="2s", name="timestamp")
+    pd.DataFrame({"ace_mw": w}, index=index).to_csv(folder / "ace.csv")
+    return w
+
+
 def test_simulate_runs_the_shipped_table_and_says_so(tmp_path):
     cfg = load_config("size-300mw-15min")
-    rng = np.random.default_rng(5)
-    w = np.cumsum(rng.normal(0, 8, 4000))
-    index = pd.date_range("2026-01-01", periods=w.size, freq="2s", name="timestamp")
-    pd.DataFrame({"ace_mw": w}, index=index).to_csv(tmp_path / "ace.csv")
+    w = write_ace(tmp_path, 5, 4000)
     done = run_cli("simulate", "--config", "size-300mw-15min", "--data", "ace.csv",
                    "--split", "all", "--out", "out", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
@@ -80,10 +85,7 @@ def test_simulate_and_analyze_run_the_designed_gains_and_say_so(tmp_path):
     from agcctl.controllers.lookup import designed_gains
 
     cfg = load_config("size-400mw-15min")
-    rng = np.random.default_rng(6)
-    w = np.cumsum(rng.normal(0, 8, 3000))
-    index = pd.date_range("2026-01-01", periods=w.size, freq="2s", name="timestamp")
-    pd.DataFrame({"ace_mw": w}, index=index).to_csv(tmp_path / "ace.csv")
+    w = write_ace(tmp_path, 6, 3000)
     done = run_cli("simulate", "--config", "size-400mw-15min", "--data", "ace.csv", "--split",
                    "all", "--gains", "designed", "--out", "out", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
