@@ -7,8 +7,9 @@ import pytest
 from conftest import synthetic_w
 
 from agcctl.config import load_config
+from agcctl.controllers.lookup import with_lookup_gains
 from agcctl.errors import TrainingError
-from agcctl.training.gains import GainTuning, loop_radii, tune_gains, with_lookup_gains
+from agcctl.training.gains import GainTuning, loop_radii, tune_gains
 
 
 @pytest.fixture(scope="module")

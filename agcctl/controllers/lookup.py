@@ -19,7 +19,7 @@ from agcctl.resources import data_dir
 from agcctl.timebase import SECONDS_PER_DAY
 
 __all__ = ["LookupController", "LookupParams", "SHIPPED_FOLDER", "command_line_table",
-           "designed_gains", "load_table",
+           "designed_gains", "load_table", "with_lookup_gains",
            "lookup_law", "lookup_params", "lookup_regd", "shipped_table_path", "soc_bin"]
 
 
@@ -89,6 +89,14 @@ def shipped_table_path(cfg: Config) -> Path:
     return data_dir() / SHIPPED_FOLDER / f"{cfg.name}.npz"
 
 
+def with_lookup_gains(cfg: Config, kp: float, ki_per_min: float) -> Config:
+    """``cfg`` with the lookup law's K^D_p and K^D_I replaced."""
+    import dataclasses
+
+    return dataclasses.replace(cfg, lookup=dataclasses.replace(cfg.lookup, kp=kp,
+                                                                ki_per_min=ki_per_min))
+
+
 def designed_gains(cfg: Config) -> tuple[Config, np.ndarray, str]:
     """The gains designed for the 2-s loop that ship for ``cfg``'s size, with their f_SoC.
 
@@ -102,8 +110,6 @@ def designed_gains(cfg: Config) -> tuple[Config, np.ndarray, str]:
         ConfigError: If none ships for the size, or it was trained for another plant.
 
     """
-    import dataclasses
-
     path = data_dir() / SHIPPED_FOLDER / f"{cfg.name}-designed.npz"
     if not path.is_file():
         raise ConfigError(f"--gains designed: no designed gains ship for {cfg.name!r}; "
@@ -114,8 +120,7 @@ def designed_gains(cfg: Config) -> tuple[Config, np.ndarray, str]:
     kp, ki = trained.get("lookup.kp"), trained.get("lookup.ki_per_min")
     if not all(isinstance(v, (int, float)) for v in (kp, ki)):
         raise ConfigError(f"{path}: no lookup.kp and lookup.ki_per_min in its metadata")
-    designed = dataclasses.replace(cfg, lookup=dataclasses.replace(
-        cfg.lookup, kp=float(kp), ki_per_min=float(ki)))
+    designed = with_lookup_gains(cfg, float(kp), float(ki))
     check_compatible(stored, designed, path)
     return designed, stored.f_soc, (
         f"gains designed for the 2-s loop, K^D_p = {kp:g}, K^D_I = {ki:g}/min, with their "

@@ -31,6 +31,7 @@ from agcctl._jit_cache import cache_root
 from agcctl.atomic import write_text_atomic
 from agcctl.config import Config
 from agcctl.controllers import build_controller
+from agcctl.controllers.lookup import with_lookup_gains
 from agcctl.errors import ConfigError
 from agcctl.fsoc_file import (
     TableFile,
@@ -44,7 +45,7 @@ from agcctl.model.loop import Plant, PlantState
 from agcctl.parallel import Executor, LocalExecutor
 from agcctl.perftable.profiles import Profile, SplitData
 from agcctl.sim.simulate import simulate_fast
-from agcctl.training.gains import GainTuning, tune_gains, with_lookup_gains
+from agcctl.training.gains import GainTuning, tune_gains
 from agcctl.training.train import (
     TrainedTable,
     code_version,
@@ -54,8 +55,8 @@ from agcctl.training.train import (
 )
 from agcctl.training.tuning import TuningResult, check_grid, tune_soc_weight
 
-__all__ = ["BUILTIN_COLUMNS", "ColumnFn", "DESIGNED_COLUMNS", "SizeResult", "TableCache",
-           "TableRun", "default_cache_dir", "run_size", "run_table", "test_metrics"]
+__all__ = ["BUILTIN_COLUMNS", "ColumnFn", "SizeResult", "TableCache", "TableRun",
+           "default_cache_dir", "run_size", "run_table", "test_metrics"]
 
 ColumnFn = Callable[[Config, np.ndarray, float, np.ndarray], Mapping[str, float]]
 """An extra table column: ``fn(cfg, test_ace, soc_weight, f_soc) -> metrics`` with at least
@@ -65,9 +66,6 @@ trained table."""
 
 BUILTIN_COLUMNS = {"proposed": "lookup", "lqr": "lqr", "pjm": "pjm"}
 """Table columns of the built-in controllers: column name -> controller name."""
-
-DESIGNED_COLUMNS = {"lqr_designed": "lqr", "proposed_designed": "lookup"}
-"""Columns of the controllers designed for the 2-s loop: column name -> controller name."""
 
 
 def default_cache_dir() -> Path:
@@ -246,7 +244,7 @@ def run_size(cfg: Config, data: SplitData, profile: Profile, cache: TableCache,
         extra_columns: Further columns by name.
         progress: Show progress bars.
         design: Add the columns of the controllers designed for the 2-s loop
-            (:data:`DESIGNED_COLUMNS`).
+            (``lqr_designed``, ``proposed_designed``).
 
     Returns:
         The size's row of the table.
@@ -300,7 +298,7 @@ def run_table(configs: Sequence[Config], data: SplitData, profile: Profile, *,
         grid: w_e grid for every size; None means each config's.
         extra_columns: Further columns by name (see :data:`ColumnFn`).
         progress: Show progress bars.
-        design: Add the designed columns (:data:`DESIGNED_COLUMNS`).
+        design: Add the designed columns (``lqr_designed``, ``proposed_designed``).
 
     Returns:
         The run with one :class:`SizeResult` per configuration.

@@ -22,12 +22,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from agcctl.config import Config
+from agcctl.controllers.lookup import with_lookup_gains
 from agcctl.errors import TrainingError
 from agcctl.parallel import Executor, LocalExecutor
 from agcctl.training.train import train
 from agcctl.training.tuning import check_grid, knee_distance, loop_indices, pareto_mask
 
-__all__ = ["GainPoint", "GainTuning", "loop_radii", "tune_gains", "with_lookup_gains"]
+__all__ = ["GainPoint", "GainTuning", "loop_radii", "tune_gains"]
 
 
 @dataclass(frozen=True)
@@ -95,12 +96,6 @@ class GainTuning:
         return cls(points, float(data["kp"]), float(data["ki_per_min"]),
                    float(data["soc_weight"]), float(data["max_fast_radius"]),
                    int(data["stride"]))
-
-
-def with_lookup_gains(cfg: Config, kp: float, ki_per_min: float) -> Config:
-    """``cfg`` with the lookup law's K^D_p and K^D_I replaced."""
-    return dataclasses.replace(cfg, lookup=dataclasses.replace(cfg.lookup, kp=kp,
-                                                                ki_per_min=ki_per_min))
 
 
 def loop_radii(cfg: Config, table: np.ndarray) -> tuple[float, float]:
