@@ -23,6 +23,7 @@ from agcctl.cli_options import (
     add_gains,
     add_renamed_option,
     command_line_controller,
+    command_line_era,
 )
 from agcctl.config import describe_fields, load_config
 from agcctl.controllers.registry import LAWS
@@ -119,9 +120,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run ``agcctl simulate``."""
-    cfg = load_config(args.config)
+    from agcctl.data.eras import law_text
+
+    cfg, era, era_said = command_line_era(load_config(args.config), args.era, args.data)
     controller, fsoc = command_line_controller(cfg, args.controller, args.fsoc, args.gains)
-    ace = load_ace(args.data, args.split)
+    ace = load_ace(args.data, args.split, era=era.name)
     out = args.out or Path("out") / f"simulate-{cfg.name}-{args.controller}"
     check_outputs(out / "series.parquet", out / "metrics.json")  # fail before the work
     plant = Plant.from_config(cfg)
@@ -130,6 +133,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     metrics = config_metrics(cfg, result.frame())
     summary = {"config": cfg.name, "controller": args.controller, "data": ace.source,
                "split": ace.split, "ticks": len(result), "metrics": metrics,
+               **({"era": era.name} if args.data is None or args.era else {}),
+               "law": law_text(cfg.pjm),
                **({"fsoc": fsoc} if fsoc else {})}
     with output_set(out) as stage:  # series and metrics: both new or both old
         with atomic_path(stage / "series.parquet") as tmp:
@@ -137,6 +142,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         write_text_atomic(stage / "metrics.json", json_text(summary, NULL_REASONS))
     print(f"{cfg.name} · {args.controller} · {ace.source} [{ace.split}] · "
           f"{len(result):,} ticks")
+    print(f"  {era_said}")
     if fsoc:
         print(f"  {fsoc}")
     for key, value in metrics.items():

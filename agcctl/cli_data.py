@@ -11,9 +11,10 @@ from agcctl._jit_cache import cache_root
 from agcctl.atomic import check_output, check_outputs, output_set, write_text_atomic
 from agcctl.cli_options import add_config, add_pjm_dir
 from agcctl.config import Range, load_config, option_type
+from agcctl.data.eras import DEFAULT_ERA, ERAS, era_span
 from agcctl.data.readers import RepairOptions, SignalData, read_signals, write_canonical
 
-__all__ = ["CALIBRATION_LOOP", "ERA_CHOICES", "EVALUATIONS", "FILL_GAP_S", "LOOP_CONFIG",
+__all__ = ["CALIBRATION_LOOP", "EVALUATIONS", "FILL_GAP_S", "LOOP_CONFIG",
            "RECORD_DAYS", "SEED", "SPLIT_CHOICES", "add_commands", "cmd_calibrate", "cmd_import",
            "cmd_info", "cmd_real_ace", "cmd_reconstruct"]
 
@@ -38,10 +39,6 @@ LOOP_CONFIG = "loop configuration: capacities C_a, C_d, AGC, PJM law"
 CALIBRATION_LOOP = ("loop the surrogate drives: capacities C_a, C_d, AGC, T_d (the era sets "
                     "the neutrality law)")
 """What ``data calibrate`` reads from ``--config``."""
-
-ERA_CHOICES = ("2016", "2020")
-"""``data calibrate --era``: the keys of :data:`agcctl.data.calibration.ERAS`."""
-
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``data`` command group."""
@@ -96,10 +93,10 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "pre-2017 law, RegD 2016-03-01..07; 2020: post-2017 conditional neutrality, RegD "
         "2020-07-16/17/22); print real vs surrogate, the normality tests, and save PSD, "
         "histogram and autocorrelation figures.")
-    cal.add_argument("--era", choices=ERA_CHOICES, default="2016",
-                     help="PJM RegD law and real RegD days to match (default 2016)")
+    cal.add_argument("--era", choices=tuple(ERAS), default=DEFAULT_ERA,
+                     help=f"PJM RegD law and real RegD days to match (default {DEFAULT_ERA})")
     cal.add_argument("--params", type=Path, default=None,
-                     help="starting parameters (default data/synthetic.toml)")
+                     help="starting parameters (default the era's data/synthetic-<era>.toml)")
     cal.add_argument("--no-fit", action="store_true", help="only report the given parameters")
     cal.add_argument("--fit-days", type=option_type("--fit-days", RECORD_DAYS), default=14,
                      help="fitting record (days)")
@@ -164,6 +161,7 @@ def cmd_info(args: argparse.Namespace) -> int:
     data = read_signals(args.file, signal=args.signal)
     print(f"{args.file}")
     print("\n".join(describe(data)))
+    print(f"era       {era_span(data.frame.index[0], data.frame.index[-1])}")
     for note in data.report:
         print(f"note      {note}")
     return 0
@@ -192,13 +190,13 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from agcctl.data.signal_stats import normality_tests
     from agcctl.data.synthetic import default_dataset, load_synthetic_params
 
-    era = cal.ERAS[args.era]
+    era = ERAS[args.era]
     loop = era.loop_config(load_config(args.config) if args.config else None)
     check_outputs(*(args.figures / name for name in cal.FIGURES))  # fail before the fit
     if args.write_params:
         check_output(args.write_params)
     real = cal.real_record(args.pjm_dir, era=era)
-    params = load_synthetic_params(args.params)
+    params = load_synthetic_params(args.params or era.params_path)
     if not args.no_fit:
         fit = cal.calibrate(real.stats, params, args.fit_days, args.fit_seed,
                             args.max_evaluations, era, loop)
@@ -210,7 +208,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     check = cal.surrogate_record(params, args.check_days, args.check_seed, loop)
     print(f"\nreal vs surrogate (era {era.name}: PJM {era.law} loop, {args.check_days} days, "
           f"seed {args.check_seed}; objective "
-          f"{cal.objective(check.stats, real.stats, era.statistics):.4g})")
+          f"{cal.objective(check.stats, real.stats, cal.ERA_STATISTICS[era.name]):.4g})")
     print(cal.format_report(real.stats, check.stats, era))
     tests = normality_tests(default_dataset(params=params)["ace_mw"].to_numpy())
     print(f"\nnormality of the 45-day surrogate ACE: Jarque-Bera p = {tests['jarque_bera_p']:.3g}, "

@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from agcctl.atomic import atomic_path, check_outputs, output_set, write_text_atomic
-from agcctl.cli_options import add_ace_input, add_config, add_no_progress
+from agcctl.cli_options import add_ace_input, add_config, add_no_progress, command_line_era
 from agcctl.config import load_config, option_type
 from agcctl.controllers.registry import LAWS
 from agcctl.errors import AgcctlError
@@ -65,11 +65,12 @@ def _compare_names(text: str) -> tuple[str, ...]:
 
 def cmd_mpc(args: argparse.Namespace) -> int:
     """Run ``agcctl mpc``."""
+    from agcctl.data.eras import law_text
     from agcctl.metrics import NULL_REASONS, config_metrics
     from agcctl.mpc.oracle import solve_oracle
     from agcctl.mpc.run import regrets, simulate_mpc
 
-    cfg = load_config(args.config)
+    cfg, era, era_said = command_line_era(load_config(args.config), args.era, args.data)
     out = args.out or Path("out") / f"mpc-{cfg.name}"
     compare = _compare_names(args.compare)
     n = day_ticks(args.days, cfg.simulation.dt_s)
@@ -78,11 +79,12 @@ def cmd_mpc(args: argparse.Namespace) -> int:
                           f"{cfg.simulation.dt_s:g} s ({cfg.simulation.dt_s / SECONDS_PER_DAY:.2g} "
                           "days)")
     check_outputs(out / "series.parquet", out / "metrics.json")
-    ace = load_ace(args.data, args.split)
+    ace = load_ace(args.data, args.split, era=era.name)
     progress = not args.no_progress and sys.stderr.isatty()
     run = simulate_mpc(cfg, ace.values, n, soc_weight=args.soc_weight, progress=progress)
     metrics = {**config_metrics(cfg, run.result.frame()), "objective": run.objective}
-    summary = {"config": cfg.name, "data": ace.source, "split": ace.split, "ticks": n,
+    summary = {"config": cfg.name, "data": ace.source, "split": ace.split, "law": law_text(cfg.pjm),
+               "ticks": n,
                "horizon_ticks": cfg.mpc.horizon_ticks, "replan_ticks": cfg.mpc.replan_ticks,
                "soc_weight": run.soc_weight, "metrics": metrics, "mpc": run.stats.summary(),
                "regret": regrets(cfg, ace.values, run, compare)}
@@ -98,15 +100,16 @@ def cmd_mpc(args: argparse.Namespace) -> int:
         with atomic_path(stage / "series.parquet") as tmp:
             run.result.frame(start=ace.start).to_parquet(tmp)
         write_text_atomic(stage / "metrics.json", json_text(summary, NULL_REASONS))
-    _print_summary(cfg.name, ace.source, ace.split, summary)
+    _print_summary(cfg.name, ace.source, ace.split, summary, era_said)
     print(f"wrote {out / 'series.parquet'} and {out / 'metrics.json'}")
     return 0
 
 
-def _print_summary(name: str, source: str, split: str, summary: dict) -> None:
+def _print_summary(name: str, source: str, split: str, summary: dict, era_said: str) -> None:
     m, s = summary["metrics"], summary["mpc"]
     print(f"{name} · mpc (N = {summary['horizon_ticks']}, w_e = {summary['soc_weight']:g}) · "
           f"{source} [{split}] · {summary['ticks']:,} ticks")
+    print(f"  {era_said}")
     print(f"  J = {m['objective']:.6g} MW²   ace2_mean = {m['ace2_mean']:.6g} MW²   "
           f"e2_mean = {m['e2_mean']:.6g} MWh²")
     print(f"  solves {s.get('solves', 0):.0f}, failures {s.get('solve_failures', 0):.0f} "

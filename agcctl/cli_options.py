@@ -17,9 +17,10 @@ from agcctl.errors import ConfigError
 
 if TYPE_CHECKING:
     from agcctl.controllers.base import AgcController
+    from agcctl.data.eras import Era
 
-__all__ = ["GAINS", "add_ace_input", "add_config", "add_gains", "add_no_progress", "add_pjm_dir",
-           "add_renamed_option", "command_line_controller"]
+__all__ = ["GAINS", "add_ace_input", "add_config", "add_era", "add_gains", "add_no_progress",
+           "add_pjm_dir", "add_renamed_option", "command_line_controller", "command_line_era"]
 
 
 def add_config(parser: argparse.ArgumentParser, what: str = "") -> None:
@@ -37,7 +38,7 @@ def add_config(parser: argparse.ArgumentParser, what: str = "") -> None:
 
 
 def add_ace_input(parser: argparse.ArgumentParser, npy: bool = False) -> None:
-    """Add ``--data FILE`` and ``--split``: the uncorrected ACE a command runs on.
+    """Add ``--data FILE``, ``--split`` and ``--era``: the uncorrected ACE a command runs on.
 
     Args:
         parser: The command's parser.
@@ -53,6 +54,50 @@ def add_ace_input(parser: argparse.ArgumentParser, npy: bool = False) -> None:
         "--split", choices=SPLITS, default=None,
         help="part of the data (default: test, the last 15 days, for the embedded data; "
         "all for a user file)")
+    add_era(parser)
+
+
+def add_era(parser: argparse.ArgumentParser) -> None:
+    """Add ``--era 2016|2020``: the PJM RegD era of the embedded data and of the PJM law."""
+    from agcctl.data.eras import DEFAULT_ERA, ERAS  # pandas: only for the commands that read data
+
+    parser.add_argument(
+        "--era", choices=tuple(ERAS), default=None,
+        help="PJM RegD era: the embedded synthetic dataset fitted to that era's real RegD and "
+        "that era's PJM law (2016: pre-2017, neutrality over 15 min always on; 2020: "
+        f"post-2017 conditional neutrality over 30 min); default {DEFAULT_ERA} with the "
+        "config's PJM law (docs/synthetic-data.md, 'Eras')")
+
+
+def command_line_era(cfg: Config, era: str | None, data: object = None
+                     ) -> tuple[Config, Era, str]:
+    """The config and era of ``--era``, and what the run's data and PJM law are, in words.
+
+    ``--era E`` puts era E's PJM law into the config (``pjm.conditional``,
+    ``pjm.neutrality_horizon_s``) and, for the embedded data, selects E's synthetic
+    dataset. Without it the embedded data is the default era's and the config's law stays
+    as it is (the default config's law is the default era's).
+
+    Args:
+        cfg: Configuration.
+        era: The ``--era`` value, or None.
+        data: The command's ``--data`` file, or None for the embedded dataset.
+
+    Returns:
+        ``(config, era, description)``.
+
+    """
+    from agcctl.data.eras import DEFAULT_ERA, ERAS, law_text
+
+    chosen = ERAS[era or DEFAULT_ERA]
+    law = law_text(cfg.pjm) + " of the config"
+    if era is not None and chosen.law_differs_from(cfg.pjm):
+        cfg = chosen.loop_config(cfg)
+        law = law_text(cfg.pjm) + " (--era replaces the config's pjm.conditional and "
+        law += "pjm.neutrality_horizon_s)"
+    if data is not None:
+        return cfg, chosen, law
+    return cfg, chosen, f"era {chosen.name}: {chosen.surrogate_text}; {law}"
 
 
 def add_no_progress(parser: argparse.ArgumentParser, what: str = "progress bars") -> None:

@@ -15,7 +15,7 @@ from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 
 from agcctl.atomic import check_output, check_outputs, output_set, write_text_atomic
-from agcctl.cli_options import add_config, add_no_progress, add_pjm_dir
+from agcctl.cli_options import add_config, add_era, add_no_progress, add_pjm_dir, command_line_era
 from agcctl.config import DAYS, DAYS_MAX, SIZE_NAMES, Config, Range, load_config, option_type
 from agcctl.errors import ConfigError
 from agcctl.fsoc_file import save_table
@@ -102,6 +102,7 @@ def _add_data(parser: argparse.ArgumentParser, default_days: str) -> None:
                         "embedded synthetic dataset")
     parser.add_argument("--train-days", type=option_type("--train-days", DAYS), default=None,
                         help=f"days of the training split, the rest is test ({default_days})")
+    add_era(parser)
 
 
 def _add_sizes(parser: argparse.ArgumentParser) -> None:
@@ -159,7 +160,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     help=f"cache of tuning results and tables (default {default_cache_dir()})")
     tb.add_argument("--no-cache", action="store_true", help="recompute everything")
     tb.add_argument("--out", metavar="DIR", type=Path, default=None,
-                    help="output folder (default out/table-<profile>)")
+                    help="output folder (default out/table-<profile>, or "
+                    "out/table-<profile>-<era> with --era)")
     tb.add_argument("--real-data", action="store_true",
                     help="the real-data table: train on the real-RegD ACE of 2016-03-01..05, "
                     "test on 2016-03-06..07 and on the July 2020 days, one report folder "
@@ -224,14 +226,14 @@ def _executing(args: argparse.Namespace) -> Iterator[Executor]:
 def cmd_train(args: argparse.Namespace) -> int:
     """Run ``agcctl train``."""
     _check_scheduler(args)
-    cfg = load_config(args.config)
+    cfg, era, era_said = command_line_era(load_config(args.config), args.era, args.data)
     grid = parse_weights(args.soc_weights) if args.soc_weights is not None else None
     out = args.out or Path("out") / "tables" / f"{cfg.name}.npz"
     pareto = out.with_name(f"{out.stem}-pareto.png")
     check_outputs(out, *([pareto] if args.tune else []))  # fail before the work
     progress = progress_enabled(not args.no_progress)
     with _executing(args) as executor:
-        series = load_training(args.data, args.train_days)
+        series = load_training(args.data, args.train_days, era.name)
         w = series.values
         window_starts(w.size, cfg.training.window_ticks, 1)  # fail early on too short data
         soc_weight, tuning = args.soc_weight, None
@@ -254,6 +256,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     search = search_params(cfg, meta["soc_weight"])
     print(f"{cfg.name} · {series.source} [{series.split}, {w.size:,} ticks] · "
           f"w_e = {meta['soc_weight']:g} · T = {cfg.training.window_ticks} ticks")
+    print(f"  {era_said}")
     print(f"  {meta['windows']:,} windows (stride {meta['training']['stride']}), "
           f"{evaluations_per_window(search)} window simulations each, {seconds:.1f} s "
           f"({meta['windows'] / seconds:,.0f} windows/s on {executor.workers} worker(s))")
@@ -273,11 +276,15 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _configs(sizes: str | None) -> list[Config]:
+def _configs(args: argparse.Namespace) -> tuple[list[Config], str, str]:
+    """The sizes of ``--sizes`` under ``--era``, the era's name, and the run's era in words."""
+    sizes = args.sizes
     names = SIZE_NAMES if sizes is None else [s.strip() for s in sizes.split(",") if s.strip()]
     if not names:
         raise ConfigError(f"--sizes {sizes!r}: expected comma-separated config names")
-    return [load_config(name) for name in names]
+    data = args.data if not getattr(args, "real_data", False) else "real"
+    runs = [command_line_era(load_config(name), args.era, data) for name in names]
+    return [cfg for cfg, _, _ in runs], runs[0][1].name, runs[0][2]
 
 
 def _table_run(args: argparse.Namespace, profile: Profile, configs: list[Config],
@@ -300,14 +307,16 @@ def _table_run(args: argparse.Namespace, profile: Profile, configs: list[Config]
                          progress=progress_enabled(not args.no_progress), design=design)
 
 
-def _table_data(args: argparse.Namespace, profile: Profile) -> dict[str, SplitData]:
+def _table_data(args: argparse.Namespace, profile: Profile, era: str
+                ) -> dict[str, SplitData]:
     """The data of ``agcctl table``: one split, or the real-data track's two test splits."""
     if not args.real_data:
         if args.pjm_dir is not None:
             raise ConfigError("--pjm-dir: only with --real-data")
-        return {"": load_split(profile, args.data, args.train_days)}
-    if args.data is not None or args.train_days is not None:
-        raise ConfigError("--real-data: its splits are fixed; drop --data and --train-days")
+        return {"": load_split(profile, args.data, args.train_days, era)}
+    if args.data is not None or args.train_days is not None or args.era is not None:
+        raise ConfigError("--real-data: its splits are fixed and each day runs its own era's "
+                          "law; drop --data, --train-days and --era")
     return load_real_splits(args.pjm_dir)
 
 
@@ -340,17 +349,18 @@ def cmd_table(args: argparse.Namespace) -> int:
 
     _check_scheduler(args)
     profile = PROFILES[args.profile]
-    configs = _configs(args.sizes)
+    configs, era, era_said = _configs(args)
     grid = parse_weights(args.soc_weights) if args.soc_weights is not None else None
     trace_cfg = configs[0] if args.trace_size is None else load_config(args.trace_size)
     if trace_cfg.name not in [c.name for c in configs]:
         raise ConfigError(f"--trace-size {args.trace_size}: not one of the table's sizes")
     mpc, check_mpc = _mpc_columns(args, configs)
-    datasets = _table_data(args, profile)
+    datasets = _table_data(args, profile, era)
     for data in datasets.values():
         check_trace_day(data.test.pieces()[0].size, args.trace_day)
         check_mpc(data)
-    out = args.out or Path("out") / ("table-real" if args.real_data else f"table-{profile.name}")
+    named = f"table-{profile.name}" + ("" if args.era is None else f"-{era}")
+    out = args.out or Path("out") / ("table-real" if args.real_data else named)
     check_outputs(*(out / name / file for name in datasets for file in TABLE_FILES))
     if not args.no_cache:  # fail before the work, not when the first result is cached
         check_output(args.cache or default_cache_dir(), folder=True)
@@ -363,12 +373,13 @@ def cmd_table(args: argparse.Namespace) -> int:
             run = _table_run(args, profile, configs, cache_dir, not args.no_tune, grid, data,
                              mpc, not args.no_designed)
             _report_table(args, run, trace_cfg, out / name, time.perf_counter() - started,
+                          None if args.real_data else era_said,
                           None if args.no_cache else cache_dir)
     return 0
 
 
 def _report_table(args: argparse.Namespace, run: TableRun, trace_cfg: Config, out: Path,
-                  seconds: float, cache_dir: Path | None) -> None:
+                  seconds: float, era_said: str | None, cache_dir: Path | None) -> None:
     """Write the tables, reports and figures of one table run (one set) and print the table."""
     from agcctl.perftable.figures import plot_fsoc, plot_pareto, plot_regret, plot_trace
 
@@ -396,6 +407,7 @@ def _report_table(args: argparse.Namespace, run: TableRun, trace_cfg: Config, ou
           f"{train_split.values.size:,} ticks from {train_split.start} · {test_split.split} "
           f"{test_split.values.size:,} ticks from {test_split.start}"
           + (f" in {pieces} pieces" if pieces > 1 else "") + f" · {seconds:.0f} s")
+    print(era_said or "each real day under the PJM law of its era (docs/real-data.md)")
     print(format_text(document["rows"]), end="")
     cached = [s.cfg.name for s in run.sizes if s.cached]
     if cached and cache_dir is not None:
@@ -407,27 +419,27 @@ def cmd_regress(args: argparse.Namespace) -> int:
     """Run ``agcctl regress``."""
     _check_scheduler(args)
     profile = PROFILES[args.profile]
-    path = args.baseline or baseline_path(profile.name)
+    configs, era, era_said = _configs(args)
+    path = args.baseline or baseline_path(profile.name, era)
     baseline = None if args.update_baseline else load_baseline(path)
     check_outputs(*([args.out] if args.out is not None else []),
                   *([path] if args.update_baseline else []))  # fail before the work
     started = time.perf_counter()
     grid = parse_weights(args.soc_weights) if args.soc_weights is not None else None
-    configs = _configs(args.sizes)
     run = _table_run(args, profile, configs, None, True, grid,
-                     load_split(profile, args.data, args.train_days))
+                     load_split(profile, args.data, args.train_days, era))
     current = baseline_document(run_document(run))
     seconds = time.perf_counter() - started
     if args.out is not None:
         write_text_atomic(args.out, to_json(current))
     if args.update_baseline:
         write_text_atomic(path, to_json(current))
-        print(f"wrote baseline {path} (profile {profile.name}, {seconds:.0f} s)")
+        print(f"wrote baseline {path} (profile {profile.name}, {era_said}, {seconds:.0f} s)")
         return 0
     drifts = compare(json.loads(to_json(baseline)), json.loads(to_json(current)), args.rtol)
     if not drifts:
         print(f"regress {profile.name}: no drift from {path} (rtol {args.rtol:g}, "
-              f"{len(current['rows'])} sizes, {seconds:.0f} s)")
+              f"{len(current['rows'])} sizes, {era_said}, {seconds:.0f} s)")
         return 0
     print(f"regress {profile.name}: {len(drifts)} difference(s) from {path} "
           f"(rtol {args.rtol:g}):")

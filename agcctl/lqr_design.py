@@ -24,8 +24,8 @@ import numpy as np
 from agcctl.config import Config
 from agcctl.errors import ConfigError
 
-__all__ = ["DESIGN_KEYS", "DESIGN_METHODS", "STATE_NAMES", "controller_gain", "delayed",
-           "design_gain", "design_matrices", "loop_gain", "refuse_responses"]
+__all__ = ["DESIGN_KEYS", "DESIGN_METHODS", "GAIN_DIGITS", "STATE_NAMES", "controller_gain",
+           "delayed", "design_gain", "design_matrices", "loop_gain", "refuse_responses"]
 
 STATE_NAMES = ("p_ace", "rega", "ki_integral", "e")
 """Names of the LQR state vector's entries."""
@@ -70,6 +70,13 @@ def design_matrices(cfg: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
     return a, b, np.diag([1.0, q_rega, 0.0, q_soc]), np.eye(1)
 
 
+GAIN_DIGITS = 9
+"""Significant digits of a designed gain. LAPACK's solution of the Riccati equation differs
+in its last bits between OpenBLAS's CPU kernels (about 1e-13 relative between the AVX-512
+and the AVX2 ones); rounded, the gain and every result run with it are the same on every
+x86-64 CPU (docs/regression.md, 'Same numbers on every x86-64 CPU')."""
+
+
 def design_gain(cfg: Config, method: str = "lqr") -> np.ndarray:
     """Design the RegD state-feedback gain K (u = −K x).
 
@@ -83,7 +90,8 @@ def design_gain(cfg: Config, method: str = "lqr") -> np.ndarray:
 
     Returns:
         K as a float array on x = [P_ace, RegA, K_i·I, e] (length 4), for ``"sampled"``
-        with a fifth entry on the RegD commanded at the last tick.
+        and ``"loop"`` with a fifth entry on the RegD commanded at the last tick; each
+        entry rounded to :data:`GAIN_DIGITS` significant digits.
 
     Raises:
         ValueError: If ``method`` is unknown.
@@ -123,6 +131,7 @@ def design_gain(cfg: Config, method: str = "lqr") -> np.ndarray:
         k = np.asarray(k, dtype=float).ravel()
         if not np.all(np.isfinite(k)):
             raise ArithmeticError(f"the gain {k} is not finite")
+        k = np.array([float(f"{v:.{GAIN_DIGITS - 1}e}") for v in k])
     except ConfigError:
         raise
     except (ValueError, ArithmeticError) as exc:

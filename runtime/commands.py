@@ -20,7 +20,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from agcctl.cli_options import add_ace_input, add_config, add_no_progress
+from agcctl.cli_options import add_ace_input, add_config, add_no_progress, command_line_era
 from agcctl.config import DATA_STEP_S, DAYS_MAX, Config, Range, load_config, option_type
 from agcctl.controllers.registry import LAWS
 from agcctl.errors import AgcctlError, DataError, run_command
@@ -143,13 +143,15 @@ def build_replay_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     return parser
 
 
-def load_ace_input(data: str | None, split: str | None) -> tuple[list[float], str]:
+def load_ace_input(data: str | None, split: str | None, era: str | None = None
+                   ) -> tuple[list[float], str]:
     """The replay's ACE series and a description of where it comes from.
 
     Args:
         data: A canonical data file, a ``.npy`` array (MW per tick, read with numpy only),
             or None for the embedded synthetic dataset.
         split: Part of the data (see :func:`agcctl.inputs.load_ace`); not for ``.npy``.
+        era: Whose embedded dataset (:mod:`agcctl.data.eras`); None: the default era.
 
     Returns:
         ``(values, source)``.
@@ -173,7 +175,7 @@ def load_ace_input(data: str | None, split: str | None) -> tuple[list[float], st
         return finite_series(values, f"{data}: ACE", allow_empty=False), Path(data).name
     from agcctl.inputs import load_ace
 
-    ace = load_ace(data, split)
+    ace = load_ace(data, split) if era is None else load_ace(data, split, era=era)
     return ace.values, f"{ace.source} [{ace.split}] from {ace.start}"
 
 
@@ -209,12 +211,12 @@ def cmd_replay(args: argparse.Namespace) -> int:
     """Run ``agcctl replay``."""
     from runtime.session import EVENTS_FILE, LOG_FILE, SUMMARY_FILE, run_replay
 
-    cfg = load_config(args.config)
+    cfg, era, era_said = command_line_era(load_config(args.config), args.era, args.data)
     overrides = {k: v for k, v in (("speed", args.speed), ("lockstep", args.lockstep))
                  if v is not None}
     settings = dataclasses.replace(cfg.runtime, **overrides)
     interface, channel, dbc = bus_settings(cfg, args)
-    w, source = load_ace_input(args.data, args.split)
+    w, source = load_ace_input(args.data, args.split, era.name)
     if args.ticks is not None:
         if args.ticks > len(w):
             raise AgcctlError(f"--ticks {args.ticks}: expected 1 … {len(w)} (the series length)")
@@ -230,6 +232,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
             return
         print(f"replay {cfg.name} · {args.controller} · {source} · ticks {first}–{len(w) - 1} "
               f"· {mode} · {interface}:{channel}", flush=True)
+        print(f"  {era_said}", flush=True)
         if not args.no_progress and sys.stderr.isatty():
             status_line.append(_StatusLine(first, len(w)))
 

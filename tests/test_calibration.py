@@ -8,6 +8,7 @@ import pytest
 from tests_support import real_pjm_dir
 
 from agcctl.data import calibration as cal
+from agcctl.data.eras import ERA_2016
 from agcctl.data.signal_stats import (
     autocorrelation,
     band_powers,
@@ -25,12 +26,15 @@ from agcctl.data.synthetic import (
 CLAIMED = ("regd_mileage", "regd_mileage_march", "regd_std", "regd_at_limit", "regd_acf_10s",
            "regd_acf_30s", "regd_acf_60s", "regd_acf_120s", "regd_psd_0", "regd_psd_1",
            "rega_std")
-"""Statistics that docs/synthetic-data.md reports as within 15 % of the real value."""
+"""Statistics that docs/synthetic-data.md reports as within 15 % of the real 2016 value."""
+
+SURROGATE_2016 = load_synthetic_params(ERA_2016.params_path)
+"""The surrogate of the 2016 era, which this file's tests check against the March 2016 week."""
 
 
 @pytest.fixture(scope="module")
 def real() -> cal.RealRecord:
-    return cal.real_record(real_pjm_dir())
+    return cal.real_record(real_pjm_dir(), era=ERA_2016)
 
 
 @pytest.mark.real_data
@@ -41,12 +45,12 @@ def test_real_statistics_match_the_documented_provenance(real):
     assert real.stats["regd_mileage_march"] == pytest.approx(real.stats["regd_mileage"], rel=0.1)
     assert len(real.regd) == 7 and all(d.size == 43_200 for d in real.regd)
     assert len(real.rega) == 2 and all(d.size == 14_400 for d in real.rega)
-    assert set(real.stats) == {s.key for s in cal.STATISTICS}
+    assert set(real.stats) == {s.key for s in cal.ERA_STATISTICS["2016"]}
 
 
 @pytest.mark.real_data
 def test_committed_parameters_reproduce_the_report(real):
-    check = cal.surrogate_record(load_synthetic_params(), 14, seed=2)
+    check = cal.surrogate_record(SURROGATE_2016, 14, seed=2, cfg=ERA_2016.loop_config())
     errors = {k: cal.relative_error(check.stats[k], real.stats[k]) for k in CLAIMED}
     assert all(abs(e) <= cal.WITHIN for e in errors.values()), errors
 
@@ -64,9 +68,8 @@ def test_normality_tests_accept_gaussian_noise():
 
 @pytest.mark.real_data
 def test_fit_lowers_the_objective(real):
-    start = load_synthetic_params()
-    start = dataclasses.replace(start, fast_std_mw=1.5 * start.fast_std_mw)
-    fit = cal.calibrate(real.stats, start, n_days=1, seed=3, max_evaluations=12)
+    start = dataclasses.replace(SURROGATE_2016, fast_std_mw=1.5 * SURROGATE_2016.fast_std_mw)
+    fit = cal.calibrate(real.stats, start, n_days=1, seed=3, max_evaluations=12, era=ERA_2016)
     assert fit.objective < fit.start_objective
     assert fit.evaluations >= 12
     for name in set(dataclasses.asdict(start)) - set(cal.FITTED):
@@ -76,16 +79,18 @@ def test_fit_lowers_the_objective(real):
 @pytest.mark.real_data
 def test_fit_needs_positive_start(real):
     with pytest.raises(Exception, match="fast_volatility_std = 0.0: calibration starts"):
-        cal.calibrate(real.stats, SyntheticAceParams(fast_volatility_std=0.0), 1, 1, 2)
+        cal.calibrate(real.stats, SyntheticAceParams(fast_volatility_std=0.0), 1, 1, 2,
+                      era=ERA_2016)
 
 
 @pytest.mark.real_data
 def test_report_and_figures(real, tmp_path):
-    check = cal.surrogate_record(load_synthetic_params(), 1, seed=2)
-    text = cal.format_report(real.stats, check.stats)
-    for s in cal.STATISTICS:
+    check = cal.surrogate_record(SURROGATE_2016, 1, seed=2, cfg=ERA_2016.loop_config())
+    text = cal.format_report(real.stats, check.stats, ERA_2016)
+    statistics = cal.ERA_STATISTICS["2016"]
+    for s in statistics:
         assert s.label in text
-    assert text.splitlines()[-1].startswith(f"{len(cal.STATISTICS) - text.count(' NO ')} of ")
+    assert text.splitlines()[-1].startswith(f"{len(statistics) - text.count(' NO ')} of ")
     paths = cal.save_figures(real, check, tmp_path / "fig")
     assert sorted(p.name for p in paths) == ["autocorrelation.png", "histogram.png", "psd.png"]
     assert all(p.read_bytes()[:4] == b"\x89PNG" for p in paths)

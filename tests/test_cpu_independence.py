@@ -57,6 +57,23 @@ def test_default_dataset_has_the_same_bits_on_the_other_cpu_path(tmp_path):
     assert fingerprint == data_fingerprint(w)
     assert raw == hashlib.sha256(w.tobytes()).hexdigest()
 
+DESIGN_SCRIPT = """
+from agcctl.config import SIZE_NAMES, load_config
+from agcctl.lqr_design import DESIGN_METHODS, design_gain
+for name in SIZE_NAMES:
+    for method in DESIGN_METHODS:
+        print(name, method, design_gain(load_config(name), method).tobytes().hex())
+"""
+
+
+def test_lqr_designs_have_the_same_bits_on_the_other_cpu_path(tmp_path):
+    # LAPACK's Riccati solution differs in its last bits between OpenBLAS's kernels; the
+    # rounded design (GAIN_DIGITS) must not
+    runs = [subprocess.run([sys.executable, "-c", DESIGN_SCRIPT], capture_output=True,
+                           text=True, env=_env(tmp_path, other), timeout=300, check=True).stdout
+            for other in (False, True)]
+    assert runs[0].count("\n") == 6 * 4 and runs[0] == runs[1]
+
 
 @pytest.fixture(scope="module")
 def native_baseline(tmp_path_factory) -> Path:

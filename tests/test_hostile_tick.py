@@ -94,6 +94,6 @@ def test_a_synthetic_default_at_another_step_is_refused(monkeypatch):
     index = pd.date_range("2026-03-01", periods=100, freq=pd.Timedelta(seconds=1),
                           name="timestamp")
     monkeypatch.setattr(inputs, "default_dataset",
-                        lambda: pd.DataFrame({"ace_mw": np.zeros(100)}, index=index))
-    with pytest.raises(DataError, match=r"synthetic default: time step 1 s .* expected 2 s"):
+                        lambda **_: pd.DataFrame({"ace_mw": np.zeros(100)}, index=index))
+    with pytest.raises(DataError, match=r"synthetic 2020 surrogate: time step 1 s .* expected 2 s"):
         inputs.load_ace(None)

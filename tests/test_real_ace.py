@@ -8,9 +8,9 @@ from tests_support import real_pjm_dir
 from agcctl.cli import main
 from agcctl.config import Config
 from agcctl.controllers import build_controller
-from agcctl.data.calibration import PRE_2017_PJM
+from agcctl.data.eras import PRE_2017_PJM, era_of_day
 from agcctl.data.readers import read_signals
-from agcctl.data.real_ace import era_config, real_ace, real_data_splits
+from agcctl.data.real_ace import real_ace, real_data_splits
 from agcctl.data.synthetic import generate_ace, load_synthetic_params
 from agcctl.model.loop import Plant, PlantState
 from agcctl.sim.simulate import simulate
@@ -19,9 +19,10 @@ from agcctl.sim.simulate import simulate
 @pytest.mark.parametrize("day", ["2016-03-01", "2020-07-16"])
 def test_surrogate_regd_gives_back_the_surrogate_ace(day):
     # with the surrogate's own RegD in place of the real one, nothing is replaced
-    cfg, params, seed = Config(), load_synthetic_params(), 7
+    cfg, seed = Config(), 7
     start = pd.Timestamp(day)
-    loop = era_config(cfg, start)
+    params = load_synthetic_params(era_of_day(start).params_path)
+    loop = era_of_day(start).loop_config(cfg)
     assert (loop.pjm == PRE_2017_PJM) == (start.year == 2016)
     n = 6000
     w_s = generate_ace(params, n * 2.0 / 86400, seed + start.toordinal())
@@ -29,7 +30,7 @@ def test_surrogate_regd_gives_back_the_surrogate_ace(day):
                    PlantState.from_config(loop))
     regd = pd.Series(sim["regd"] / cfg.bes.power_mw,
                      index=pd.date_range(start, periods=n, freq="2s"))
-    out = real_ace(regd, cfg, params, seed)
+    out = real_ace(regd, cfg, None, seed)  # each day's era's surrogate
     np.testing.assert_allclose(out["ace_mw"].to_numpy(), w_s, atol=1e-6)
 
 

@@ -47,7 +47,9 @@ def test_round_trip_recovers_w(w_day, cfg, digits, tolerance_mw):
     rec = reconstruct(rega, regd, cfg)
     assert rec.w.size == w_day.size - 1
     error = np.abs(rec.w - w_day[:-1])
-    exact = rec.recovered[:-1] & rec.recovered[1:]
+    exact = rec.recovered[:-1] & rec.recovered[1:]  # w[k] needs I[k] and I[k+1] ...
+    if Plant.from_config(cfg).agc.ace_gamma != 1.0:
+        exact[1:] &= rec.recovered[:-2]  # ... and, through the ACE filter's inverse, I[k−1]
     assert exact.mean() > 0.98
     # inverting the ACE filter divides what the integrator shows by γ: so does its rounding
     assert error[:-1][exact].max() < tolerance_mw / Plant.from_config(cfg).agc.ace_gamma

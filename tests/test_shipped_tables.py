@@ -10,6 +10,7 @@ from hostile_support import run_cli
 from agcctl.config import SIZE_NAMES, load_config
 from agcctl.controllers import build_controller
 from agcctl.controllers.lookup import command_line_table, shipped_table_path
+from agcctl.data.eras import DEFAULT_ERA
 from agcctl.fsoc_file import check_compatible, read_table_file
 from agcctl.model.loop import Plant, PlantState
 from agcctl.sim.simulate import simulate
@@ -24,7 +25,7 @@ def test_every_size_ships_a_full_profile_table_trained_for_its_own_config(size):
     assert stored.f_soc.shape == (cfg.lookup.bins,)
     # the full profile: the 30 training days of the default data, every window start
     assert stored.metadata["data"] == {**stored.metadata["data"], "ticks": 30 * 43_200,
-                                       "source": "synthetic default"}
+                                       "source": f"synthetic {DEFAULT_ERA} surrogate"}
     assert stored.metadata["training"]["stride"] == 1
     table, said = command_line_table(cfg, None)
     np.testing.assert_array_equal(table, stored.f_soc)

@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 import scipy.stats
 
+from agcctl.data.eras import ERA_2016
 from agcctl.data.synthetic import (
     DEFAULT_START,
     DEFAULT_TOML,
@@ -80,9 +81,16 @@ def test_heavy_tails(ace_45_days):
 
 def test_std_matches_configured_target(ace_45_days):
     target = nominal_std_mw(PARAMS)
-    assert 200.0 <= target <= 300.0  # calibrated: ≈ 250 MW (docs/synthetic-data.md)
+    assert 400.0 <= target <= 500.0  # the 2020 era: ≈ 450 MW (docs/synthetic-data.md)
     assert abs(np.std(ace_45_days) / target - 1.0) < 0.3
     assert abs(np.mean(ace_45_days)) < 0.3 * target
+
+
+def test_the_2016_surrogate_is_the_calmer_one():
+    params = load_synthetic_params(ERA_2016.params_path)
+    target = nominal_std_mw(params)
+    assert 200.0 <= target <= 300.0  # ≈ 250 MW (docs/synthetic-data.md)
+    assert abs(np.std(generate_ace(params, 15, seed=11)) / target - 1.0) < 0.3
 
 
 @pytest.mark.parametrize(
@@ -210,7 +218,7 @@ def write(tmp_path, text: str):
         ("[daily]\npeak_hour = 24\n", "daily.peak_hour = 24: expected a number in \\[0, 24\\)"),
         (
             "[events]\namplitude_min_mw = 600\n",
-            "events.amplitude_min_mw = 600: expected at most events.amplitude_max_mw = 311.5",
+            "events.amplitude_min_mw = 600: expected at most events.amplitude_max_mw = 307.4",
         ),
         (
             "[events]\nramp_s = 400\n",

@@ -1,6 +1,7 @@
 # Nightly regression of the full performance table (docs/regression.md).
 # Recomputes paper Table I on the default data (30 training + 15 test days, every window
-# start, w_e tuned per size) and compares it with data/baseline/table-full.json.
+# start, w_e tuned per size) and compares it with data/baseline/table-full.json, then the
+# same on the 2016 era (pre-2017 law, 2016 surrogate) against table-full-2016.json.
 name: nightly-regression
 
 on:
@@ -11,7 +12,7 @@ on:
 jobs:
   regress-full:
     runs-on: ubuntu-latest
-    timeout-minutes: 90
+    timeout-minutes: 150
     steps:
       - uses: actions/checkout@v4
       - uses: actions/setup-python@v5
@@ -21,10 +22,15 @@ jobs:
         run: python3 -m venv .venv && .venv/bin/pip install --quiet -c constraints.txt -e '.[dev]'
       - name: Full table regression
         run: .venv/bin/agcctl regress --profile full --no-progress --out out/regress-full.json
+      - name: Full table regression, era 2016
+        if: always()
+        run: >-
+          .venv/bin/agcctl regress --profile full --era 2016 --no-progress
+          --out out/regress-full-2016.json
       - name: Keep the recomputed table
         if: always()
         uses: actions/upload-artifact@v4
         with:
           name: regress-full
-          path: out/regress-full.json
+          path: out/regress-full*.json
           if-no-files-found: ignore

@@ -1,8 +1,9 @@
 """Calibration of the surrogate ACE generator against PJM's real regulation signals.
 
-The surrogate ACE drives the PJM controller under the RegD law of an :class:`Era` (2016:
-the pre-2017 rule, unconditional neutrality over 15 min, in force for the March 2016 RegD
-days; 2020: the post-2017 conditional neutrality of the real July 2020 RegD days), and the
+The surrogate ACE drives the PJM controller under the RegD law of an era
+(:class:`agcctl.data.eras.Era`; 2016: the pre-2017 rule, unconditional neutrality over
+15 min, in force for the March 2016 RegD days; 2020: the post-2017 conditional neutrality
+of the real July 2020 RegD days), and the
 statistics of the RegD and RegA it produces are compared with those of that era's real
 files (``docs/synthetic-data.md``). A few generator parameters are fitted by Nelder–Mead
 on a short simulated record with a fixed seed (common random numbers, so the objective is
@@ -23,9 +24,10 @@ import pandas as pd
 import scipy.optimize
 
 from agcctl.atomic import atomic_path, output_set, write_text_atomic
-from agcctl.config import Config, PjmConfig
+from agcctl.config import Config
 from agcctl.controllers import build_controller
 from agcctl.data import pjm_files
+from agcctl.data.eras import DEFAULT_ERA, ERAS, Era
 from agcctl.data.signal_stats import (
     autocorrelation,
     band_powers,
@@ -43,18 +45,12 @@ from agcctl.errors import ConfigError
 from agcctl.model.loop import Plant, PlantState
 from agcctl.sim.simulate import simulate
 
-__all__ = ["ACF_LAGS_S", "CALIBRATION_CONFIG", "CalibrationResult", "ERAS", "ERA_2016",
-           "ERA_2020", "Era", "FIGURES", "FITTED", "POST_2017_PJM", "PRE_2017_PJM", "RealRecord",
-           "STATISTICS", "Statistic", "SurrogateRecord", "WARM_UP_S", "WITHIN", "calibrate",
+__all__ = ["ACF_LAGS_S", "CalibrationResult", "ERA_STATISTICS", "FIGURES",
+           "FITTED", "RealRecord",
+           "Statistic", "SurrogateRecord", "WARM_UP_S", "WITHIN", "calibrate",
            "era_statistics", "format_report", "objective", "real_record", "rega_statistics",
            "regd_statistics", "relative_error", "save_figures", "surrogate_record",
            "update_params_toml"]
-
-PRE_2017_PJM = PjmConfig(conditional=False, neutrality_horizon_s=900.0)
-"""PJM RegD law before 9 Jan 2017: neutrality always on, over 15 minutes."""
-
-POST_2017_PJM = PjmConfig()
-"""PJM RegD law since 9 Jan 2017: the project's default, conditional neutrality over 30 min."""
 
 WARM_UP_S = 3600.0
 """Simulated time discarded before the statistics (the loop starts at rest)."""
@@ -129,69 +125,10 @@ def era_statistics(regd_days: str, omit: Sequence[str] = ()) -> tuple[Statistic,
     return tuple(s for s in every if s.key not in omit)
 
 
-@dataclass(frozen=True)
-class Era:
-    """A period of PJM's RegD rule: the law the loop runs, its real record, its statistics.
-
-    Attributes:
-        name: What ``--era`` takes (the year of the real RegD days).
-        law: ``pre-2017`` or ``post-2017``, for the report.
-        pjm: The RegD law; its ``conditional`` and ``neutrality_horizon_s`` replace the
-            loop configuration's (:meth:`loop_config`).
-        regd_file: The real RegD file (:mod:`agcctl.data.pjm_files`).
-        regd_days: Its days, for labels.
-        hourly_month: Month of PJM's hourly mileage file (``HOURLY_MILEAGE``) that matches
-            the RegD days, or None where the file has none.
-        statistics: The compared statistics, in report order.
-        omitted: ``(key, why)`` of each statistic the era cannot compare (the report says).
-
-    """
-
-    name: str
-    law: str
-    pjm: PjmConfig
-    regd_file: str
-    regd_days: str
-    hourly_month: str | None
-    statistics: tuple[Statistic, ...]
-    omitted: tuple[tuple[str, str], ...]
-
-    def loop_config(self, cfg: Config | None = None) -> Config:
-        """The loop the surrogate drives: ``cfg`` (default sizes) under this era's law."""
-        cfg = cfg or Config(name=f"calibration-{self.law}")
-        return dataclasses.replace(cfg, pjm=dataclasses.replace(
-            cfg.pjm, conditional=self.pjm.conditional,
-            neutrality_horizon_s=self.pjm.neutrality_horizon_s))
-
-
-def _era(name: str, law: str, pjm: PjmConfig, regd_file: str, regd_days: str,
-         hourly_month: str | None, omitted: tuple[tuple[str, str], ...]) -> Era:
-    return Era(name, law, pjm, regd_file, regd_days, hourly_month,
-               era_statistics(regd_days, [key for key, _ in omitted]), omitted)
-
-
-ERA_2016 = _era(
-    "2016", "pre-2017", PRE_2017_PJM, pjm_files.REGD_2016, "2016-03-01..07", "2016-03",
-    (("rega_mileage", "the March 2016 hourly file gives RegA mileage of the RegD days' own "
-      "month (rega_mileage_march)"),))
-"""The March 2016 RegD week under the pre-2017 law (the calibration of data/synthetic.toml)."""
-
-ERA_2020 = _era(
-    "2020", "post-2017", POST_2017_PJM, pjm_files.REGD_2020, "2020-07-16/17/22", None,
-    (("regd_mileage_march", "PJM's hourly mileage file ends 2017-02: no hourly RegD "
-      "mileage of 2020 (regd_mileage, from the 2-s days, remains)"),
-     ("rega_mileage_march", "PJM's hourly mileage file ends 2017-02: no RegA mileage of "
-      "2020; rega_mileage of the 2017-08 RegA (post-2017, weight 0) is reported instead")))
-"""The July 2020 RegD days under the post-2017 conditional-neutrality law."""
-
-ERAS = {era.name: era for era in (ERA_2016, ERA_2020)}
-"""The eras by ``--era`` name."""
-
-CALIBRATION_CONFIG = ERA_2016.loop_config()
-"""The loop the surrogate drives: default 400 MW RegA, 200 MW / 15 min BES, pre-2017 PJM."""
-
-STATISTICS: tuple[Statistic, ...] = ERA_2016.statistics
-"""Every statistic of the 2016 report, in report order."""
+ERA_STATISTICS: dict[str, tuple[Statistic, ...]] = {
+    era.name: era_statistics(era.regd_days, [key for key, _ in era.omitted])
+    for era in ERAS.values()}
+"""The statistics each era's report compares, in report order, by era name."""
 
 
 def _days(series: pd.Series) -> list[np.ndarray]:
@@ -229,7 +166,7 @@ class RealRecord:
     Attributes:
         regd: Per-day normalized RegD of the era's real file.
         rega: The normalized RegA segments of 2017-08.
-        stats: Every statistic of ``era.statistics``.
+        stats: Every statistic of ``ERA_STATISTICS[era.name]``.
         era: The era the record belongs to.
 
     """
@@ -237,21 +174,21 @@ class RealRecord:
     regd: list[np.ndarray]
     rega: list[np.ndarray]
     stats: dict[str, float]
-    era: Era = ERA_2016
+    era: Era = ERAS[DEFAULT_ERA]
 
 
 def real_record(data_dir: str | Path | None = None, dt_s: float = 2.0,
-                era: Era = ERA_2016) -> RealRecord:
+                era: Era = ERAS[DEFAULT_ERA]) -> RealRecord:
     """Read the real files of an era and compute the target statistics.
 
     Args:
         data_dir: Folder of the real PJM files; default :func:`agcctl.data.pjm_files.pjm_dir`.
         dt_s: Tick length (s).
-        era: Whose RegD days and hourly mileage (default the March 2016 week).
+        era: Whose RegD days and hourly mileage (default the default era).
 
     Returns:
         Per-day RegD segments of the era's file, the RegA segments of 2017-08, and every
-        statistic of ``era.statistics``.
+        statistic of ``ERA_STATISTICS[era.name]``.
 
     Raises:
         DataError: If a real file is missing or invalid.
@@ -264,7 +201,7 @@ def real_record(data_dir: str | Path | None = None, dt_s: float = 2.0,
         month = pjm_files.read_hourly_mileage(data_dir).loc[era.hourly_month].dropna()
         stats["regd_mileage_march"] = float(month["regd_mileage"].mean())
         stats["rega_mileage_march"] = float(month["rega_mileage"].mean())
-    return RealRecord(regd, rega, {s.key: stats[s.key] for s in era.statistics}, era)
+    return RealRecord(regd, rega, {s.key: stats[s.key] for s in ERA_STATISTICS[era.name]}, era)
 
 
 @dataclass(frozen=True)
@@ -277,20 +214,22 @@ class SurrogateRecord:
 
 
 def surrogate_record(params: SyntheticAceParams, n_days: float, seed: int,
-                     cfg: Config = CALIBRATION_CONFIG) -> SurrogateRecord:
+                     cfg: Config | None = None) -> SurrogateRecord:
     """Simulate the PJM loop on surrogate ACE and compute the same statistics.
 
     Args:
         params: Generator parameters.
         n_days: Days kept after the :data:`WARM_UP_S` warm-up (whole days).
         seed: Generator seed.
-        cfg: Loop configuration (default :data:`CALIBRATION_CONFIG`).
+        cfg: Loop configuration; default the default sizes under the default era's law
+            (:data:`agcctl.data.eras.DEFAULT_ERA`).
 
     Returns:
         Per-day segments and every statistic of :func:`era_statistics` (the hourly-file
         ones taken from the simulated hours).
 
     """
+    cfg = cfg or ERAS[DEFAULT_ERA].loop_config()
     dt = params.dt_s
     warm = int(round(WARM_UP_S / dt))
     per_day = int(round(SECONDS_PER_DAY / dt))
@@ -312,8 +251,8 @@ def relative_error(surrogate: float, real: float) -> float:
 
 
 def objective(surrogate: dict[str, float], real: dict[str, float],
-              statistics: Sequence[Statistic] = STATISTICS) -> float:
-    """Weighted sum of squared relative errors over ``statistics`` (default 2016's)."""
+              statistics: Sequence[Statistic] = ERA_STATISTICS[DEFAULT_ERA]) -> float:
+    """Weighted sum of squared relative errors over ``statistics`` (default the default era's)."""
     return sum(s.weight * relative_error(surrogate[s.key], real[s.key]) ** 2
                for s in statistics)
 
@@ -341,7 +280,7 @@ def _with(params: SyntheticAceParams, x: np.ndarray) -> SyntheticAceParams:
 
 
 def calibrate(real: dict[str, float], start: SyntheticAceParams, n_days: float = 3,
-              seed: int = 1, max_evaluations: int = 200, era: Era = ERA_2016,
+              seed: int = 1, max_evaluations: int = 200, era: Era = ERAS[DEFAULT_ERA],
               cfg: Config | None = None) -> CalibrationResult:
     """Fit :data:`FITTED` by Nelder–Mead in log space on one short record.
 
@@ -369,7 +308,7 @@ def calibrate(real: dict[str, float], start: SyntheticAceParams, n_days: float =
         except ValueError:  # a relation between fields is violated: outside the domain
             return 1e6
         return objective(surrogate_record(params, n_days, seed, loop).stats, real,
-                         era.statistics)
+                         ERA_STATISTICS[era.name])
 
     for name in FITTED:
         if getattr(start, name) <= 0:
@@ -390,7 +329,7 @@ def _rounded(params: SyntheticAceParams) -> SyntheticAceParams:
 
 
 def format_report(real: dict[str, float], surrogate: dict[str, float],
-                  era: Era = ERA_2016) -> str:
+                  era: Era = ERAS[DEFAULT_ERA]) -> str:
     """Side-by-side table: statistic, real, surrogate, relative error, within 15 %, weight.
 
     Args:
@@ -402,7 +341,7 @@ def format_report(real: dict[str, float], surrogate: dict[str, float],
         The table, a line per omitted statistic, and last the count within :data:`WITHIN`.
 
     """
-    statistics = era.statistics
+    statistics = ERA_STATISTICS[era.name]
     lines = [f"{'statistic':58s} {'real':>10s} {'surrogate':>10s} {'rel.err':>8s}  within "
              f"{WITHIN:.0%}  weight"]
     misses = []

@@ -27,7 +27,7 @@ from agcctl.config import Config, load_config
 from agcctl.controllers import build_controller
 from agcctl.data import pjm_files
 from agcctl.data.cache import cache_key, cached_frame
-from agcctl.data.calibration import PRE_2017_PJM
+from agcctl.data.eras import ERAS, era_of_day
 from agcctl.data.reconstruct import LoopStart, remove_responses
 from agcctl.data.synthetic import (
     SECONDS_PER_DAY,
@@ -38,11 +38,8 @@ from agcctl.data.synthetic import (
 from agcctl.model.loop import Plant, PlantState
 from agcctl.sim.simulate import simulate
 
-__all__ = ["CONDITIONAL_SINCE", "DEFAULT_REAL_SEED", "SPLIT_DAYS", "era_config", "real_ace",
+__all__ = ["DEFAULT_REAL_SEED", "SPLIT_DAYS", "real_ace",
            "real_data_splits"]
-
-CONDITIONAL_SINCE = pd.Timestamp("2017-01-09")
-"""PJM's conditional-neutrality RegD in force from this day; before it, 15-min neutrality."""
 
 DEFAULT_REAL_SEED = 2016
 """Base seed of the surrogate part; each record adds its first day's ordinal."""
@@ -56,19 +53,16 @@ SPLIT_DAYS: dict[str, tuple[str, tuple[str, ...]]] = {
 """Real-data splits: the first 5 March-2016 days to train, the last 2 and July 2020 to test."""
 
 
-def era_config(cfg: Config, day: pd.Timestamp) -> Config:
-    """``cfg`` with the PJM RegD law in force on ``day`` (pre-2017: :data:`PRE_2017_PJM`)."""
-    return dataclasses.replace(cfg, pjm=PRE_2017_PJM) if day < CONDITIONAL_SINCE else cfg
-
-
-def real_ace(regd: pd.Series, cfg: Config, params: SyntheticAceParams,
+def real_ace(regd: pd.Series, cfg: Config, params: SyntheticAceParams | None = None,
              seed: int = DEFAULT_REAL_SEED) -> pd.DataFrame:
     """Uncorrected ACE for each contiguous segment of a real normalized RegD series.
 
     Args:
         regd: Real RegD (p.u.) on a 2-s DatetimeIndex (several segments allowed).
-        cfg: Loop configuration (capacities, units, AGC); the PJM law is set per era.
-        params: Surrogate generator parameters (the slow part and events).
+        cfg: Loop configuration (capacities, units, AGC); the PJM law is set per era
+            (:func:`agcctl.data.eras.era_of_day` of each segment's first day).
+        params: Surrogate generator parameters (the slow part and events); default each
+            segment's era's surrogate (``data/synthetic-<era>.toml``).
         seed: Base seed; a segment's surrogate uses ``seed + ordinal of its first day``.
 
     Returns:
@@ -83,8 +77,10 @@ def real_ace(regd: pd.Series, cfg: Config, params: SyntheticAceParams,
     for ticks in np.split(np.arange(len(regd)), cuts):
         seg = regd.iloc[ticks]
         first = seg.index[0]
-        loop = era_config(cfg, first)
-        w_s = generate_ace(params, len(seg) * dt / SECONDS_PER_DAY, seed + first.toordinal())
+        era = era_of_day(first)
+        loop = era.loop_config(cfg)
+        surrogate = params or load_synthetic_params(era.params_path)
+        w_s = generate_ace(surrogate, len(seg) * dt / SECONDS_PER_DAY, seed + first.toordinal())
         state = PlantState.from_config(loop)
         sim = simulate(build_controller(loop, "pjm"), w_s, Plant.from_config(loop), state)
         regd_mw = seg.to_numpy() * loop.bes.power_mw
@@ -107,7 +103,7 @@ def real_data_splits(cfg: Config | None = None, params: SyntheticAceParams | Non
 
     Args:
         cfg: Loop configuration; default the default storage size.
-        params: Surrogate parameters; default ``data/synthetic.toml``.
+        params: Surrogate parameters; default each record's era's (:func:`real_ace`).
         seed: Base seed of the surrogate part.
         data_dir: Folder of the real PJM files; default :func:`agcctl.data.pjm_files.pjm_dir`.
         cache: Use the on-disk cache.
@@ -121,7 +117,8 @@ def real_data_splits(cfg: Config | None = None, params: SyntheticAceParams | Non
 
     """
     cfg = cfg or load_config()
-    params = params or load_synthetic_params()
+    surrogates = ([params] if params else
+                  [load_synthetic_params(era.params_path) for era in ERAS.values()])
     files = {name: pjm_files.pjm_file(name, data_dir) for name, _ in SPLIT_DAYS.values()}
 
     def build(path: Path) -> pd.DataFrame:
@@ -129,7 +126,7 @@ def real_data_splits(cfg: Config | None = None, params: SyntheticAceParams | Non
 
     frames = {}
     for name, path in files.items():
-        key = cache_key(dataclasses.asdict(cfg), dataclasses.asdict(params), seed,
+        key = cache_key(dataclasses.asdict(cfg), [dataclasses.asdict(p) for p in surrogates], seed,
                         source_fingerprint(), sources=(path,))
         frames[name] = cached_frame("real", key, lambda p=path: build(p))
     out = {}

@@ -17,8 +17,8 @@ the sum of four independent parts (see ``docs/synthetic-data.md``):
 Each part draws from its own child stream of ``numpy.random.SeedSequence(seed)`` fed to
 PCG64, so the output is bit-for-bit reproducible and changing one part's parameters does
 not change the random numbers of the others. The parameters are read from
-``data/synthetic.toml`` (:func:`load_synthetic_params`); the dataclass defaults are the
-same numbers (a test keeps them equal).
+``data/synthetic-<era>.toml`` (:func:`load_synthetic_params`, :mod:`agcctl.data.eras`); the
+dataclass defaults are the default era's numbers (a test keeps them equal).
 """
 
 from __future__ import annotations
@@ -37,8 +37,8 @@ from scipy.signal import lfilter
 
 from agcctl.config import Range, config_field, field_value
 from agcctl.data.cache import cache_key, cached_frame
+from agcctl.data.eras import DEFAULT_ERA, ERAS
 from agcctl.errors import ConfigError
-from agcctl.resources import data_dir
 from agcctl.timebase import SECONDS_PER_DAY, day_ticks
 
 __all__ = ["DEFAULT_SEED", "DEFAULT_START", "DEFAULT_TOML", "Events", "SECONDS_PER_HOUR",
@@ -46,8 +46,8 @@ __all__ = ["DEFAULT_SEED", "DEFAULT_START", "DEFAULT_TOML", "Events", "SECONDS_P
            "generate_ace", "load_synthetic_params", "nominal_std_mw", "render_events",
            "train_test_split"]
 
-DEFAULT_TOML = data_dir() / "synthetic.toml"
-"""The shipped ``data/synthetic.toml`` (:mod:`agcctl.resources`)."""
+DEFAULT_TOML = ERAS[DEFAULT_ERA].params_path
+"""The default era's surrogate, ``data/synthetic-2020.toml`` (:mod:`agcctl.data.eras`)."""
 
 DEFAULT_SEED = 20260101
 """Seed of :func:`default_dataset` when none is given."""
@@ -78,7 +78,7 @@ def _param(default: float, key: str, unit: str, check: Any, expected: str = "") 
 
 @dataclass(frozen=True)
 class SyntheticAceParams:
-    """Parameters of the synthetic uncorrected-ACE model (defaults = ``data/synthetic.toml``).
+    """Parameters of the synthetic uncorrected-ACE model (defaults: ``data/synthetic-2020.toml``).
 
     Attributes:
         dt_s: Tick length Δ (s). TOML ``sampling.dt_s``.
@@ -114,19 +114,19 @@ class SyntheticAceParams:
     """
 
     dt_s: float = _param(2.0, "sampling.dt_s", "s", _POSITIVE)
-    slow_tau_s: float = _param(2540.0, "slow.tau_s", "s", _POSITIVE)
-    slow_std_mw: float = _param(145.7, "slow.std_mw", "MW", _NON_NEGATIVE)
-    fast_tau_s: float = _param(26.02, "fast.tau_s", "s", _POSITIVE)
-    fast_std_mw: float = _param(183.7, "fast.std_mw", "MW", _NON_NEGATIVE)
-    fast_dof: float = _param(4.053, "fast.dof", "", _DOF)
-    fast_volatility_std: float = _param(0.2502, "fast.volatility_std", "", _NON_NEGATIVE)
+    slow_tau_s: float = _param(406.7, "slow.tau_s", "s", _POSITIVE)
+    slow_std_mw: float = _param(264.0, "slow.std_mw", "MW", _NON_NEGATIVE)
+    fast_tau_s: float = _param(33.02, "fast.tau_s", "s", _POSITIVE)
+    fast_std_mw: float = _param(357.3, "fast.std_mw", "MW", _NON_NEGATIVE)
+    fast_dof: float = _param(4.164, "fast.dof", "", _DOF)
+    fast_volatility_std: float = _param(0.2486, "fast.volatility_std", "", _NON_NEGATIVE)
     fast_volatility_tau_s: float = _param(3600.0, "fast.volatility_tau_s", "s", _POSITIVE)
-    event_rate_per_day: float = _param(5.461, "events.rate_per_day", "1/day", _NON_NEGATIVE)
+    event_rate_per_day: float = _param(5.127, "events.rate_per_day", "1/day", _NON_NEGATIVE)
     event_duration_min_s: float = _param(600.0, "events.duration_min_s", "s", _POSITIVE)
     event_duration_max_s: float = _param(3600.0, "events.duration_max_s", "s", _POSITIVE)
     event_amplitude_min_mw: float = _param(200.0, "events.amplitude_min_mw", "MW",
                                            _NON_NEGATIVE)
-    event_amplitude_max_mw: float = _param(311.5, "events.amplitude_max_mw", "MW",
+    event_amplitude_max_mw: float = _param(307.4, "events.amplitude_max_mw", "MW",
                                            _NON_NEGATIVE)
     event_ramp_s: float = _param(300.0, "events.ramp_s", "s", _NON_NEGATIVE)
     daily_amplitude_mw: float = _param(25.0, "daily.amplitude_mw", "MW", _NON_NEGATIVE)
@@ -171,7 +171,7 @@ def load_synthetic_params(path: str | Path | None = None) -> SyntheticAceParams:
     Keys left out of the file keep their dataclass defaults.
 
     Args:
-        path: TOML file; default ``data/synthetic.toml`` of the repository.
+        path: TOML file; default :data:`DEFAULT_TOML`, the default era's surrogate.
 
     Returns:
         The validated parameters.
@@ -397,6 +397,7 @@ def default_dataset(
     seed: int = DEFAULT_SEED,
     params: SyntheticAceParams | None = None,
     cache: bool = True,
+    era: str = DEFAULT_ERA,
 ) -> pd.DataFrame:
     """Synthetic ACE as a frame indexed by timestamp, starting at :data:`DEFAULT_START`.
 
@@ -406,14 +407,15 @@ def default_dataset(
     Args:
         n_days: Length of the record (days); 45 = the paper's 30 training + 15 test days.
         seed: Seed of the generator.
-        params: Model parameters; default :func:`load_synthetic_params` ().
+        params: Model parameters; default the surrogate of ``era``.
         cache: Read and write the on-disk cache (False: always generate).
+        era: Whose surrogate (``data/synthetic-<era>.toml``) when ``params`` is None.
 
     Returns:
         DataFrame with a DatetimeIndex named ``timestamp`` at Δ and one column ``ace_mw``.
 
     """
-    params = load_synthetic_params() if params is None else params
+    params = load_synthetic_params(ERAS[era].params_path) if params is None else params
 
     def build() -> pd.DataFrame:
         ace = generate_ace(params, n_days, seed)

@@ -5,9 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from agcctl.data.synthetic import default_dataset, train_test_split
+from agcctl.data.eras import DEFAULT_ERA
+from agcctl.data.synthetic import train_test_split
 from agcctl.errors import DataError
-from agcctl.inputs import AceSeries, load_ace_frame
+from agcctl.inputs import AceSeries, load_ace_frame, synthetic_frame
 
 __all__ = ["PROFILES", "Profile", "REAL_TESTS", "SplitData", "load_real_splits", "load_split",
            "load_training"]
@@ -54,13 +55,14 @@ class SplitData:
 
 
 def load_split(profile: Profile, data: str | Path | None = None,
-               train_days: float | None = None) -> SplitData:
+               train_days: float | None = None, era: str = DEFAULT_ERA) -> SplitData:
     """Load the data of a table run and split it into training and test parts.
 
     Args:
         profile: Run profile (its ``days`` sizes the default synthetic dataset).
         data: Canonical ACE file, or None for the default synthetic dataset.
         train_days: Days of the training split; None means the profile's.
+        era: Whose synthetic dataset, for ``data`` None (:mod:`agcctl.data.eras`).
 
     Returns:
         The two series: the training split contiguous, the test split contiguous or in
@@ -73,7 +75,7 @@ def load_split(profile: Profile, data: str | Path | None = None,
 
     """
     if data is None:
-        frame, source = default_dataset(n_days=profile.days), "synthetic default"
+        frame, source = synthetic_frame(era, profile.days)
     else:
         frame, source = load_ace_frame(data, allow_segments=True)
     days = profile.train_days if train_days is None else train_days
@@ -92,14 +94,15 @@ def load_split(profile: Profile, data: str | Path | None = None,
     return split
 
 
-def load_training(data: str | Path | None = None, train_days: float | None = None
-                  ) -> AceSeries:
+def load_training(data: str | Path | None = None, train_days: float | None = None,
+                  era: str = DEFAULT_ERA) -> AceSeries:
     """The series to train on: a training split, or a whole user file.
 
     Args:
         data: Canonical ACE file, or None for the default synthetic dataset.
         train_days: Days of the training split; None means the full profile's 30 days for
             the default data and the whole file for a user file.
+        era: Whose synthetic dataset, for ``data`` None (:mod:`agcctl.data.eras`).
 
     Returns:
         The contiguous training series.
@@ -111,7 +114,7 @@ def load_training(data: str | Path | None = None, train_days: float | None = Non
     if data is not None and train_days is None:
         frame, source = load_ace_frame(data)
         return AceSeries.from_frame(frame, source, "all")
-    return load_split(PROFILES["full"], data, train_days).train
+    return load_split(PROFILES["full"], data, train_days, era).train
 
 
 REAL_TESTS = ("test_2016", "test_2020")

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from agcctl.data.eras import DEFAULT_ERA
 from agcctl.errors import AgcctlError
 from agcctl.resources import data_dir
 
@@ -42,16 +43,22 @@ SUMMARIZED_LIST = 10
 """Number lists longer than this are reported as one line (count, worst element)."""
 
 
-def baseline_path(profile: str) -> Path:
-    """Default baseline file of a profile: ``data/baseline/table-<profile>.json``."""
-    return BASELINE_DIR / f"table-{profile}.json"
+def baseline_path(profile: str, era: str = DEFAULT_ERA) -> Path:
+    """Default baseline file of a profile and era.
+
+    ``data/baseline/table-<profile>.json`` for the default era (the ones that ship),
+    ``table-<profile>-<era>.json`` for another.
+    """
+    return BASELINE_DIR / (f"table-{profile}.json" if era == DEFAULT_ERA
+                           else f"table-{profile}-{era}.json")
 
 
 def baseline_document(document: dict[str, Any]) -> dict[str, Any]:
     """The part of a run document (:func:`agcctl.perftable.report.run_document`) to compare."""
     return {
         "profile": document["profile"],
-        "data": {split: {k: v for k, v in info.items() if k in ("ticks", "fingerprint", "start")}
+        "data": {split: {k: v for k, v in info.items()
+                         if k in ("source", "ticks", "fingerprint", "start")}
                  for split, info in document["data"].items()},
         "rows": [{k: row[k] for k in ROW_KEYS} for row in document["rows"]],
     }
