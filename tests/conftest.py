@@ -96,15 +96,39 @@ def pytest_configure(config):
     config.pluginmanager.register(_RealDataGate(), "agcctl-real-data-gate")
 
 
+_NOTES: dict[str, int] = {}
+"""Counts for the summary notes, from this process or, under ``pytest -n``, its workers."""
+
+
+def pytest_sessionfinish(session):
+    """Under pytest-xdist, hand this worker's counts to the controlling process."""
+    counts = {"real_data_skipped": _REAL_DATA.get("skipped", 0),
+              "vcan_deselected": len(_DESELECTED_VCAN)}
+    worker_output = getattr(session.config, "workeroutput", None)
+    if worker_output is not None:
+        worker_output["agcctl_notes"] = counts
+    else:
+        for key, value in counts.items():
+            _NOTES[key] = max(_NOTES.get(key, 0), value)
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_testnodedown(node, error):
+    """pytest-xdist: a worker ended; every worker collects all tests, so keep the largest."""
+    for key, value in getattr(node, "workeroutput", {}).get("agcctl_notes", {}).items():
+        _NOTES[key] = max(_NOTES.get(key, 0), value)
+
+
 def pytest_terminal_summary(terminalreporter):
-    if _REAL_DATA.get("skipped"):
+    if _NOTES.get("real_data_skipped"):
+        _, line = _real_data_status()
         terminalreporter.write_line(
-            f"NOTE: {_REAL_DATA['skipped']} real_data tests skipped: {_REAL_DATA['line']}",
+            f"NOTE: {_NOTES['real_data_skipped']} real_data tests skipped: {line}",
             yellow=True, bold=True)
-    if _DESELECTED_VCAN:
+    if _NOTES.get("vcan_deselected"):
         terminalreporter.write_line(
-            f"NOTE: no vcan0 on this host: {len(_DESELECTED_VCAN)} vcan tests were taken out "
-            "of this process and run inside the QEMU guest by "
+            f"NOTE: no vcan0 on this host: {_NOTES['vcan_deselected']} vcan tests were taken "
+            "out of this process and run inside the QEMU guest by "
             "tests/test_vcan_in_guest.py (see docs/vcan-qemu.md)", yellow=True, bold=True)
 
 

@@ -28,7 +28,8 @@ def test_plain():
 '''
 
 
-def run_pytest(tmp_path: Path, folder: Path, require: bool) -> tuple[int, str]:
+def run_pytest(tmp_path: Path, folder: Path, require: bool,
+               *options: str) -> tuple[int, str]:
     test_file = tmp_path / "test_tiny_real_data.py"
     test_file.write_text(TINY)
     env = {k: v for k, v in os.environ.items() if k != REQUIRE_REAL_DATA_ENV}
@@ -38,7 +39,8 @@ def run_pytest(tmp_path: Path, folder: Path, require: bool) -> tuple[int, str]:
     if require:
         env[REQUIRE_REAL_DATA_ENV] = "1"
     cmd = [sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-p", "conftest",
-           "-c", str(ROOT / "pyproject.toml"), "--rootdir", str(ROOT), "-rs", str(test_file)]
+           "-c", str(ROOT / "pyproject.toml"), "--rootdir", str(ROOT), "-rs", *options,
+           str(test_file)]
     proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True,
                           timeout=300)
     return proc.returncode, proc.stdout + proc.stderr
@@ -59,6 +61,19 @@ def test_skipped_with_one_line_without_the_files(tmp_path, empty):
     assert f"real_data tests are SKIPPED: {line}" in out, out  # header
     assert f"NOTE: 1 real_data tests skipped: {line}" in out, out  # summary
     assert "README 'Real PJM data'" in out, out
+
+
+def test_the_notes_come_through_pytest_xdist_workers(tmp_path, empty):
+    # the README runs the tests with -n auto: workers collect, the controller prints
+    code, out = run_pytest(tmp_path, empty, False, "-n", "2")
+    assert code == 0, out
+    assert "1 passed, 1 skipped" in out and "created: 2/2 workers" in out, out
+    line = f"real PJM files missing: {empty} (put shared/data/pjm beside the repository"
+    assert f"real_data tests are SKIPPED: {line}" in out, out
+    assert f"NOTE: 1 real_data tests skipped: {line}" in out, out
+    code, out = run_pytest(tmp_path, empty, True, "-n", "2")
+    assert code != 0 and f"real PJM files missing: {empty} (" in out, out
+    assert " passed" not in out, out
 
 
 def test_failed_when_required(tmp_path, empty):
