@@ -3,11 +3,10 @@
 The surrogate ACE drives the PJM controller under the RegD law of an era
 (:class:`agcctl.data.eras.Era`; 2016: the pre-2017 rule, unconditional neutrality over
 15 min, in force for the March 2016 RegD days; 2020: the post-2017 conditional neutrality
-of the real July 2020 RegD days), and the
-statistics of the RegD and RegA it produces are compared with those of that era's real
-files (``docs/synthetic-data.md``). A few generator parameters are fitted by Nelder–Mead
-on a short simulated record with a fixed seed (common random numbers, so the objective is
-a deterministic function of the parameters).
+of the real July 2020 RegD days), and the statistics of the RegD and RegA it produces are
+compared with those of that era's real files (``docs/synthetic-data.md``). A few generator
+parameters are fitted by Nelder–Mead on a short simulated record with a fixed seed (common
+random numbers, so the objective is a deterministic function of the parameters).
 """
 
 from __future__ import annotations
@@ -45,9 +44,8 @@ from agcctl.errors import ConfigError
 from agcctl.model.loop import Plant, PlantState
 from agcctl.sim.simulate import simulate
 
-__all__ = ["ACF_LAGS_S", "CalibrationResult", "ERA_STATISTICS", "FIGURES",
-           "FITTED", "RealRecord",
-           "Statistic", "SurrogateRecord", "WARM_UP_S", "WITHIN", "calibrate",
+__all__ = ["ACF_LAGS_S", "CalibrationResult", "ERA_STATISTICS", "FIGURES", "FITTED",
+           "RealRecord", "Statistic", "SurrogateRecord", "WARM_UP_S", "WITHIN", "calibrate",
            "era_statistics", "format_report", "objective", "real_record", "rega_statistics",
            "regd_statistics", "relative_error", "save_figures", "surrogate_record",
            "update_params_toml"]

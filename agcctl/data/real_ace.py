@@ -38,8 +38,7 @@ from agcctl.data.synthetic import (
 from agcctl.model.loop import Plant, PlantState
 from agcctl.sim.simulate import simulate
 
-__all__ = ["DEFAULT_REAL_SEED", "SPLIT_DAYS", "real_ace",
-           "real_data_splits"]
+__all__ = ["DEFAULT_REAL_SEED", "SPLIT_DAYS", "real_ace", "real_data_splits"]
 
 DEFAULT_REAL_SEED = 2016
 """Base seed of the surrogate part; each record adds its first day's ordinal."""
