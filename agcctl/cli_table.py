@@ -26,7 +26,7 @@ from agcctl.parallel import (
     make_executor,
     progress_enabled,
 )
-from agcctl.perftable.mpc_column import mpc_column, mpc_ticks
+from agcctl.perftable.mpc_column import MpcColumn, mpc_ticks
 from agcctl.perftable.profiles import (
     PROFILES,
     Profile,
@@ -339,7 +339,7 @@ def _mpc_columns(args: argparse.Namespace, configs: list[Config]
                     f"{cfg.mpc.horizon_ticks}-tick horizon, which needs {need:,} contiguous "
                     f"test ticks, but {data.test.split} has {size:,}; lower --mpc-days")
 
-    column = mpc_column(args.mpc_days, progress_enabled(not args.no_progress))
+    column = MpcColumn(args.mpc_days, progress_enabled(not args.no_progress))
     return {"mpc": column}, check
 
 

@@ -3,17 +3,23 @@
 Both executors call the same module-level function on the same chunks and return the
 results in chunk order, so a computation that reduces them in that order gives the same
 numbers bit for bit on any number of workers and on either executor (on the same machine).
-The compiled kernels release the GIL, so local threads run on all cores.
+The compiled kernels release the GIL, so local threads run on all cores; work that holds
+the GIL (the MPC's Python loop) asks for local processes instead (``processes=True``).
 """
 
 from __future__ import annotations
 
 import gc
+import itertools
+import multiprocessing
 import os
 import re
+import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor, as_completed
+from multiprocessing.connection import Connection, wait
 from typing import Any, Protocol
 
 import numpy as np
@@ -49,13 +55,26 @@ def progress_enabled(requested: bool) -> bool:
 
 
 class Executor(Protocol):
-    """Maps a function over chunks; ``shared`` arguments are the same for every chunk."""
+    """Maps a function over chunks; ``shared`` arguments are the same for every chunk.
+
+    Attributes:
+        workers: Chunks that run at once.
+        remote: The chunks run on other machines' workers (a Dask cluster): callers may
+            submit from several threads at once to keep them all busy.
+    """
 
     workers: int
+    remote: bool
 
     def map(self, fn: Callable[..., Any], shared: Sequence[Any], chunks: Sequence[tuple],
-            sizes: Sequence[int], desc: str, progress: bool) -> list[Any]:
-        """Return ``[fn(*shared, *chunk) for chunk in chunks]``, in chunk order."""
+            sizes: Sequence[int], desc: str, progress: bool, *, processes: bool = False,
+            unit: str = "win") -> list[Any]:
+        """Return ``[fn(*shared, *chunk) for chunk in chunks]``, in chunk order.
+
+        ``sizes`` are the chunks' weights on the progress bar (in ``unit``); ``processes``
+        asks for local processes instead of threads (for work that holds the GIL; then
+        ``fn`` and the arguments must pickle).
+        """
 
     def close(self) -> None:
         """Release the executor's resources."""
@@ -69,22 +88,33 @@ class LocalExecutor:
 
     """
 
+    remote = False
+
     def __init__(self, workers: int | None = None) -> None:
         if workers is not None and workers < 1:
             raise AgcctlError(f"--workers = {workers}: expected a positive integer")
         self.workers = workers or available_cores()
 
     def map(self, fn: Callable[..., Any], shared: Sequence[Any], chunks: Sequence[tuple],
-            sizes: Sequence[int], desc: str, progress: bool) -> list[Any]:
-        """Run the chunks on a thread pool; see :class:`Executor`.
+            sizes: Sequence[int], desc: str, progress: bool, *, processes: bool = False,
+            unit: str = "win") -> list[Any]:
+        """Run the chunks on a thread pool, or with ``processes`` a process pool.
 
-        On Ctrl-C (or any exception) the queued chunks are cancelled at once: only the
-        chunks already running finish (a fraction of a second), not the whole queue.
+        See :class:`Executor`. On Ctrl-C (or any exception) the queued chunks are
+        cancelled at once: only the chunks already running on threads finish (a fraction
+        of a second), not the whole queue; worker processes are terminated.
+
+        With ``processes``, up to ``workers`` fresh interpreters (``spawn``: nothing of
+        this process's threads is inherited) run the chunks; a single chunk or a single
+        worker runs on a thread of this process instead.
         """
+        if processes and min(self.workers, len(chunks)) > 1:
+            return _process_map(fn, shared, chunks, min(self.workers, len(chunks)),
+                                _bar(sizes, desc, progress, unit), sizes)
         pool = ThreadPoolExecutor(self.workers)
         done = False
         try:
-            with _bar(sizes, desc, progress) as bar:
+            with _bar(sizes, desc, progress, unit) as bar:
                 futures = {pool.submit(fn, *shared, *chunk): i
                            for i, chunk in enumerate(chunks)}
                 for future in as_completed(futures):
@@ -112,6 +142,8 @@ class DaskExecutor:
 
     """
 
+    remote = True
+
     def __init__(self, address: str, timeout_s: float = SCHEDULER_TIMEOUT_S) -> None:
         check_scheduler_address(address)
         from dask.distributed import Client
@@ -135,8 +167,12 @@ class DaskExecutor:
         self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
 
     def map(self, fn: Callable[..., Any], shared: Sequence[Any], chunks: Sequence[tuple],
-            sizes: Sequence[int], desc: str, progress: bool) -> list[Any]:
-        """Scatter the shared arrays once, run the chunks on the workers; see :class:`Executor`."""
+            sizes: Sequence[int], desc: str, progress: bool, *, processes: bool = False,
+            unit: str = "win") -> list[Any]:
+        """Scatter the shared arrays once, run the chunks on the workers; see :class:`Executor`.
+
+        ``processes`` changes nothing: the workers are whatever the cluster runs.
+        """
         from dask.distributed import as_completed as dask_completed
 
         shared = [self.client.scatter(a, broadcast=True) if isinstance(a, np.ndarray) else a
@@ -144,7 +180,7 @@ class DaskExecutor:
         futures = [self.client.submit(fn, *shared, *chunk, pure=False) for chunk in chunks]
         order = {future.key: i for i, future in enumerate(futures)}
         try:
-            with _bar(sizes, desc, progress) as bar:
+            with _bar(sizes, desc, progress, unit) as bar:
                 for future in dask_completed(futures, loop=self.client.loop):
                     bar.update(sizes[order[future.key]])
             return self.client.gather(futures)
@@ -182,6 +218,77 @@ def make_executor(scheduler: str | None = None, workers: int | None = None) -> E
     return LocalExecutor(workers)
 
 
-def _bar(sizes: Sequence[int], desc: str, progress: bool) -> tqdm:
-    return tqdm(total=int(sum(sizes)), desc=desc, unit="win", unit_scale=True,
+def _bar(sizes: Sequence[int], desc: str, progress: bool, unit: str = "win") -> tqdm:
+    return tqdm(total=int(sum(sizes)), desc=desc, unit=unit, unit_scale=True,
                 disable=not progress, leave=False, file=sys.stderr)
+
+
+def _run_in_child(conn: Connection, fn: Callable[..., Any], args: tuple) -> None:
+    """Run ``fn(*args)`` in a worker process and send back ``(True, result)`` or ``(False, exc)``.
+
+    Ctrl-C is left to the parent, which terminates the worker. Progress bars here take a
+    thread lock: tqdm's default one is a named semaphore under ``spawn``, which a terminated
+    worker could not release (the resource tracker would warn when the command ends).
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    tqdm.set_lock(threading.RLock())
+    try:
+        outcome = (True, fn(*args))
+    except Exception as exc:  # noqa: BLE001 - raised again in the parent
+        outcome = (False, exc)
+    try:
+        conn.send(outcome)
+    except Exception as exc:  # noqa: BLE001 - a result that does not pickle
+        conn.send((False, AgcctlError(f"worker process: its result cannot be sent back ({exc})")))
+    conn.close()
+
+
+def _process_map(fn: Callable[..., Any], shared: Sequence[Any], chunks: Sequence[tuple],
+                 workers: int, bar: tqdm, sizes: Sequence[int]) -> list[Any]:
+    """Return ``[fn(*shared, *chunk) for chunk in chunks]``, ``workers`` processes at once.
+
+    Each chunk runs in a spawned process of its own and sends its result back over a pipe:
+    no semaphores, so nothing for a resource tracker to find when an interrupted command
+    ends at once (:func:`agcctl.errors.exit_now_if_interrupted`).
+    """
+    context = multiprocessing.get_context("spawn")
+    results: list[Any] = [None] * len(chunks)
+    running: dict[Connection, tuple[int, Any]] = {}
+    waiting = iter(range(len(chunks)))
+
+    def start(index: int) -> None:
+        reader, writer = context.Pipe(duplex=False)
+        process = context.Process(target=_run_in_child, daemon=True,
+                                  args=(writer, fn, (*shared, *chunks[index])))
+        process.start()
+        writer.close()
+        running[reader] = (index, process)
+
+    try:
+        with bar:
+            for index in itertools.islice(waiting, workers):
+                start(index)
+            while running:
+                for reader in wait(list(running)):
+                    index, process = running.pop(reader)
+                    try:
+                        ok, value = reader.recv()
+                    except EOFError:
+                        ok, value = False, None
+                    reader.close()
+                    process.join()
+                    if value is None and not ok:
+                        raise AgcctlError(f"worker process of chunk {index} ended without a "
+                                          f"result (exit code {process.exitcode})")
+                    if not ok:
+                        raise value
+                    results[index] = value
+                    bar.update(sizes[index])
+                    for index in itertools.islice(waiting, 1):
+                        start(index)
+        return results
+    finally:  # after an error or Ctrl-C the running chunks stop
+        for reader, (_, process) in running.items():
+            process.terminate()
+            process.join()
+            reader.close()

@@ -8,12 +8,16 @@
    the window searches (:func:`agcctl.training.train.solve`: windows, seconds, window
    simulations). The first size also loads (or compiles) the compiled kernels.
 2. The MPC bound: ``benchmarks/bench_mpc.py`` runs twice side by side (both cores busy, as
-   the table would run two sizes at once) on the 200 MW / 15 min size; each reports its
-   median re-solve per tick and the largest relative objective gap to Clarabel on sampled
-   horizons. ``mpc15_s`` is what the table's MPC column needs today for 15 test days of six
-   sizes, one size after the other (``6 × 15 × 43,200 ×`` the median tick), extrapolated
-   from those ticks and labelled so; ``--mpc-days 15`` instead times
-   ``agcctl table --profile full --with-mpc --mpc-days 15`` itself (hours today).
+   the table runs two sizes at once) on the 200 MW / 15 min size; each reports its median
+   re-solve per tick and the largest relative objective gap to Clarabel on sampled
+   horizons. Then the table's own MPC column (:func:`agcctl.perftable.run.run_table`'s
+   extra-column step: one process per size, as many at once as there are cores) runs on
+   the six trained sizes for ``--mpc-ticks`` ticks each, timed as a whole.
+   ``mpc15_s`` is the wall time of ``agcctl table --profile full --with-mpc --mpc-days 15``:
+   the table's work of step 1 plus the MPC column over 15 test days of six sizes, the
+   sizes ``cores`` at a time (``⌈6 / cores⌉ × 15 × 43,200 ×`` the side-by-side median
+   tick), extrapolated and labelled so; ``--mpc-days 15`` instead times the command itself
+   (hours today).
 
 The last line is for tracking::
 
@@ -26,6 +30,7 @@ The last line is for tracking::
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import re
 import statistics
@@ -41,6 +46,7 @@ import agcctl.perftable.run as table_run
 import agcctl.training.train as training
 from agcctl.config import SIZE_NAMES, load_config
 from agcctl.parallel import LocalExecutor
+from agcctl.perftable.mpc_column import MpcColumn
 from agcctl.perftable.profiles import PROFILES, load_split
 from agcctl.timebase import day_ticks
 
@@ -52,6 +58,8 @@ PHASES = {"tune_soc_weight": "w_e tuning", "train": "two trainings",
 MPC_LINE = re.compile(r"^mpc: tick_median_ms=(?P<tick>\S+) .*max_rel_gap=(?P<gap>\S+)$", re.M)
 TABLE_DAYS = 15
 """Test days of the paper's split that the MPC bound should cover."""
+FAILURES = ("solve_failures", "fallback_plan_moves", "fallback_pjm_moves")
+"""MPC counters that must stay zero: the bound is only a bound when every tick solved."""
 
 
 @contextmanager
@@ -90,8 +98,8 @@ def timed_phases(size_of: dict):
         training.solve = saved_solve
 
 
-def time_table(profile_name: str, workers: int | None) -> tuple[float, dict, dict, list]:
-    """The table's work, timed: ``(wall_s, phase seconds, search totals, sizes)``."""
+def time_table(profile_name: str, workers: int | None) -> tuple[float, dict, dict, list, object]:
+    """The table's work, timed: ``(wall_s, phase seconds, search totals, sizes, data)``."""
     profile = PROFILES[profile_name]
     configs = [load_config(name) for name in SIZE_NAMES]
     data = load_split(profile)
@@ -107,7 +115,7 @@ def time_table(profile_name: str, workers: int | None) -> tuple[float, dict, dic
                                                 design=True))
             print(f"  {cfg.name}: {run.sizes[-1].seconds:6.1f} s", flush=True)
         wall = time.perf_counter() - started
-    return wall, seconds, searches, run.sizes
+    return wall, seconds, searches, run.sizes, data
 
 
 def mpc_side_by_side(ticks: int) -> tuple[list[float], list[float], float]:
@@ -127,6 +135,22 @@ def mpc_side_by_side(ticks: int) -> tuple[list[float], list[float], float]:
         ticks_s.append(float(match["tick"]) / 1e3)
         gaps.append(float(match["gap"]))
     return ticks_s, gaps, wall
+
+
+def mpc_column_run(data, sizes: list, ticks: int, workers: int | None) -> tuple[float, int]:
+    """The table's MPC column of ``sizes`` over ``ticks`` ticks each: ``(wall s, workers)``."""
+    executor = LocalExecutor(workers)
+    day = day_ticks(1.0, sizes[0].cfg.simulation.dt_s)
+    column = MpcColumn(days=ticks / day)
+    chunks = [(s.cfg, data.test.pieces()[0], s.soc_weight, s.table.f_soc) for s in sizes]
+    started = time.perf_counter()
+    results = executor.map(table_run.column_metrics, (column,), chunks, [1] * len(chunks),
+                           desc="mpc", progress=False, processes=True, unit="size")
+    wall = time.perf_counter() - started
+    for size, metrics in zip(sizes, results, strict=True):
+        if metrics["ticks"] != ticks or any(metrics.get(k, 0) for k in FAILURES):
+            sys.exit(f"MPC column of {size.cfg.name}: {metrics}")
+    return wall, min(executor.workers, len(chunks))
 
 
 def mpc_table_run(days: int) -> float:
@@ -154,7 +178,7 @@ def main() -> None:
     mpc_ticks = args.mpc_ticks or (600 if args.quick else 3_000)
     print(f"agcctl table --profile {profile}: {len(SIZE_NAMES)} sizes, w_e tuned, designed "
           f"columns, no cache; load average {os.getloadavg()[0]:.2f}", flush=True)
-    wall, seconds, searches, sizes = time_table(profile, args.workers)
+    wall, seconds, searches, sizes, data = time_table(profile, args.workers)
     print(f"{'size':20s} " + " ".join(f"{label:>15s}" for label in PHASES.values())
           + f" {'other':>8s} {'total':>8s}")
     for size in sizes:
@@ -179,16 +203,23 @@ def main() -> None:
           f"ticks side by side in {mpc_wall:.0f} s: median tick "
           + " and ".join(f"{t * 1e3:.2f} ms" for t in ticks_s)
           + f"; {tps:,.0f} ticks/s together (target 1,080); max gap to Clarabel "
-          f"{max(gaps):.2e} (target 1e-4)")
+          f"{max(gaps):.2e} (target 1e-4)", flush=True)
+    column_wall, at_once = mpc_column_run(data, sizes, mpc_ticks, args.workers)
+    print(f"the table's MPC column, {len(sizes)} sizes x {mpc_ticks:,} ticks, {at_once} "
+          f"processes at once: {column_wall:.1f} s, {len(sizes) * mpc_ticks / column_wall:,.0f} "
+          "ticks/s with process start, compilation and the causal controllers' runs")
     day = day_ticks(1.0, load_config(SIZE_NAMES[0]).simulation.dt_s)
     if args.mpc_days is not None:
         mpc15 = mpc_table_run(args.mpc_days)
         print(f"agcctl table --profile full --with-mpc --mpc-days {args.mpc_days}: {mpc15:.0f} s")
     else:
-        mpc15 = len(SIZE_NAMES) * TABLE_DAYS * day * tick
-        print(f"MPC column over {TABLE_DAYS} test days of {len(SIZE_NAMES)} sizes, one after the "
-              f"other as the table runs them: {mpc15:,.0f} s EXTRAPOLATED from the median tick "
-              f"(target 3,600 s for the whole table)")
+        rounds = math.ceil(len(SIZE_NAMES) / at_once)
+        column15 = rounds * TABLE_DAYS * day * tick
+        mpc15 = wall + column15
+        print(f"agcctl table --profile full --with-mpc --mpc-days {TABLE_DAYS}: {wall:,.0f} s "
+              f"table + {column15:,.0f} s MPC column ({rounds} rounds of {at_once} sizes side by "
+              f"side x {TABLE_DAYS} days x {day:,} ticks x {tick * 1e3:.2f} ms) = {mpc15:,.0f} s "
+              "EXTRAPOLATED (target 3,600 s)")
     print(f"table: full_s={wall:.1f} mpc15_s={mpc15:.0f} mpc_tps={tps:.0f} "
           f"windows_per_s={rate:.0f} evals_per_window={per_window:.1f} "
           f"max_rel_gap={max(gaps):.3e}")

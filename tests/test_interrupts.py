@@ -113,3 +113,42 @@ def test_simulate_interrupted_leaves_old_or_new_set(tmp_path: Path, sets: dict, 
     expected = "lqr" if point in ("journal", "renamed") else "pjm"  # a begun commit ends
     assert state == sets[expected], f"a mix of old and new after {point}"
     assert hidden(out) == []
+
+
+def _busy_children(pid: int, cpu_s: float) -> list[int]:
+    """Child processes of ``pid`` that have used more than ``cpu_s`` of CPU (Linux)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rpartition(")")[2].split()
+        except OSError:  # ended meanwhile
+            continue
+        if int(fields[1]) == pid and cpu_seconds(int(stat.parent.name)) > cpu_s:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_interrupted_while_the_mpc_column_runs_in_worker_processes(tmp_path: Path, sig: int,
+                                                                   code: int) -> None:
+    proc = Timed(["table", "--profile", "quick", "--sizes", "size-200mw-15min,size-300mw-15min",
+                  "--no-tune", "--no-designed", "--no-cache", "--with-mpc", "--mpc-days", "1",
+                  "--workers", "2", "--out", "out"], tmp_path)
+    # the two sizes' MPC replays (minutes each) run in two worker processes of their own
+    deadline = time.monotonic() + 400
+    while proc.proc.poll() is None and len(workers := _busy_children(proc.proc.pid, 3)) < 2:
+        assert time.monotonic() < deadline
+        time.sleep(0.2)
+    assert proc.proc.poll() is None, proc.stderr
+    sent = proc.signal(sig)
+    _ended_promptly(proc, sent, code)
+    assert not any(_alive(pid) for pid in workers), "a worker process outlived the command"
+    assert not (tmp_path / "out").exists()

@@ -49,3 +49,41 @@ def test_unreachable_scheduler_is_a_clear_error_within_10_s():
 def test_bad_worker_count_is_refused():
     with pytest.raises(AgcctlError, match="--workers"):
         LocalExecutor(0)
+
+
+def test_a_table_with_its_mpc_column_on_a_cluster_is_the_local_table_bit_for_bit(tmp_path):
+    import pandas as pd
+
+    from agcctl.perftable.mpc_column import MpcColumn
+    from agcctl.perftable.profiles import PROFILES, load_split
+    from agcctl.perftable.run import run_table
+
+    n = 64_800  # one training day, half a test day
+    path = tmp_path / "ace.csv"
+    t = pd.date_range("2026-03-01", periods=n, freq=pd.Timedelta(seconds=2))
+    pd.DataFrame({"timestamp": t.strftime("%Y-%m-%d %H:%M:%S"),
+                  "ace_mw": synthetic_w(n, seed=12)}).to_csv(path, index=False)
+    profile = PROFILES["quick"]
+    data = load_split(profile, path, 1.0)
+    configs = [load_config("size-200mw-15min"), load_config("size-300mw-15min")]
+    columns = {"mpc": MpcColumn(days=0.002)}  # 86 ticks
+    runs = {"one thread": run_table(configs, data, profile, executor=LocalExecutor(1),
+                                    tune=False, extra_columns=columns),
+            "two processes": run_table(configs, data, profile, executor=LocalExecutor(2),
+                                       tune=False, extra_columns=columns)}
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        executor = DaskExecutor(cluster.scheduler_address)
+        try:
+            runs["cluster"] = run_table(configs, data, profile, executor=executor, tune=False,
+                                        extra_columns=columns)
+        finally:
+            executor.close()
+    reference = runs.pop("one thread")
+    assert [s.metrics["mpc"]["ticks"] for s in reference.sizes] == [86.0, 86.0]
+    assert all(s.metrics["mpc"]["solves"] >= 86 for s in reference.sizes)
+    for name, run in runs.items():
+        assert [s.cfg.name for s in run.sizes] == [c.name for c in configs], name
+        for mine, theirs in zip(run.sizes, reference.sizes, strict=True):
+            assert mine.metrics == theirs.metrics, (name, mine.cfg.name)
+            np.testing.assert_array_equal(mine.table.f_soc, theirs.table.f_soc)

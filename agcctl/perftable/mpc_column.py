@@ -1,7 +1,8 @@
 """The hindsight-MPC column of the performance table and the regret of each controller.
 
 The MPC replays the first ``mpc.table_days`` days of the test split (one OSQP solve per
-tick, so minutes per day; the full 15 test days would take hours per size). The causal
+tick, so minutes per day; the full 15 test days would take hours per size); the sizes run
+side by side, one process each (:func:`agcctl.perftable.run.run_table`). The causal
 controllers are run again on exactly those ticks from the same initial state, with the
 size's w_e and trained table, so that J = mean P_ace² + w_e·mean e² and the regret
 (J − J_mpc)/J_mpc compare like with like.
@@ -9,14 +10,16 @@ size's w_e and trained table, so that J = mean P_ace² + w_e·mean e² and the r
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from agcctl.config import Config
 from agcctl.errors import ConfigError
-from agcctl.perftable.run import BUILTIN_COLUMNS, ColumnFn
+from agcctl.perftable.run import BUILTIN_COLUMNS
 from agcctl.timebase import day_ticks
 
-__all__ = ["mpc_column", "mpc_ticks"]
+__all__ = ["MpcColumn", "mpc_ticks"]
 
 
 def mpc_ticks(cfg: Config, days: float | None = None) -> int:
@@ -27,29 +30,34 @@ def mpc_ticks(cfg: Config, days: float | None = None) -> int:
     return max(1, day_ticks(days, cfg.simulation.dt_s))
 
 
-def mpc_column(days: float | None = None, progress: bool = False) -> ColumnFn:
-    """A :data:`~agcctl.perftable.run.ColumnFn` for the MPC column.
+@dataclass(frozen=True)
+class MpcColumn:
+    """The MPC column, a :data:`~agcctl.perftable.run.ColumnFn` that pickles.
 
-    Args:
+    Attributes:
         days: Test days to replay from the start of the test split; None means each
             size's ``mpc.table_days``.
-        progress: Show a progress bar per size.
-
-    Returns:
-        The column function. Its metrics are those of
-        :func:`agcctl.mpc.run.mpc_table_column`, with the causal controllers named by
-        their table column (``regret_proposed``, ``regret_lqr``, ``regret_pjm``, and
-        ``objective_…``).
+        progress: Show a progress bar per size (when it runs in this process).
     """
-    from agcctl.mpc.run import mpc_table_column  # cvxpy/OSQP only when asked for
 
-    def column(cfg: Config, w_test: np.ndarray, soc_weight: float,
-               f_soc: np.ndarray) -> dict[str, float]:
+    days: float | None = None
+    progress: bool = False
+
+    def __call__(self, cfg: Config, w_test: np.ndarray, soc_weight: float,
+                 f_soc: np.ndarray) -> dict[str, float]:
+        """Replay the MPC on one size's test split and run the causal controllers beside it.
+
+        Returns:
+            The metrics of :func:`agcctl.mpc.run.mpc_table_column`, the causal controllers
+            named by their table column (``regret_proposed``, ``regret_lqr``,
+            ``regret_pjm``, and ``objective_…``).
+        """
+        from agcctl.mpc.run import mpc_table_column  # cvxpy/OSQP only when asked for
+
         metrics = mpc_table_column(cfg, w_test, soc_weight, table=f_soc,
-                                   n_ticks=mpc_ticks(cfg, days), progress=progress)
+                                   n_ticks=mpc_ticks(cfg, self.days), progress=self.progress)
         for name, controller in BUILTIN_COLUMNS.items():
             for key in ("objective", "regret"):
                 metrics[f"{key}_{name}"] = metrics.pop(f"{key}_{controller}")
         return metrics
 
-    return column

@@ -12,7 +12,11 @@ simulator's own loop, :mod:`agcctl.lqr_design`) and ``proposed_designed`` (K^D_p
 chosen together under a bound on the tick-rate poles, :mod:`agcctl.training.gains`, with a
 table trained at those gains).
 
-Further columns (e.g. a hindsight MPC bound) plug in as :data:`ColumnFn` callables.
+Further columns (e.g. a hindsight MPC bound) plug in as :data:`ColumnFn` callables; they
+run once every size is trained, the sizes side by side (local processes, or the workers of
+a Dask cluster). On a cluster the sizes are also trained side by side, so that the windows
+of all of them keep the workers busy. Each size's numbers are computed the same way in
+either case, so the table is the same bit for bit.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import dataclasses
 import json
 import time
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -55,14 +60,16 @@ from agcctl.training.train import (
 )
 from agcctl.training.tuning import TuningResult, check_grid, tune_soc_weight
 
-__all__ = ["BUILTIN_COLUMNS", "ColumnFn", "SizeResult", "TableCache", "TableRun",
+__all__ = ["BUILTIN_COLUMNS", "ColumnFn", "SizeResult", "TableCache", "TableRun", "column_metrics",
            "default_cache_dir", "run_size", "run_table", "test_metrics"]
 
 ColumnFn = Callable[[Config, np.ndarray, float, np.ndarray], Mapping[str, float]]
 """An extra table column: ``fn(cfg, test_ace, soc_weight, f_soc) -> metrics`` with at least
 ``ace2_mean`` (MW²) and ``e2_mean`` (MWh²), run on the test split (its first contiguous
 piece) from the config's initial state; ``soc_weight`` is the size's w_e and ``f_soc`` its
-trained table."""
+trained table. The sizes run in parallel processes, so with more than one size and
+worker ``fn`` must pickle (a module-level function or an instance of a module-level
+class)."""
 
 BUILTIN_COLUMNS = {"proposed": "lookup", "lqr": "lqr", "pjm": "pjm"}
 """Table columns of the built-in controllers: column name -> controller name."""
@@ -229,9 +236,8 @@ def _designed(cfg: Config, data: SplitData, profile: Profile, cache: TableCache,
 
 def run_size(cfg: Config, data: SplitData, profile: Profile, cache: TableCache,
              executor: Executor, *, tune: bool = True, grid: Sequence[float] | None = None,
-             extra_columns: Mapping[str, ColumnFn] | None = None,
              progress: bool = False, design: bool = False) -> SizeResult:
-    """Tune w_e, train the table and evaluate every column for one storage size.
+    """Tune w_e, train the table and evaluate the controllers' columns for one storage size.
 
     Args:
         cfg: The size's configuration.
@@ -241,13 +247,12 @@ def run_size(cfg: Config, data: SplitData, profile: Profile, cache: TableCache,
         executor: Where windows are solved.
         tune: Tune w_e; otherwise use ``training.soc_weight``.
         grid: w_e grid; None means ``training.soc_weight_grid``.
-        extra_columns: Further columns by name.
         progress: Show progress bars.
         design: Add the columns of the controllers designed for the 2-s loop
             (``lqr_designed``, ``proposed_designed``).
 
     Returns:
-        The size's row of the table.
+        The size's row of the table (without the extra columns of :func:`run_table`).
 
     """
     started = time.perf_counter()
@@ -274,9 +279,6 @@ def run_size(cfg: Config, data: SplitData, profile: Profile, cache: TableCache,
         gains, designed_table, designed_metrics = _designed(cfg, data, profile, cache,
                                                             executor, grid, progress)
         metrics.update(designed_metrics)
-    for column, fn in (extra_columns or {}).items():
-        metrics[column] = {k: float(v) for k, v in
-                           fn(cfg, test_pieces[0], float(soc_weight), table.f_soc).items()}
     return SizeResult(cfg, float(soc_weight), tuning, table, metrics, cached,
                       time.perf_counter() - started, gains, designed_table)
 
@@ -286,14 +288,15 @@ def run_table(configs: Sequence[Config], data: SplitData, profile: Profile, *,
               tune: bool = True, grid: Sequence[float] | None = None,
               extra_columns: Mapping[str, ColumnFn] | None = None,
               progress: bool = False, design: bool = False) -> TableRun:
-    """Run :func:`run_size` for every configuration, in order.
+    """Run :func:`run_size` for every configuration, then the extra columns of all sizes.
 
     Args:
         configs: One configuration per row.
         data: Training and test series.
         profile: Strides of the run.
         cache_dir: Cache folder; None disables caching.
-        executor: Where windows are solved; None means local threads on all cores.
+        executor: Where windows (and extra columns) run; None means local threads (and
+            processes) on all cores. On a Dask cluster the sizes run side by side.
         tune: Tune w_e per size.
         grid: w_e grid for every size; None means each config's.
         extra_columns: Further columns by name (see :data:`ColumnFn`).
@@ -306,9 +309,39 @@ def run_table(configs: Sequence[Config], data: SplitData, profile: Profile, *,
     """
     executor = executor or LocalExecutor()
     cache = TableCache(cache_dir)
-    run = TableRun(profile, data)
-    for cfg in configs:
-        run.sizes.append(run_size(cfg, data, profile, cache, executor, tune=tune, grid=grid,
-                                  extra_columns=extra_columns, progress=progress,
-                                  design=design))
+
+    def size(cfg: Config) -> SizeResult:
+        return run_size(cfg, data, profile, cache, executor, tune=tune, grid=grid,
+                        progress=progress, design=design)
+
+    run = TableRun(profile, data, _side_by_side(size, configs) if executor.remote
+                   else [size(cfg) for cfg in configs])
+    w_test = data.test.pieces()[0]
+    for column, fn in (extra_columns or {}).items():
+        chunks = [(s.cfg, w_test, s.soc_weight, s.table.f_soc) for s in run.sizes]
+        results = executor.map(column_metrics, (fn,), chunks, [1] * len(chunks),
+                               desc=column, progress=progress, processes=True, unit="size")
+        for result, metrics in zip(run.sizes, results, strict=True):
+            result.metrics[column] = metrics
     return run
+
+
+def column_metrics(fn: ColumnFn, cfg: Config, w_test: np.ndarray, soc_weight: float,
+                   f_soc: np.ndarray) -> dict[str, float]:
+    """One size's metrics of an extra column, as floats (one chunk of :func:`run_table`)."""
+    return {k: float(v) for k, v in fn(cfg, w_test, soc_weight, f_soc).items()}
+
+
+def _side_by_side(size: Callable[[Config], SizeResult], configs: Sequence[Config]
+                  ) -> list[SizeResult]:
+    """``[size(cfg) for cfg in configs]`` on one thread per size, results in order.
+
+    On an error or Ctrl-C the sizes not yet started are dropped; the running ones end when
+    the executor's connection closes.
+    """
+    pool = ThreadPoolExecutor(max(1, len(configs)))
+    try:
+        futures = [pool.submit(size, cfg) for cfg in configs]
+        return [future.result() for future in futures]
+    finally:
+        pool.shutdown(wait=False, cancel_futures=True)
