@@ -339,7 +339,7 @@ def _mpc_columns(args: argparse.Namespace, configs: list[Config]
                     f"{cfg.mpc.horizon_ticks}-tick horizon, which needs {need:,} contiguous "
                     f"test ticks, but {data.test.split} has {size:,}; lower --mpc-days")
 
-    column = MpcColumn(args.mpc_days, progress_enabled(not args.no_progress))
+    column = MpcColumn(args.mpc_days, not args.no_progress)
     return {"mpc": column}, check
 
 

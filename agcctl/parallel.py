@@ -50,8 +50,13 @@ def available_cores() -> int:
 
 
 def progress_enabled(requested: bool) -> bool:
-    """Progress bars are shown when requested and stderr is a terminal."""
-    return requested and sys.stderr.isatty()
+    """Progress bars are shown when requested, stderr is a terminal and this is no worker.
+
+    A worker process (of :meth:`LocalExecutor.map` with ``processes`` or of a Dask
+    nanny) shows none: its bar would share the terminal line of the others; the command's
+    own bar counts the chunks as they finish.
+    """
+    return requested and sys.stderr.isatty() and multiprocessing.parent_process() is None
 
 
 class Executor(Protocol):

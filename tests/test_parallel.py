@@ -10,7 +10,7 @@ from conftest import synthetic_w
 
 from agcctl.config import load_config
 from agcctl.errors import AgcctlError
-from agcctl.parallel import DaskExecutor, LocalExecutor, make_executor
+from agcctl.parallel import DaskExecutor, LocalExecutor, check_scheduler_address, make_executor
 from agcctl.training.train import train
 
 
@@ -87,3 +87,12 @@ def test_a_table_with_its_mpc_column_on_a_cluster_is_the_local_table_bit_for_bit
         for mine, theirs in zip(run.sizes, reference.sizes, strict=True):
             assert mine.metrics == theirs.metrics, (name, mine.cfg.name)
             np.testing.assert_array_equal(mine.table.f_soc, theirs.table.f_soc)
+
+
+def test_process_chunks_come_back_in_order_and_an_error_in_one_is_raised_here():
+    executor = LocalExecutor(2)
+    chunks = [(3,), (4,), (5,)]
+    assert executor.map(pow, (2,), chunks, [1, 1, 1], "pow", False, processes=True) == [8, 16, 32]
+    bad = [("tcp://127.0.0.1:8786",), ("no address",)]
+    with pytest.raises(AgcctlError, match="'no address': not a scheduler address"):
+        executor.map(check_scheduler_address, (), bad, [1, 1], "check", False, processes=True)

@@ -16,6 +16,7 @@ import numpy as np
 
 from agcctl.config import Config
 from agcctl.errors import ConfigError
+from agcctl.parallel import progress_enabled
 from agcctl.perftable.run import BUILTIN_COLUMNS
 from agcctl.timebase import day_ticks
 
@@ -37,7 +38,8 @@ class MpcColumn:
     Attributes:
         days: Test days to replay from the start of the test split; None means each
             size's ``mpc.table_days``.
-        progress: Show a progress bar per size (when it runs in this process).
+        progress: Show a progress bar per size where :func:`agcctl.parallel.progress_enabled`
+            allows (in the command's own process, on a terminal).
     """
 
     days: float | None = None
@@ -55,7 +57,8 @@ class MpcColumn:
         from agcctl.mpc.run import mpc_table_column  # cvxpy/OSQP only when asked for
 
         metrics = mpc_table_column(cfg, w_test, soc_weight, table=f_soc,
-                                   n_ticks=mpc_ticks(cfg, self.days), progress=self.progress)
+                                   n_ticks=mpc_ticks(cfg, self.days),
+                                   progress=progress_enabled(self.progress))
         for name, controller in BUILTIN_COLUMNS.items():
             for key in ("objective", "regret"):
                 metrics[f"{key}_{name}"] = metrics.pop(f"{key}_{controller}")
