@@ -64,6 +64,16 @@ def permissions_enforced() -> bool:
     return r.returncode != 0
 
 
+def default_sigint() -> None:
+    """preexec_fn: Ctrl-C as a terminal delivers it, even where this run ignores SIGINT.
+
+    A test suite started in the background of a shell without job control (``pytest &``
+    in a script) inherits SIGINT ignored, and so would every command it starts: the
+    commands would never see the SIGINT the tests send them.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def needs_permissions() -> None:
     """Skip (one line) where file permissions cannot be made to bite."""
     if not permissions_enforced():
@@ -75,6 +85,7 @@ def run(args: list[str], cwd: Path, *, drop_dac: bool = False, env: dict | None 
         umask: int | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
     """Run ``agcctl ARGS`` in ``cwd`` and wait for it."""
     def preexec() -> None:
+        default_sigint()
         if umask is not None:
             os.umask(umask)
         if drop_dac:
@@ -155,6 +166,7 @@ class Timed:
     def __init__(self, args: list[str], cwd: Path, env: dict | None = None) -> None:
         self.started = time.monotonic()
         self.proc = subprocess.Popen(command(*args), cwd=cwd, stdout=subprocess.DEVNULL,
+                                     preexec_fn=default_sigint,
                                      stderr=subprocess.PIPE, text=True,
                                      env={**os.environ, **(env or {})})
         self.lines: list[tuple[float, str]] = []
