@@ -10,9 +10,9 @@
 2. The MPC bound: ``benchmarks/bench_mpc.py`` runs twice side by side (both cores busy, as
    the table runs two sizes at once) on the 200 MW / 15 min size; each reports its median
    re-solve per tick and the largest relative objective gap to Clarabel on sampled
-   horizons. Then the table's own MPC column (:func:`agcctl.perftable.run.run_table`'s
-   extra-column step: one process per size, as many at once as there are cores) runs on
-   the six trained sizes for ``--mpc-ticks`` ticks each, timed as a whole.
+   horizons. Then the table's own MPC column (:func:`agcctl.perftable.run.run_column`: one
+   process per size, as many at once as there are cores) runs on the six trained sizes for
+   ``--mpc-ticks`` ticks each, timed as a whole.
    ``mpc15_s`` is the wall time of ``agcctl table --profile full --with-mpc --mpc-days 15``:
    the table's work of step 1 plus the MPC column over 15 test days of six sizes, the
    sizes ``cores`` at a time (``⌈6 / cores⌉ × 15 × 43,200 ×`` the side-by-side median
@@ -142,15 +142,13 @@ def mpc_column_run(data, sizes: list, ticks: int, workers: int | None) -> tuple[
     executor = LocalExecutor(workers)
     day = day_ticks(1.0, sizes[0].cfg.simulation.dt_s)
     column = MpcColumn(days=ticks / day)
-    chunks = [(s.cfg, data.test.pieces()[0], s.soc_weight, s.table.f_soc) for s in sizes]
     started = time.perf_counter()
-    results = executor.map(table_run.column_metrics, (column,), chunks, [1] * len(chunks),
-                           desc="mpc", progress=False, processes=True, unit="size")
+    results = table_run.run_column(column, sizes, data.test.pieces()[0], executor)
     wall = time.perf_counter() - started
     for size, metrics in zip(sizes, results, strict=True):
         if metrics["ticks"] != ticks or any(metrics.get(k, 0) for k in FAILURES):
             sys.exit(f"MPC column of {size.cfg.name}: {metrics}")
-    return wall, min(executor.workers, len(chunks))
+    return wall, min(executor.workers, len(sizes))
 
 
 def mpc_table_run(days: int) -> float:

@@ -60,8 +60,8 @@ from agcctl.training.train import (
 )
 from agcctl.training.tuning import TuningResult, check_grid, tune_soc_weight
 
-__all__ = ["BUILTIN_COLUMNS", "ColumnFn", "SizeResult", "TableCache", "TableRun", "column_metrics",
-           "default_cache_dir", "run_size", "run_table", "test_metrics"]
+__all__ = ["BUILTIN_COLUMNS", "ColumnFn", "SizeResult", "TableCache", "TableRun",
+           "default_cache_dir", "run_column", "run_size", "run_table", "test_metrics"]
 
 ColumnFn = Callable[[Config, np.ndarray, float, np.ndarray], Mapping[str, float]]
 """An extra table column: ``fn(cfg, test_ace, soc_weight, f_soc) -> metrics`` with at least
@@ -316,19 +316,37 @@ def run_table(configs: Sequence[Config], data: SplitData, profile: Profile, *,
 
     run = TableRun(profile, data, _side_by_side(size, configs) if executor.remote
                    else [size(cfg) for cfg in configs])
-    w_test = data.test.pieces()[0]
     for column, fn in (extra_columns or {}).items():
-        chunks = [(s.cfg, w_test, s.soc_weight, s.table.f_soc) for s in run.sizes]
-        results = executor.map(column_metrics, (fn,), chunks, [1] * len(chunks),
-                               desc=column, progress=progress, processes=True, unit="size")
-        for result, metrics in zip(run.sizes, results, strict=True):
-            result.metrics[column] = metrics
+        results = run_column(fn, run.sizes, data.test.pieces()[0], executor, progress, column)
+        for size_result, metrics in zip(run.sizes, results, strict=True):
+            size_result.metrics[column] = metrics
     return run
 
 
-def column_metrics(fn: ColumnFn, cfg: Config, w_test: np.ndarray, soc_weight: float,
-                   f_soc: np.ndarray) -> dict[str, float]:
-    """One size's metrics of an extra column, as floats (one chunk of :func:`run_table`)."""
+def run_column(fn: ColumnFn, sizes: Sequence[SizeResult], w_test: np.ndarray,
+               executor: Executor, progress: bool = False, desc: str = "column"
+               ) -> list[dict[str, float]]:
+    """An extra column's metrics for every trained size, the sizes side by side.
+
+    Args:
+        fn: The column.
+        sizes: The trained sizes (their config, w_e and table).
+        w_test: The test ACE the column runs on (MW).
+        executor: Where the sizes run: local worker processes, or the cluster's workers.
+        progress: Show a bar that counts the sizes as they finish.
+        desc: Label of the bar.
+
+    Returns:
+        Per size, in order, the column's metrics as floats.
+    """
+    chunks = [(s.cfg, w_test, s.soc_weight, s.table.f_soc) for s in sizes]
+    return executor.map(_column_metrics, (fn,), chunks, [1] * len(chunks), desc=desc,
+                        progress=progress, processes=True, unit="size")
+
+
+def _column_metrics(fn: ColumnFn, cfg: Config, w_test: np.ndarray, soc_weight: float,
+                    f_soc: np.ndarray) -> dict[str, float]:
+    """One size's metrics of a column, as floats (one chunk of :func:`run_column`)."""
     return {k: float(v) for k, v in fn(cfg, w_test, soc_weight, f_soc).items()}
 
 
