@@ -113,9 +113,10 @@ class LocalExecutor:
         this process's threads is inherited) run the chunks; a single chunk or a single
         worker runs on a thread of this process instead.
         """
-        if processes and min(self.workers, len(chunks)) > 1:
-            return _process_map(fn, shared, chunks, min(self.workers, len(chunks)),
-                                _bar(sizes, desc, progress, unit), sizes)
+        at_once = min(self.workers, len(chunks))
+        if processes and at_once > 1:
+            return _process_map(fn, shared, chunks, at_once, _bar(sizes, desc, progress, unit),
+                                sizes)
         pool = ThreadPoolExecutor(self.workers)
         done = False
         try:
@@ -277,14 +278,15 @@ def _process_map(fn: Callable[..., Any], shared: Sequence[Any], chunks: Sequence
                 for reader in wait(list(running)):
                     index, process = running.pop(reader)
                     try:
-                        ok, value = reader.recv()
-                    except EOFError:
-                        ok, value = False, None
+                        outcome = reader.recv()
+                    except EOFError:  # the worker died (killed, out of memory)
+                        outcome = None
                     reader.close()
                     process.join()
-                    if value is None and not ok:
+                    if outcome is None:
                         raise AgcctlError(f"worker process of chunk {index} ended without a "
                                           f"result (exit code {process.exitcode})")
+                    ok, value = outcome
                     if not ok:
                         raise value
                     results[index] = value
