@@ -487,6 +487,10 @@ class MpcConfig:
     polishing: bool = config_field(
         False, "", "OSQP polishing: solve the found active set exactly"
     )
+    alpha: float = config_field(
+        1.4, "1", "OSQP's ADMM relaxation parameter (OSQP's own default is 1.6)",
+        Range(0, 1.99, low_open=True),
+    )
     passes: int = config_field(
         2, "", "solves per replan at most; a pass repeats only if stage 0 changes direction",
         SOLVER_PASSES,

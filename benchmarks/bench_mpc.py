@@ -20,6 +20,7 @@ full-horizon oracle over the replayed ticks. The last line is for tracking::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import time
 import warnings
@@ -78,7 +79,7 @@ def compare_solvers(cfg, model, samples):
     cold_qp = CompiledQp(model.problem, settings)
     opts = {"eps_abs": settings.eps_abs, "eps_rel": settings.eps_rel,
             "max_iter": settings.max_iter, "polishing": settings.polishing,
-            "check_termination": settings.check_termination}
+            "check_termination": settings.check_termination, "alpha": settings.alpha}
     rows = []
     for values, warm in samples:
         cold_qp.cold_start()
@@ -134,16 +135,21 @@ def main() -> None:
                         help="sampled problems for the solver comparison (>= 20)")
     parser.add_argument("--oracle-ticks", type=int, default=None,
                         help="ticks of the oracle (default: the replay's)")
+    parser.add_argument("--alpha", type=float, default=None,
+                        help="OSQP relaxation parameter instead of the config's mpc.alpha "
+                             "(e.g. 1.6, OSQP's own default, to compare side by side)")
     args = parser.parse_args()
     ticks = args.ticks or (1_500 if args.quick else DAY)
     oracle_ticks = args.oracle_ticks or (3_600 if args.quick else ticks)
 
     cfg = load_config("size-200mw-15min")
+    if args.alpha is not None:
+        cfg = dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, alpha=args.alpha))
     n_horizon = cfg.mpc.horizon_ticks
     w = load_ace(None, "test").values[: max(ticks, oracle_ticks) + n_horizon + 1]
     print(f"{cfg.name}: N = {n_horizon}, replan every {cfg.mpc.replan_ticks} tick, "
-          f"budget {cfg.mpc.time_budget_s} s, OSQP eps {cfg.mpc.eps_abs:g}, polishing "
-          f"{cfg.mpc.polishing}; {load()}")
+          f"budget {cfg.mpc.time_budget_s} s, OSQP eps {cfg.mpc.eps_abs:g}, alpha "
+          f"{cfg.mpc.alpha:g}, polishing {cfg.mpc.polishing}; {load()}")
 
     # ---- closed-loop replay, every tick timed ----------------------------------------
     controller = MpcController(cfg, HindsightForecast(w))

@@ -71,7 +71,8 @@ def osqp_settings(cfg: Config) -> OsqpSettings:
     """OSQP settings from the ``[mpc]`` section."""
     m = cfg.mpc
     return OsqpSettings(eps_abs=m.eps_abs, eps_rel=m.eps_rel, max_iter=m.max_iter,
-                        polishing=m.polishing, check_termination=m.check_termination)
+                        polishing=m.polishing, check_termination=m.check_termination,
+                        alpha=m.alpha)
 
 
 @dataclass

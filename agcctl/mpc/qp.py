@@ -79,6 +79,8 @@ class OsqpSettings:
         check_termination: Check the termination criteria every this many iterations.
         rho: Initial ADMM step size.
         adaptive_rho_interval: Iterations between step-size adaptations (0 = automatic).
+        alpha: ADMM relaxation parameter, in (0, 2).
+        check_dualgap: Also require the duality gap below the tolerances to stop.
     """
 
     eps_abs: float = 1e-3
@@ -88,6 +90,7 @@ class OsqpSettings:
     check_termination: int = 25
     rho: float = 0.1
     adaptive_rho_interval: int = 50
+    alpha: float = 1.6
     check_dualgap: bool = True
 
 
