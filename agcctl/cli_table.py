@@ -258,7 +258,7 @@ def cmd_train(args: argparse.Namespace) -> int:
           f"w_e = {meta['soc_weight']:g} · T = {cfg.training.window_ticks} ticks")
     print(f"  {era_said}")
     print(f"  {meta['windows']:,} windows (stride {meta['training']['stride']}), "
-          f"{evaluations_per_window(search)} window simulations each, {seconds:.1f} s "
+          f"{evaluations_per_window(search):g} window simulations each, {seconds:.1f} s "
           f"({meta['windows'] / seconds:,.0f} windows/s on {executor.workers} worker(s))")
     f = trained.f_soc
     print(f"  f_SoC (MW/MWh): min {f.min():.2f}  mean {f.mean():.2f}  max {f.max():.2f}; at "

@@ -5,8 +5,9 @@
    :func:`agcctl.perftable.run.run_size` for each size with every phase timed: the w_e
    tuning, the two final trainings (paper gains and designed gains), the search of the
    designed gains (with its own trainings), the test runs of the columns; inside those,
-   the window searches (:func:`agcctl.training.train.solve`: windows, seconds, window
-   simulations). The first size also loads (or compiles) the compiled kernels.
+   the window searches (:func:`agcctl.training.train.solve_weights`: windows searched, one
+   per window and w_e, seconds, window simulations). The first size also loads (or
+   compiles) the compiled kernels.
 2. The MPC bound: ``benchmarks/bench_mpc.py`` runs twice side by side (both cores busy, as
    the table runs two sizes at once) on the 200 MW / 15 min size; each reports its median
    re-solve per tick and the largest relative objective gap to Clarabel on sampled
@@ -68,7 +69,7 @@ def timed_phases(size_of: dict):
     seconds: dict = defaultdict(float)
     searches = {"windows": 0, "seconds": 0.0, "evaluations": 0}
     saved = {name: getattr(table_run, name) for name in PHASES}
-    saved_solve = training.solve
+    saved_solve = training.solve_weights
 
     def wrap(name, fn):
         def timed(*args, **kwargs):
@@ -79,23 +80,24 @@ def timed_phases(size_of: dict):
                 seconds[size_of["name"], name] += time.perf_counter() - started
         return timed
 
-    def solve(w, t0, states, cfg, search, *args, **kwargs):
+    def solve(w, t0, states, cfg, search, soc_weights, *args, **kwargs):
         started = time.perf_counter()
-        result = saved_solve(w, t0, states, cfg, search, *args, **kwargs)
+        result = saved_solve(w, t0, states, cfg, search, soc_weights, *args, **kwargs)
         searches["seconds"] += time.perf_counter() - started
-        searches["windows"] += int(t0.size)
-        searches["evaluations"] += int(t0.size) * training.evaluations_per_window(search)
+        searches["windows"] += int(t0.size) * len(soc_weights)  # one search per w_e
+        searches["evaluations"] += round(int(t0.size) * len(soc_weights) * (
+            training.evaluations_per_window(search, len(soc_weights))))
         return result
 
     for name, fn in saved.items():
         setattr(table_run, name, wrap(name, fn))
-    training.solve = solve
+    training.solve_weights = solve
     try:
         yield seconds, searches
     finally:
         for name, fn in saved.items():
             setattr(table_run, name, fn)
-        training.solve = saved_solve
+        training.solve_weights = saved_solve
 
 
 def time_table(profile_name: str, workers: int | None) -> tuple[float, dict, dict, list, object]:

@@ -88,7 +88,7 @@ def main() -> None:
     w = load_split(PROFILES["full"]).train.values
     executor = LocalExecutor(args.workers)
     print(f"{SIZE}: {w.size:,} training ticks, T = {T}, w_e = {search.soc_weight:g}, "
-          f"{evaluations_per_window(search)} window simulations per window, "
+          f"{evaluations_per_window(search):g} window simulations per window, "
           f"{executor.workers} worker(s), load {os.getloadavg()[0]:.2f}")
 
     t0_all = window_starts(w.size, T, 1)

@@ -29,7 +29,7 @@ from agcctl.parallel import LocalExecutor
 from agcctl.training.fit import fit_table
 from agcctl.training.initial import initial_states, window_starts
 from agcctl.training.search import solve_windows
-from agcctl.training.train import search_params, solve, train
+from agcctl.training.train import search_params, solve, solve_weights, train
 from agcctl.training.tuning import TuningPoint, TuningResult
 
 
@@ -134,6 +134,13 @@ def test_solve_refuses_windows_whose_cost_is_not_finite(setup):
                        r"data\).* is inf at K_e = 0 MW/MWh with w_e = 1e\+308") as info:
         solve(w, t0, states, cfg, search, LocalExecutor(1))
     assert "\n" not in str(info.value)
+
+
+def test_weights_searched_together_name_the_first_that_overflows(setup):
+    cfg, w, plant, law, t0, states = setup
+    with pytest.raises(TrainingError, match=r"training window 0 .* with w_e = 1e\+308"):
+        solve_weights(w, t0, states, cfg, search_params(cfg), [60.0, 1e308, 1e307],
+                      LocalExecutor(1))
 
 
 def test_solve_refuses_a_nan_state_naming_its_window(setup):

@@ -16,7 +16,9 @@ from agcctl.training.search import (
     LANES,
     WINDOW_STATE,
     dense_grid_minimum,
+    solve_weighted_windows,
     solve_windows,
+    weighted_costs,
     window_costs,
 )
 from agcctl.training.train import search_params
@@ -132,6 +134,38 @@ def test_search_result_does_not_depend_on_block_neighbours(setup):
                       plant, law, part_gain, part_cost)
         np.testing.assert_array_equal(part_gain, gains[first:])
         np.testing.assert_array_equal(part_cost, costs[first:])
+
+
+def test_costs_for_several_weights_are_the_one_weight_costs_bit_for_bit(setup):
+    cfg, plant, law, w = setup
+    rng = np.random.default_rng(7)
+    t0 = np.sort(rng.choice(w.size - T, LANES, replace=False))
+    states = initial_states(w, t0, cfg, plant, law)
+    windows = np.ascontiguousarray(np.stack([w[t: t + T + 1] for t in t0], axis=1))
+    gains = rng.uniform(0, 5, LANES)
+    weights = np.array([0.0, 1.0, 60.0, 1e3])
+    cost = np.empty((weights.size, LANES))
+    weighted_costs(windows, states, gains, weights, cost, plant, law)
+    for i, v in enumerate(weights):
+        one = np.empty(LANES)
+        window_costs(windows, states, gains, one, v, plant, law)
+        np.testing.assert_array_equal(cost[i], one)
+
+
+def test_searches_of_several_weights_are_the_one_weight_searches_bit_for_bit(setup):
+    cfg, plant, law, w = setup
+    t0, states, search, *_ = solve_sample(cfg, plant, law, w, 70, seed=6)
+    weights = np.array([1.0, 60.0, 300.0])
+    gains, costs = np.empty((3, t0.size)), np.empty((3, t0.size))
+    solve_weighted_windows(w, t0, states, T, search, weights, plant, law, gains, costs)
+    for i, v in enumerate(weights):
+        one_gain, one_cost = np.empty(t0.size), np.empty(t0.size)
+        solve_windows(w, t0, states, T, search._replace(soc_weight=v), plant, law, one_gain,
+                      one_cost)
+        np.testing.assert_array_equal(gains[i], one_gain)
+        np.testing.assert_array_equal(costs[i], one_cost)
+    # the weights' searches differ: the shared coarse grid does not make them one search
+    assert not np.array_equal(gains[0], gains[2])
 
 
 def test_stratified_initial_soc_covers_every_bin(setup):

@@ -15,7 +15,7 @@ from agcctl.fsoc_file import read_table_file
 from agcctl.parallel import LocalExecutor, progress_enabled
 from agcctl.training import train as train_module
 from agcctl.training.fit import fit_table
-from agcctl.training.train import train
+from agcctl.training.train import train, train_weights
 from agcctl.training.tuning import check_grid, knee_distance, pareto_mask, tune_soc_weight
 
 
@@ -76,6 +76,19 @@ def test_training_is_bit_identical_for_any_worker_count_and_chunking(cfg, w, tra
     small = train(cfg, w, stride=7, executor=LocalExecutor(2))
     np.testing.assert_array_equal(small.gains, trained.gains)
     np.testing.assert_array_equal(small.f_soc, trained.f_soc)
+
+
+def test_tables_trained_together_are_the_tables_trained_alone(cfg, w, trained):
+    together = train_weights(cfg, w, soc_weights=[10.0, None], stride=7,
+                             executor=LocalExecutor(2))
+    alone = train(cfg, w, soc_weight=10.0, stride=7, executor=LocalExecutor(1))
+    for a, b in ((together[0], alone), (together[1], trained)):
+        np.testing.assert_array_equal(a.gains, b.gains)
+        np.testing.assert_array_equal(a.costs, b.costs)
+        np.testing.assert_array_equal(a.f_soc, b.f_soc)
+        assert a.metadata["soc_weight"] == b.metadata["soc_weight"]
+        assert a.metadata["training"] == b.metadata["training"]
+    assert not np.array_equal(together[0].f_soc, together[1].f_soc)
 
 
 def test_table_file_round_trip_and_provenance(cfg, trained, tmp_path):

@@ -25,7 +25,7 @@ from agcctl.config import Config
 from agcctl.controllers.lookup import with_lookup_gains
 from agcctl.errors import TrainingError
 from agcctl.parallel import Executor, LocalExecutor
-from agcctl.training.train import train
+from agcctl.training.train import train_weights
 from agcctl.training.tuning import check_grid, knee_distance, loop_indices, pareto_mask
 
 __all__ = ["GainPoint", "GainTuning", "loop_radii", "tune_gains"]
@@ -139,13 +139,16 @@ def tune_gains(cfg: Config, w: np.ndarray, *, kp_grid: Sequence[float],
     for kp, ki in itertools.product(kp_grid, ki_grid):
         gains = with_lookup_gains(cfg, float(kp), float(ki))
         pre = loop_radii(gains, np.full(cfg.lookup.bins, cfg.training.reference_gain))
-        for soc_weight in weights:
+        tables = []
+        if pre[0] < 1.0 and pre[1] <= max_fast_radius:
+            tables = [t.f_soc for t in train_weights(gains, w, soc_weights=weights,
+                                                     stride=stride, executor=executor,
+                                                     progress=progress)]
+        for i, soc_weight in enumerate(weights):
             radii, trained, indices = pre, False, (float("nan"), float("nan"))
-            if pre[0] < 1.0 and pre[1] <= max_fast_radius:
-                table = train(gains, w, soc_weight=soc_weight, stride=stride,
-                              executor=executor, progress=progress).f_soc
-                radii, trained = loop_radii(gains, table), True
-                indices = loop_indices(gains, w, "lookup", table)
+            if tables:
+                radii, trained = loop_radii(gains, tables[i]), True
+                indices = loop_indices(gains, w, "lookup", tables[i])
             stable = radii[0] < 1.0 and radii[1] <= max_fast_radius
             points.append(GainPoint(float(kp), float(ki), soc_weight, *radii, stable, trained,
                                     *indices, float("nan")))

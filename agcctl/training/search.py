@@ -36,7 +36,8 @@ from agcctl.model.loop import LOOP_STATE, Plant, command, respond
 from agcctl.model.plant import JIT
 
 __all__ = ["GOLDEN", "LANES", "SearchParams", "WINDOW_STATE", "dense_grid_minimum", "lookup_tick",
-           "search_block", "solve_windows", "window_costs"]
+           "search_block", "solve_weighted_windows", "solve_windows", "weighted_costs",
+           "window_costs"]
 
 LANES = 32
 """Windows evaluated side by side in one pass of :func:`window_costs`."""
@@ -108,13 +109,7 @@ def window_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray, cost
 
     """
     n_ticks, lanes = windows.shape
-    pg = state[0].copy()
-    setpoint = state[1].copy()
-    pe = state[2].copy()
-    soc = state[3].copy()
-    integral = state[4].copy()
-    seen = state[5].copy()
-    rega = state[6].copy()
+    pg, setpoint, pe, soc, integral, seen, rega = _start(state)
     mid = law.soc_mid_mwh
     for j in range(lanes):
         cost[j] = 0.0
@@ -132,16 +127,81 @@ def window_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray, cost
 
 
 @numba.njit(**JIT)
+def _start(state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                       np.ndarray, np.ndarray, np.ndarray]:
+    """Copies of the rows of a block's initial states, in :data:`WINDOW_STATE` order."""
+    return (state[0].copy(), state[1].copy(), state[2].copy(), state[3].copy(),
+            state[4].copy(), state[5].copy(), state[6].copy())
+
+
+@numba.njit(**JIT)
+def weighted_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray,
+                   soc_weights: np.ndarray, cost: np.ndarray, plant: Plant,
+                   law: LookupParams) -> None:
+    """Cost J of each lane's window for that lane's gain, for several w_e from one simulation.
+
+    The window's trajectory does not depend on w_e, so one simulation gives J for every w_e;
+    each J is summed term by term as :func:`window_costs` sums it, so it is the same number.
+
+    Args:
+        windows: Uncorrected ACE of shape (T + 1, L).
+        state: Initial states of shape (7, L).
+        gains: K_e per lane (MW/MWh), length L.
+        soc_weights: The values of w_e, length W.
+        cost: Output of shape (W, L): ``cost[i, j]`` is lane j's J with ``soc_weights[i]``.
+        plant: Plant parameters.
+        law: Lookup law parameters.
+
+    """
+    n_ticks, lanes = windows.shape
+    pg, setpoint, pe, soc, integral, seen, rega = _start(state)
+    ace2 = np.empty(lanes)
+    dev = np.empty(lanes)
+    mid = law.soc_mid_mwh
+    cost[:, :] = 0.0
+    for k in range(n_ticks - 1):
+        for j in range(lanes):
+            dev[j] = soc[j] - mid
+            (p_ace, pg[j], setpoint[j], pe[j], soc[j], integral[j], seen[j],
+             rega[j]) = lookup_tick(windows[k, j], pg[j], setpoint[j], pe[j], soc[j],
+                                    integral[j], seen[j], rega[j], gains[j], plant, law)
+            ace2[j] = p_ace * p_ace
+        _accumulate(cost, ace2, dev, soc_weights)
+    for j in range(lanes):  # the state the T-th command produces
+        p_ace = windows[n_ticks - 1, j] + pg[j] + pe[j]
+        dev[j] = soc[j] - mid
+        ace2[j] = p_ace * p_ace
+    _accumulate(cost, ace2, dev, soc_weights)
+
+
+@numba.njit(**JIT)
+def _accumulate(cost: np.ndarray, ace2: np.ndarray, dev: np.ndarray,
+                soc_weights: np.ndarray) -> None:
+    """Add one tick's P_ace² + w_e·e² to every lane's J, for each w_e."""
+    for i in range(soc_weights.shape[0]):
+        weight = soc_weights[i]
+        for j in range(ace2.shape[0]):
+            cost[i, j] += ace2[j] + weight * dev[j] * dev[j]
+
+
+@numba.njit(**JIT)
 def _evaluate(windows: np.ndarray, state: np.ndarray, gains: np.ndarray, cost: np.ndarray,
               best_gain: np.ndarray, best_cost: np.ndarray, failed: np.ndarray,
               search: SearchParams, plant: Plant,
               law: LookupParams) -> None:
-    """Evaluate one pass and keep, per lane, the lowest cost seen (the earlier on a tie).
+    """Evaluate one pass and keep, per lane, the lowest cost seen (see :func:`_keep_best`)."""
+    window_costs(windows, state, gains, cost, search.soc_weight, plant, law)
+    _keep_best(gains, cost, best_gain, best_cost, failed)
+
+
+@numba.njit(**JIT)
+def _keep_best(gains: np.ndarray, cost: np.ndarray, best_gain: np.ndarray,
+               best_cost: np.ndarray, failed: np.ndarray) -> None:
+    """Keep, per lane, the lowest cost seen and its gain (the earlier on a tie).
 
     The first cost of a lane that is not finite marks the lane ``failed`` and is kept, with
     its gain, in ``best_cost`` and ``best_gain``; a failed lane is not updated again.
     """
-    window_costs(windows, state, gains, cost, search.soc_weight, plant, law)
     for j in range(gains.shape[0]):
         if failed[j]:
             continue
@@ -226,31 +286,48 @@ def _refine(windows: np.ndarray, state: np.ndarray, step: float, search: SearchP
 
 @numba.njit(**JIT)
 def search_block(windows: np.ndarray, state: np.ndarray, search: SearchParams,
-                 plant: Plant, law: LookupParams,
+                 soc_weights: np.ndarray, plant: Plant, law: LookupParams,
                  best_gain: np.ndarray, best_cost: np.ndarray) -> None:
-    """Minimize J over K_e ∈ [0, K_max] for each lane's window: coarse grid, then refine.
+    """Minimize J over K_e ∈ [0, K_max] for each lane's window and each w_e: coarse, refine.
+
+    The coarse grid is the same for every w_e, so its simulations are shared
+    (:func:`weighted_costs`); the refinement depends on the best coarse point and runs
+    once per w_e. Each w_e's result is the one a search with that w_e alone finds.
 
     Args:
         windows: ACE windows of shape (T + 1, L).
         state: Initial states of shape (7, L).
-        search: Search settings and w_e.
+        search: Search settings; its ``soc_weight`` is not used.
+        soc_weights: The values of w_e, length W.
         plant: Plant parameters.
         law: Lookup law parameters.
-        best_gain: Output, the minimizing K_e per lane.
-        best_cost: Output, J at that K_e per lane; where a J was not finite, that J, and
-            ``best_gain`` holds the K_e that gave it.
+        best_gain: Output of shape (W, L), the minimizing K_e per w_e and lane.
+        best_cost: Output of shape (W, L), J at that K_e; where a J was not finite, that J,
+            and ``best_gain`` holds the K_e that gave it.
 
     """
-    gains = np.empty(windows.shape[1])
-    cost = np.empty(windows.shape[1])
-    failed = np.zeros(windows.shape[1], dtype=np.bool_)
-    best_gain[:] = np.nan
-    best_cost[:] = np.inf
+    lanes = windows.shape[1]
+    n_weights = soc_weights.shape[0]
+    gains = np.empty(lanes)
+    cost = np.empty((n_weights, lanes))
+    failed = np.zeros((n_weights, lanes), dtype=np.bool_)
+    best_gain[:, :] = np.nan
+    best_cost[:, :] = np.inf
     step = search.gain_max / (search.coarse_points - 1)
     for g in range(search.coarse_points):
         gains[:] = g * step
-        _evaluate(windows, state, gains, cost, best_gain, best_cost, failed, search, plant, law)
-    _refine(windows, state, step, search, plant, law, best_gain, best_cost, failed)
+        if n_weights == 1:  # the one-w_e kernel is the faster one
+            window_costs(windows, state, gains, cost[0], soc_weights[0], plant, law)
+        else:
+            weighted_costs(windows, state, gains, soc_weights, cost, plant, law)
+        for i in range(n_weights):
+            _keep_best(gains, cost[i], best_gain[i], best_cost[i], failed[i])
+    for i in range(n_weights):
+        weighted = SearchParams(soc_weights[i], search.gain_max, search.coarse_points,
+                                search.fine_points, search.fine_levels,
+                                search.golden_iterations)
+        _refine(windows, state, step, weighted, plant, law, best_gain[i], best_cost[i],
+                failed[i])
 
 
 @numba.njit(**JIT)
@@ -277,7 +354,7 @@ def _load_block(w: np.ndarray, t0: np.ndarray, state: np.ndarray, first: int,
 def solve_windows(w: np.ndarray, t0: np.ndarray, state: np.ndarray, window_ticks: int,
                   search: SearchParams, plant: Plant,
                   law: LookupParams, gains: np.ndarray, costs: np.ndarray) -> None:
-    """Solve paper eq. 12 for each window start in ``t0``.
+    """Solve paper eq. 12 for each window start in ``t0``, with w_e = ``search.soc_weight``.
 
     Args:
         w: Uncorrected ACE (MW); window i uses w[t0[i] … t0[i] + T].
@@ -287,20 +364,51 @@ def solve_windows(w: np.ndarray, t0: np.ndarray, state: np.ndarray, window_ticks
         search: Search settings and w_e.
         plant: Plant parameters.
         law: Lookup law parameters.
-        gains: Output, K_e per window (MW/MWh).
-        costs: Output, J per window; not finite where the search met a J that was not
-            finite (then ``gains`` holds the K_e that gave it).
+        gains: Output, K_e per window (MW/MWh), contiguous.
+        costs: Output, J per window, contiguous; not finite where the search met a J that
+            was not finite (then ``gains`` holds the K_e that gave it).
 
     """
+    n = t0.shape[0]
+    solve_weighted_windows(w, t0, state, window_ticks, search, np.full(1, search.soc_weight),
+                           plant, law, gains.reshape((1, n)), costs.reshape((1, n)))
+
+
+@numba.njit(**JIT)
+def solve_weighted_windows(w: np.ndarray, t0: np.ndarray, state: np.ndarray,
+                           window_ticks: int, search: SearchParams, soc_weights: np.ndarray,
+                           plant: Plant, law: LookupParams, gains: np.ndarray,
+                           costs: np.ndarray) -> None:
+    """Solve paper eq. 12 for each window start in ``t0`` and each w_e of ``soc_weights``.
+
+    The same numbers as :func:`solve_windows` run once per w_e, with the coarse grid's
+    window simulations shared between the values of w_e (:func:`search_block`).
+
+    Args:
+        w: Uncorrected ACE (MW).
+        t0: Window starts, int64.
+        state: Initial states of shape (7, len(t0)).
+        window_ticks: T.
+        search: Search settings; its ``soc_weight`` is not used.
+        soc_weights: The values of w_e, length W.
+        plant: Plant parameters.
+        law: Lookup law parameters.
+        gains: Output of shape (W, len(t0)), K_e per w_e and window (MW/MWh).
+        costs: Output of shape (W, len(t0)), J per w_e and window (see
+            :func:`solve_windows`).
+
+    """
+    n_weights = soc_weights.shape[0]
     windows = np.empty((window_ticks + 1, LANES))
     block_state = np.empty((len(WINDOW_STATE), LANES))
-    block_gain = np.full(LANES, np.nan)
-    block_cost = np.full(LANES, np.nan)
+    block_gain = np.full((n_weights, LANES), np.nan)
+    block_cost = np.full((n_weights, LANES), np.nan)
     for first in range(0, t0.shape[0], LANES):
         count = _load_block(w, t0, state, first, windows, block_state)
-        search_block(windows, block_state, search, plant, law, block_gain, block_cost)
-        gains[first:first + count] = block_gain[:count]
-        costs[first:first + count] = block_cost[:count]
+        search_block(windows, block_state, search, soc_weights, plant, law, block_gain,
+                     block_cost)
+        gains[:, first:first + count] = block_gain[:, :count]
+        costs[:, first:first + count] = block_cost[:, :count]
 
 
 @numba.njit(**JIT)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,11 +26,11 @@ from agcctl.model.loop import Plant
 from agcctl.parallel import Executor, LocalExecutor
 from agcctl.training.fit import FittedTable, fit_table
 from agcctl.training.initial import initial_states, window_starts
-from agcctl.training.search import WINDOW_STATE, SearchParams, solve_windows
+from agcctl.training.search import WINDOW_STATE, SearchParams, solve_weighted_windows
 
 __all__ = ["CHUNK_WINDOWS", "FINGERPRINT_QUANTUM_MW", "TrainedTable", "code_version",
            "data_fingerprint", "evaluations_per_window", "search_params", "solve", "solve_chunk",
-           "train", "training_settings"]
+           "solve_weights", "train", "train_weights", "training_settings"]
 
 CHUNK_WINDOWS = 1024
 """Windows per unit of parallel work (fixed, so results never depend on the worker count)."""
@@ -44,59 +45,89 @@ def search_params(cfg: Config, soc_weight: float | None = None) -> SearchParams:
         fine_levels=tr.fine_levels, golden_iterations=tr.golden_iterations)
 
 
-def evaluations_per_window(search: SearchParams) -> int:
-    """Closed-loop window simulations the search runs per window."""
-    return (search.coarse_points + search.fine_levels * search.fine_points + 2
-            + search.golden_iterations)
+def evaluations_per_window(search: SearchParams, soc_weights: int = 1) -> float:
+    """Closed-loop window simulations the search runs per window and w_e.
+
+    Args:
+        search: Search settings.
+        soc_weights: How many values of w_e are searched together; they share the coarse
+            grid's simulations (:func:`~agcctl.training.search.solve_weighted_windows`).
+    """
+    refine = search.fine_levels * search.fine_points + 2 + search.golden_iterations
+    return search.coarse_points / soc_weights + refine
 
 
-def solve_chunk(w: np.ndarray, window_ticks: int, search: SearchParams, plant: Plant,
-                law: LookupParams, t0: np.ndarray, states: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray]:
-    """Solve one chunk of windows; returns ``(K_e, J)`` per window (runs on any worker)."""
-    gains = np.full(t0.shape[0], np.nan)
-    costs = np.full(t0.shape[0], np.nan)
-    solve_windows(w, t0, states, window_ticks, search, plant, law, gains, costs)
+def solve_chunk(w: np.ndarray, window_ticks: int, search: SearchParams,
+                soc_weights: np.ndarray, plant: Plant, law: LookupParams, t0: np.ndarray,
+                states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Solve one chunk of windows; ``(K_e, J)`` of shape (w_e, window) (runs on any worker)."""
+    gains = np.full((soc_weights.shape[0], t0.shape[0]), np.nan)
+    costs = np.full((soc_weights.shape[0], t0.shape[0]), np.nan)
+    solve_weighted_windows(w, t0, states, window_ticks, search, soc_weights, plant, law, gains,
+                           costs)
     return gains, costs
 
 
 def solve(w: np.ndarray, t0: np.ndarray, states: np.ndarray, cfg: Config, search: SearchParams,
           executor: Executor, progress: bool = False, desc: str = "windows"
           ) -> tuple[np.ndarray, np.ndarray]:
-    """Solve paper eq. 12 for every window start, in parallel chunks.
+    """Solve paper eq. 12 for every window start with w_e = ``search.soc_weight``.
+
+    :func:`solve_weights` with one w_e; ``(K_e, J)`` per window, in window order.
+
+    Raises:
+        TrainingError: As :func:`solve_weights`.
+    """
+    gains, costs = solve_weights(w, t0, states, cfg, search, (search.soc_weight,), executor,
+                                 progress, desc)
+    return gains[0], costs[0]
+
+
+def solve_weights(w: np.ndarray, t0: np.ndarray, states: np.ndarray, cfg: Config,
+                  search: SearchParams, soc_weights: Sequence[float], executor: Executor,
+                  progress: bool = False, desc: str = "windows"
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Solve paper eq. 12 for every window start and every w_e, in parallel chunks.
+
+    The values of w_e share the coarse grid's window simulations; each one's result is the
+    one a search with that w_e alone finds, bit for bit.
 
     Args:
         w: Training ACE (MW).
         t0: Window starts.
         states: Initial states of shape (7, len(t0)).
         cfg: Configuration (plant, law, window length).
-        search: Search settings and w_e.
+        search: Search settings; its ``soc_weight`` is not used.
+        soc_weights: The values of w_e.
         executor: Where the chunks run.
         progress: Show a progress bar.
         desc: Label of the progress bar.
 
     Returns:
-        ``(K_e, J)`` per window, in window order.
+        ``(K_e, J)`` of shape (len(soc_weights), len(t0)), in w_e and window order.
 
     Raises:
         TrainingError: If the cost of a window was not finite at some K_e (an overflow),
             naming the window, its start, the gain and w_e.
 
     """
+    weights = np.array(soc_weights, dtype=float)
     plant = Plant.from_config(cfg)
     law = lookup_params(cfg)
     bounds = range(0, t0.size, CHUNK_WINDOWS)
     chunks = [(np.ascontiguousarray(t0[i:i + CHUNK_WINDOWS]),
                np.ascontiguousarray(states[:, i:i + CHUNK_WINDOWS])) for i in bounds]
     shared = (np.ascontiguousarray(w, dtype=float), cfg.training.window_ticks, search,
-              plant, law)
+              weights, plant, law)
     results = executor.map(solve_chunk, shared, chunks, [c[0].size for c in chunks], desc,
                            progress)
     if not results:
-        return np.zeros(0), np.zeros(0)
-    gains = np.concatenate([r[0] for r in results])
-    costs = np.concatenate([r[1] for r in results])
-    _check_solutions(cfg, t0, search, gains, costs)
+        return np.zeros((weights.size, 0)), np.zeros((weights.size, 0))
+    gains = np.concatenate([r[0] for r in results], axis=1)
+    costs = np.concatenate([r[1] for r in results], axis=1)
+    for i, weight in enumerate(weights):
+        _check_solutions(cfg, t0, search._replace(soc_weight=float(weight)), gains[i],
+                         costs[i])
     return gains, costs
 
 
@@ -215,28 +246,65 @@ def train(cfg: Config, w: np.ndarray, *, soc_weight: float | None = None,
             finite, or no SoC bin gets enough windows.
 
     """
-    settings = training_settings(cfg, soc_weight, stride)
+    return train_weights(cfg, w, soc_weights=[soc_weight], stride=stride, executor=executor,
+                         progress=progress, data_source=data_source)[0]
+
+
+def train_weights(cfg: Config, w: np.ndarray, *, soc_weights: Sequence[float | None],
+                  stride: int | None = None, executor: Executor | None = None,
+                  progress: bool = False, data_source: str = "") -> list[TrainedTable]:
+    """Train one f_SoC per w_e on the same windows, the window searches run together.
+
+    Each table is the one :func:`train` gives for its w_e, bit for bit; the searches share
+    the reference run, the initial states and the coarse grid's window simulations.
+
+    Args:
+        cfg: Configuration of the storage size.
+        w: Training ACE (MW), one contiguous series.
+        soc_weights: The values of w_e; None in it means ``training.soc_weight``.
+        stride: Window-start stride; None means ``training.stride``.
+        executor: Where the windows are solved; None means local threads on all cores.
+        progress: Show a progress bar.
+        data_source: Name of the data, recorded in the metadata.
+
+    Returns:
+        The trained tables, in the order of ``soc_weights``.
+
+    Raises:
+        ConfigError: If a w_e or ``stride`` is outside its config key's range.
+        TrainingError: As :func:`train` (the first w_e in order that fails is named).
+        ValueError: If ``soc_weights`` is empty.
+
+    """
+    if not soc_weights:
+        raise ValueError("train_weights needs at least one w_e")
+    settings = [training_settings(cfg, v, stride) for v in soc_weights]
     w = np.ascontiguousarray(w, dtype=np.float64)
     plant = Plant.from_config(cfg)
     law = lookup_params(cfg)
-    t0 = window_starts(w.size, cfg.training.window_ticks, settings["stride"])
+    t0 = window_starts(w.size, cfg.training.window_ticks, settings[0]["stride"])
     states = initial_states(w, t0, cfg, plant, law)
-    search = search_params(cfg, settings["soc_weight"])
-    gains, costs = solve(w, t0, states, cfg, search, executor or LocalExecutor(), progress,
-                         desc=f"{cfg.name} w_e={search.soc_weight:g}")
+    search = search_params(cfg, settings[0]["soc_weight"])
+    weights = [s["soc_weight"] for s in settings]
+    gains, costs = solve_weights(
+        w, t0, states, cfg, search, weights, executor or LocalExecutor(), progress,
+        desc=f"{cfg.name} w_e={','.join(f'{v:g}' for v in weights)}")
     soc0 = states[WINDOW_STATE.index("soc")]
-    fitted = fit_table(soc0, gains, law, cfg.training.min_bin_windows)
-    metadata = {
-        "config_name": cfg.name,
-        "config": config_to_dict(cfg),
-        "compatibility": compatibility_key(cfg),
-        "training": settings,
-        "soc_weight": search.soc_weight,
-        "window_ticks": cfg.training.window_ticks,
-        "windows": int(t0.size),
-        "thin_bins": int(fitted.thin.sum()),
-        "data": {"fingerprint": data_fingerprint(w), "ticks": int(w.size),
-                 "source": data_source},
-        "code": code_version(),
-    }
-    return TrainedTable(fitted, t0, soc0, gains, costs, metadata)
+    tables = []
+    for i, setting in enumerate(settings):
+        fitted = fit_table(soc0, gains[i], law, cfg.training.min_bin_windows)
+        metadata = {
+            "config_name": cfg.name,
+            "config": config_to_dict(cfg),
+            "compatibility": compatibility_key(cfg),
+            "training": setting,
+            "soc_weight": setting["soc_weight"],
+            "window_ticks": cfg.training.window_ticks,
+            "windows": int(t0.size),
+            "thin_bins": int(fitted.thin.sum()),
+            "data": {"fingerprint": data_fingerprint(w), "ticks": int(w.size),
+                     "source": data_source},
+            "code": code_version(),
+        }
+        tables.append(TrainedTable(fitted, t0, soc0, gains[i], costs[i], metadata))
+    return tables

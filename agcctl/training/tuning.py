@@ -23,7 +23,7 @@ from agcctl.metrics import ace2_mean, e2_mean
 from agcctl.model.loop import Plant, PlantState
 from agcctl.parallel import Executor, LocalExecutor
 from agcctl.sim.simulate import simulate_fast
-from agcctl.training.train import train
+from agcctl.training.train import train_weights
 
 __all__ = ["BENCHMARKS", "TuningPoint", "TuningResult", "check_grid", "knee_distance",
            "loop_indices", "pareto_mask", "tune_soc_weight"]
@@ -160,10 +160,9 @@ def tune_soc_weight(cfg: Config, w: np.ndarray, *, grid: Sequence[float] | None 
     values = check_grid(cfg.training.soc_weight_grid if grid is None else grid)
     stride = cfg.training.tune_stride if stride is None else stride
     executor = executor or LocalExecutor()
-    indices = np.array([
-        loop_indices(cfg, w, "lookup", train(cfg, w, soc_weight=v, stride=stride,
-                                             executor=executor, progress=progress).f_soc)
-        for v in values])
+    tables = train_weights(cfg, w, soc_weights=values, stride=stride, executor=executor,
+                           progress=progress)
+    indices = np.array([loop_indices(cfg, w, "lookup", t.f_soc) for t in tables])
     references = {name: loop_indices(cfg, w, name) for name in BENCHMARKS}
     bad = ~np.isfinite(indices)
     if bad.any():  # cannot happen for data and a config within their ranges; never pick one
