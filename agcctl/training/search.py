@@ -17,6 +17,11 @@ around the best fine point. The best gain seen anywhere is the answer, so the se
 does worse than its own grids; on the kinked, discontinuous objective (deadband, SoC and
 power limits) it is compared with a dense grid by :func:`dense_grid_minimum`.
 
+Trainings of several w_e on the same windows (:func:`solve_weighted_windows`) share the
+coarse grid's simulations: a window's trajectory does not depend on w_e, so one simulation
+gives J for every w_e (:func:`weighted_costs`); each w_e's result is bit for bit the one
+:func:`solve_windows` finds with that w_e.
+
 A cost that is not finite (an overflow) is never skipped over: the window's search stops
 improving, and its outputs hold that cost and the gain that produced it, so that the caller
 (:func:`agcctl.training.train.solve`) refuses the training and names the window. Every

@@ -290,6 +290,7 @@ def train_weights(cfg: Config, w: np.ndarray, *, soc_weights: Sequence[float | N
         w, t0, states, cfg, search, weights, executor or LocalExecutor(), progress,
         desc=f"{cfg.name} w_e={','.join(f'{v:g}' for v in weights)}")
     soc0 = states[WINDOW_STATE.index("soc")]
+    data_fp, code = data_fingerprint(w), code_version()
     tables = []
     for i, setting in enumerate(settings):
         fitted = fit_table(soc0, gains[i], law, cfg.training.min_bin_windows)
@@ -302,9 +303,8 @@ def train_weights(cfg: Config, w: np.ndarray, *, soc_weights: Sequence[float | N
             "window_ticks": cfg.training.window_ticks,
             "windows": int(t0.size),
             "thin_bins": int(fitted.thin.sum()),
-            "data": {"fingerprint": data_fingerprint(w), "ticks": int(w.size),
-                     "source": data_source},
-            "code": code_version(),
+            "data": {"fingerprint": data_fp, "ticks": int(w.size), "source": data_source},
+            "code": dict(code),
         }
         tables.append(TrainedTable(fitted, t0, soc0, gains[i], costs[i], metadata))
     return tables
