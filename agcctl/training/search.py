@@ -158,6 +158,9 @@ def weighted_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray,
         law: Lookup law parameters.
 
     """
+    if soc_weights.shape[0] == 1:  # the fused one-w_e loop is about 1.5x faster
+        window_costs(windows, state, gains, cost[0], soc_weights[0], plant, law)
+        return
     n_ticks, lanes = windows.shape
     pg, setpoint, pe, soc, integral, seen, rega = _start(state)
     ace2 = np.empty(lanes)
@@ -321,10 +324,7 @@ def search_block(windows: np.ndarray, state: np.ndarray, search: SearchParams,
     step = search.gain_max / (search.coarse_points - 1)
     for g in range(search.coarse_points):
         gains[:] = g * step
-        if n_weights == 1:  # the one-w_e kernel is the faster one
-            window_costs(windows, state, gains, cost[0], soc_weights[0], plant, law)
-        else:
-            weighted_costs(windows, state, gains, soc_weights, cost, plant, law)
+        weighted_costs(windows, state, gains, soc_weights, cost, plant, law)
         for i in range(n_weights):
             _keep_best(gains, cost[i], best_gain[i], best_cost[i], failed[i])
     for i in range(n_weights):
