@@ -43,7 +43,7 @@ from agcctl.model.plant import (
 )
 
 __all__ = ["LOOP_STATE", "PLANT_STATE", "Plant", "PlantState", "check_rega_path", "command",
-           "respond", "settle"]
+           "lag_free", "respond", "settle"]
 
 
 class Plant(NamedTuple):
@@ -131,6 +131,18 @@ def check_rega_path(controller: object, plant: Plant) -> None:
                          zip(AgcParams._fields, agc, plant.agc) if a != b)
         raise AgcctlError(f"{getattr(controller, 'name', 'controller')}: its RegA path is not "
                           f"the plant's ({diff}); build it from the same config")
+
+
+@numba.njit(**JIT)
+def lag_free(plant: Plant) -> bool:
+    """Whether the loop has neither an ACE measurement filter nor a BES response lag.
+
+    Both lags then have the factor 1 (:func:`agcctl.model.plant.lagged` returns its
+    target). A compiled loop that branches on this and runs the same code on both sides is
+    compiled, on the true side, knowing both factors are 1, so the lags' arithmetic drops
+    out; its numbers are the same on both sides.
+    """
+    return plant.agc.ace_gamma == 1.0 and plant.bes.response_alpha == 1.0
 
 
 @numba.njit(**JIT)

@@ -8,7 +8,10 @@ RegD law at a constant recharge gain K_e and costs
 the paper's sum over T + 1 states (the first is fixed by the initial state, the last is the
 one the T-th command produces). The kernel evaluates :data:`LANES` windows side by side, each
 with its own gain, in an inner loop over lanes that LLVM vectorizes; every lane is
-independent, so a window's result does not depend on which windows share its block.
+independent, so a window's result does not depend on which windows share its block. A loop
+without an ACE filter and a BES response lag (the default) runs a copy of the same loop
+compiled with both lag factors known to be 1 (:func:`agcctl.model.loop.lag_free`), which
+leaves out the lags' arithmetic and gives the same numbers.
 
 The search per window (:func:`solve_windows`) is deterministic and uses a fixed number of
 evaluations: a uniform coarse grid over [0, K_max], successive uniform fine grids inside the
@@ -37,7 +40,7 @@ import numba
 import numpy as np
 
 from agcctl.controllers.lookup import LookupParams, lookup_regd
-from agcctl.model.loop import LOOP_STATE, Plant, command, respond
+from agcctl.model.loop import LOOP_STATE, Plant, command, lag_free, respond
 from agcctl.model.plant import JIT
 
 __all__ = ["GOLDEN", "LANES", "SearchParams", "WINDOW_STATE", "dense_grid_minimum", "lookup_tick",
@@ -113,6 +116,16 @@ def window_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray, cost
         law: Lookup law parameters (K^D_p, K^D_I, E/2, C_d).
 
     """
+    if lag_free(plant):  # the same loop inlined, here compiled with both lag factors 1
+        _window_costs(windows, state, gains, cost, soc_weight, plant, law)
+    else:
+        _window_costs(windows, state, gains, cost, soc_weight, plant, law)
+
+
+@numba.njit(inline="always", **JIT)
+def _window_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray, cost: np.ndarray,
+                  soc_weight: float, plant: Plant, law: LookupParams) -> None:
+    """The loop of :func:`window_costs`, inlined into each of its branches."""
     n_ticks, lanes = windows.shape
     pg, setpoint, pe, soc, integral, seen, rega = _start(state)
     mid = law.soc_mid_mwh
@@ -160,7 +173,17 @@ def weighted_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray,
     """
     if soc_weights.shape[0] == 1:  # the fused one-w_e loop is about 1.5x faster
         window_costs(windows, state, gains, cost[0], soc_weights[0], plant, law)
-        return
+    elif lag_free(plant):  # the same loop inlined, here compiled with both lag factors 1
+        _weighted_costs(windows, state, gains, soc_weights, cost, plant, law)
+    else:
+        _weighted_costs(windows, state, gains, soc_weights, cost, plant, law)
+
+
+@numba.njit(inline="always", **JIT)
+def _weighted_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray,
+                    soc_weights: np.ndarray, cost: np.ndarray, plant: Plant,
+                    law: LookupParams) -> None:
+    """The loop of :func:`weighted_costs` for several w_e, inlined into each of its branches."""
     n_ticks, lanes = windows.shape
     pg, setpoint, pe, soc, integral, seen, rega = _start(state)
     ace2 = np.empty(lanes)
