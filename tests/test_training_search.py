@@ -71,6 +71,19 @@ def test_window_cost_equals_closed_loop(setup):
     np.testing.assert_array_equal(cost, expected)
 
 
+def test_cost_kernels_refuse_blocks_of_another_width(setup):
+    cfg, plant, law, w = setup
+    windows = np.ascontiguousarray(np.stack([w[:T + 1]] * (LANES - 1), axis=1))
+    state = np.zeros((len(WINDOW_STATE), LANES - 1))
+    state[3] = cfg.bes.energy_mwh / 2
+    gains = np.ones(LANES - 1)
+    with pytest.raises(ValueError, match="LANES columns"):
+        window_costs(windows, state, gains, np.empty(LANES - 1), 60.0, plant, law)
+    with pytest.raises(ValueError, match="LANES columns"):
+        weighted_costs(windows, state, gains, np.array([1.0, 60.0]),
+                       np.empty((2, LANES - 1)), plant, law)
+
+
 def test_reference_states_follow_the_closed_loop(setup):
     cfg, plant, law, w = setup
     start = PlantState.from_config(cfg)

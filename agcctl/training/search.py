@@ -107,7 +107,9 @@ def window_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray, cost
     """Cost J of each lane's window for that lane's gain.
 
     Args:
-        windows: Uncorrected ACE of shape (T + 1, L): column j holds w[t0_j … t0_j + T].
+        windows: Uncorrected ACE of shape (T + 1, L), L = :data:`LANES` (a constant, so
+            that the compiled lane loops have a known length): column j holds
+            w[t0_j … t0_j + T].
         state: Initial states of shape (7, L), rows :data:`WINDOW_STATE`.
         gains: K_e per lane (MW/MWh), length L.
         cost: Output, J per lane, length L.
@@ -115,7 +117,12 @@ def window_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray, cost
         plant: Plant parameters.
         law: Lookup law parameters (K^D_p, K^D_I, E/2, C_d).
 
+    Raises:
+        ValueError: If ``windows`` does not have :data:`LANES` columns.
+
     """
+    if windows.shape[1] != LANES:
+        raise ValueError("window_costs: windows must have LANES columns")
     if lag_free(plant):  # the same loop inlined, here compiled with both lag factors 1
         _window_costs(windows, state, gains, cost, soc_weight, plant, law)
     else:
@@ -126,19 +133,19 @@ def window_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray, cost
 def _window_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray, cost: np.ndarray,
                   soc_weight: float, plant: Plant, law: LookupParams) -> None:
     """The loop of :func:`window_costs`, inlined into each of its branches."""
-    n_ticks, lanes = windows.shape
+    n_ticks = windows.shape[0]
     pg, setpoint, pe, soc, integral, seen, rega = _start(state)
     mid = law.soc_mid_mwh
-    for j in range(lanes):
+    for j in range(LANES):
         cost[j] = 0.0
     for k in range(n_ticks - 1):
-        for j in range(lanes):
+        for j in range(LANES):
             e = soc[j] - mid
             (p_ace, pg[j], setpoint[j], pe[j], soc[j], integral[j], seen[j],
              rega[j]) = lookup_tick(windows[k, j], pg[j], setpoint[j], pe[j], soc[j],
                                     integral[j], seen[j], rega[j], gains[j], plant, law)
             cost[j] += p_ace * p_ace + soc_weight * e * e
-    for j in range(lanes):
+    for j in range(LANES):
         p_ace = windows[n_ticks - 1, j] + pg[j] + pe[j]
         e = soc[j] - mid
         cost[j] += p_ace * p_ace + soc_weight * e * e
@@ -162,7 +169,7 @@ def weighted_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray,
     each J is summed term by term as :func:`window_costs` sums it, so it is the same number.
 
     Args:
-        windows: Uncorrected ACE of shape (T + 1, L).
+        windows: Uncorrected ACE of shape (T + 1, L), L = :data:`LANES`.
         state: Initial states of shape (7, L).
         gains: K_e per lane (MW/MWh), length L.
         soc_weights: The values of w_e, length W.
@@ -170,7 +177,12 @@ def weighted_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray,
         plant: Plant parameters.
         law: Lookup law parameters.
 
+    Raises:
+        ValueError: If ``windows`` does not have :data:`LANES` columns.
+
     """
+    if windows.shape[1] != LANES:
+        raise ValueError("weighted_costs: windows must have LANES columns")
     if soc_weights.shape[0] == 1:  # the fused one-w_e loop is about 1.5x faster
         window_costs(windows, state, gains, cost[0], soc_weights[0], plant, law)
     elif lag_free(plant):  # the same loop inlined, here compiled with both lag factors 1
@@ -184,21 +196,21 @@ def _weighted_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray,
                     soc_weights: np.ndarray, cost: np.ndarray, plant: Plant,
                     law: LookupParams) -> None:
     """The loop of :func:`weighted_costs` for several w_e, inlined into each of its branches."""
-    n_ticks, lanes = windows.shape
+    n_ticks = windows.shape[0]
     pg, setpoint, pe, soc, integral, seen, rega = _start(state)
-    ace2 = np.empty(lanes)
-    dev = np.empty(lanes)
+    ace2 = np.empty(LANES)
+    dev = np.empty(LANES)
     mid = law.soc_mid_mwh
     cost[:, :] = 0.0
     for k in range(n_ticks - 1):
-        for j in range(lanes):
+        for j in range(LANES):
             dev[j] = soc[j] - mid
             (p_ace, pg[j], setpoint[j], pe[j], soc[j], integral[j], seen[j],
              rega[j]) = lookup_tick(windows[k, j], pg[j], setpoint[j], pe[j], soc[j],
                                     integral[j], seen[j], rega[j], gains[j], plant, law)
             ace2[j] = p_ace * p_ace
         _accumulate(cost, ace2, dev, soc_weights)
-    for j in range(lanes):  # the state the T-th command produces
+    for j in range(LANES):  # the state the T-th command produces
         p_ace = windows[n_ticks - 1, j] + pg[j] + pe[j]
         dev[j] = soc[j] - mid
         ace2[j] = p_ace * p_ace
@@ -211,7 +223,7 @@ def _accumulate(cost: np.ndarray, ace2: np.ndarray, dev: np.ndarray,
     """Add one tick's P_ace² + w_e·e² to every lane's J, for each w_e."""
     for i in range(soc_weights.shape[0]):
         weight = soc_weights[i]
-        for j in range(ace2.shape[0]):
+        for j in range(LANES):
             cost[i, j] += ace2[j] + weight * dev[j] * dev[j]
 
 
