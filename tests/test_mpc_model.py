@@ -165,6 +165,27 @@ def test_compiled_solve_matches_clarabel(cfg):
     np.testing.assert_allclose(qp.value(model.p_d), model.p_d.value, atol=1e-5)
 
 
+def test_compiled_data_are_the_problem(cfg):
+    """P, A and the bounds hold the cvxpy problem: its optimum is feasible and has its value."""
+    model = solved_model(cfg, directions=np.arange(N) % 3 > 0)
+    qp = CompiledQp(model.problem, OsqpSettings())
+    model.sync()
+    model.problem.solve(solver=cp.CLARABEL)
+    x = np.zeros(qp.n)
+    for v in model.problem.variables():
+        x[qp.value(v, np.arange(qp.n, dtype=float)).astype(int)] = v.value
+    lower, upper = qp.bounds(model.values)
+    ax = qp.A @ x
+    assert np.all(ax >= lower - 1e-7) and np.all(ax <= upper + 1e-7)
+    assert np.sum(np.isclose(ax, lower, atol=1e-7) | np.isclose(ax, upper, atol=1e-7)) > N
+    assert 0.5 * x @ (qp.P @ x) == pytest.approx(model.problem.value, rel=1e-9)
+    # stages: each variable's entries run 0, 1, … along its time axis
+    stages = qp.column_stages()
+    for v in model.problem.variables():
+        np.testing.assert_array_equal(
+            stages[qp.value(v, np.arange(qp.n, dtype=float)).astype(int)], np.arange(v.size))
+
+
 def test_fixed_directions_never_charge_and_discharge_together(cfg):
     directions = np.arange(N) % 2 == 0
     model = solved_model(cfg, soc_fraction=0.9, directions=directions)

@@ -253,6 +253,14 @@ class CompiledQp:
         problem: The cvxpy problem; its parameters must all have values.
         settings: OSQP settings.
 
+    Attributes:
+        P: The objective's matrix (n × n, symmetric), as cvxpy compiled it.
+        A: The constraint matrix of the merged two-sided rows (m × n).
+        n: Number of variables (columns).
+        m: Number of rows.
+        x: Stacked solution of the last accepted solve.
+        y: Duals of the last accepted solve (one per row).
+
     Raises:
         ValueError: If a parameter enters ``P``, ``A`` or ``q`` (the fast path would then
             need a refactorization per solve), or if a row is bounded twice on one side.
@@ -281,9 +289,10 @@ class CompiledQp:
         rows = _merge_rows(AF, pp.cone_dims.zero)
         self._rows = rows
         self.A = rows.A
+        self.P = sp.csc_array(P)
         self.n, self.m = n, rows.A.shape[0]
         self._columns = {v.id: (pp.var_id_to_col[v.id], v) for v in problem.variables()}
-        lower, upper = self._bounds()
+        lower, upper = self.bounds()
         self.solver = osqp.OSQP()
         self.solver.setup(sp.csc_matrix(sp.triu(P, format="csc")), q,
                           sp.csc_matrix(rows.A), lower, upper, verbose=False,
@@ -302,8 +311,13 @@ class CompiledQp:
         self.y = np.zeros(self.m)
         self._shifts: tuple[np.ndarray, np.ndarray] | None = None
 
-    def _bounds(self, values: Mapping[int, np.ndarray] | None = None
-                ) -> tuple[np.ndarray, np.ndarray]:
+    def bounds(self, values: Mapping[int, np.ndarray] | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """The rows' bounds ``l``, ``u`` for given parameter values (±inf: none).
+
+        Args:
+            values: Parameter values by parameter id; None reads the cvxpy parameters.
+        """
         b = self._b_map @ _parameter_vector(self._pp, self._parameters, values)
         r = self._rows
         upper = np.where(r.upper_src >= 0, r.upper_scale * b[r.upper_src], np.inf)
@@ -334,7 +348,7 @@ class CompiledQp:
         if self._start_failure:
             detail, self._start_failure = self._start_failure, ""
             return self._not_run(START_REJECTED_STATUS, detail, start)
-        lower, upper = self._bounds(values)
+        lower, upper = self.bounds(values)
         detail = _bounds_problem(lower, upper, self._infty)
         if not detail:
             flag = self._update_bounds(lower, upper)
@@ -429,7 +443,7 @@ class CompiledQp:
         for v in decisions:
             col, _ = self._columns[v.id]
             fixed[col:col + v.size] = True
-        lower, upper = self._bounds(values)
+        lower, upper = self.bounds(values)
         A = sp.csr_array(self.A)
         # the equalities: equality rows and bounds with lower = upper, on a free variable
         pinned = (lower == upper) & (abs(A) @ (~fixed).astype(float) > 0)
@@ -495,15 +509,21 @@ class CompiledQp:
             x, y = x[x_shift], y[y_shift]
         self.warm_start(x, y)
 
+    def column_stages(self) -> np.ndarray:
+        """The stage (time index) of each column: its place along its variable's last axis."""
+        stage = np.zeros(self.n, dtype=np.int64)
+        for col, v in self._columns.values():
+            idx = col + np.arange(v.size).reshape(v.shape, order="F")
+            stage[idx] = np.broadcast_to(np.arange(v.shape[-1]), v.shape)
+        return stage
+
     def _shift_maps(self) -> tuple[np.ndarray, np.ndarray]:
         """Index maps that move the stacked solution and the rows one stage ahead."""
-        stage = np.zeros(self.n, dtype=np.int64)   # time index of each column
+        stage = self.column_stages()
         series = np.zeros(self.n, dtype=np.int64)  # column of stage 0 of its time series
         x_shift = np.arange(self.n)
         for col, v in self._columns.values():
             idx = col + np.arange(v.size).reshape(v.shape, order="F")
-            t = np.broadcast_to(np.arange(v.shape[-1]), v.shape)
-            stage[idx] = t
             series[idx] = idx[..., :1]
             x_shift[idx] = np.concatenate([idx[..., 1:], idx[..., -1:]], axis=-1)
         A = sp.csr_array(self.A)
