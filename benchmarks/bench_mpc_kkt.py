@@ -74,7 +74,7 @@ def envelope(matrix: sp.csr_array) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return first, ptr, values
 
 
-@numba.njit(cache=True)
+@numba.njit
 def factor(first, ptr, values, lanes):
     """Envelope Cholesky ``M = L Lᵀ`` of ``values`` for every lane (same matrix here)."""
     out = np.empty((values.shape[0], lanes))
@@ -90,7 +90,7 @@ def factor(first, ptr, values, lanes):
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit
 def solve_one(first, ptr, lower, b, x, repeats):
     """``repeats`` solves of ``L Lᵀ x = b`` with a factor of one problem (a 1-d array)."""
     n = b.shape[0]
@@ -109,7 +109,7 @@ def solve_one(first, ptr, lower, b, x, repeats):
                 x[j] -= lower[p + j] * xi
 
 
-@numba.njit(cache=True)
+@numba.njit
 def solve_lanes(first, ptr, lower, b, x, repeats):
     """``repeats`` solves of every lane's ``L Lᵀ x = b`` at once (lanes innermost)."""
     n, lanes = b.shape
@@ -149,6 +149,9 @@ def main() -> None:
     parser.add_argument("--lanes", type=int, default=8,
                         help="problems solved at once in the lane solve (default 8)")
     args = parser.parse_args()
+    for name in ("ticks", "rounds", "repeats", "lanes"):
+        if getattr(args, name) < 1:
+            parser.error(f"--{name} {getattr(args, name)}: expected a whole number >= 1")
 
     cfg = load_config("size-200mw-15min")
     w = load_ace(None, "test").values
