@@ -171,9 +171,10 @@ def test_compiled_data_are_the_problem(cfg):
     qp = CompiledQp(model.problem, OsqpSettings())
     model.sync()
     model.problem.solve(solver=cp.CLARABEL)
+    columns = np.arange(qp.n, dtype=float)   # qp.value of this "solution": the columns
     x = np.zeros(qp.n)
     for v in model.problem.variables():
-        x[qp.value(v, np.arange(qp.n, dtype=float)).astype(int)] = v.value
+        x[qp.value(v, columns).astype(int)] = v.value
     lower, upper = qp.bounds(model.values)
     ax = qp.A @ x
     assert np.all(ax >= lower - 1e-7) and np.all(ax <= upper + 1e-7)
@@ -183,7 +184,7 @@ def test_compiled_data_are_the_problem(cfg):
     stages = qp.column_stages()
     for v in model.problem.variables():
         np.testing.assert_array_equal(
-            stages[qp.value(v, np.arange(qp.n, dtype=float)).astype(int)], np.arange(v.size))
+            stages[qp.value(v, columns).astype(int)], np.arange(v.size))
 
 
 def test_fixed_directions_never_charge_and_discharge_together(cfg):
