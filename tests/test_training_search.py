@@ -82,6 +82,17 @@ def test_cost_kernels_refuse_blocks_of_another_width(setup):
     with pytest.raises(ValueError, match="LANES columns"):
         weighted_costs(windows, state, gains, np.array([1.0, 60.0]),
                        np.empty((2, LANES - 1)), plant, law)
+    # windows of the right width, but a gain, state or cost array one lane short
+    windows = np.ascontiguousarray(np.stack([w[:T + 1]] * LANES, axis=1))
+    full_state = np.zeros((len(WINDOW_STATE), LANES))
+    full_state[3] = cfg.bes.energy_mwh / 2
+    for args in ((full_state, gains, np.empty(LANES)), (state, np.ones(LANES), np.empty(LANES)),
+                 (full_state, np.ones(LANES), np.empty(LANES - 1))):
+        with pytest.raises(ValueError, match="LANES columns"):
+            window_costs(windows, *args, 60.0, plant, law)
+    with pytest.raises(ValueError, match="one row per w_e"):
+        weighted_costs(windows, full_state, np.ones(LANES), np.array([1.0, 60.0]),
+                       np.empty((1, LANES)), plant, law)
 
 
 def test_reference_states_follow_the_closed_loop(setup):

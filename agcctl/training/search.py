@@ -101,6 +101,14 @@ def lookup_tick(w_k: float, pg: float, setpoint: float, pe: float, soc: float,
     return p_ace, pg, setpoint, pe, soc, integral, seen, rega
 
 
+@numba.njit(inline="always", **JIT)
+def _block_fits(windows: np.ndarray, state: np.ndarray, gains: np.ndarray,
+                cost_lanes: int) -> bool:
+    """Whether a block's arrays have the shapes the kernels' loops (over LANES) index."""
+    return (windows.shape[1] == LANES and state.shape[0] == len(WINDOW_STATE)
+            and state.shape[1] == LANES and gains.shape[0] == LANES and cost_lanes == LANES)
+
+
 @numba.njit(**JIT)
 def window_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray, cost: np.ndarray,
                  soc_weight: float, plant: Plant, law: LookupParams) -> None:
@@ -118,11 +126,13 @@ def window_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray, cost
         law: Lookup law parameters (K^D_p, K^D_I, E/2, C_d).
 
     Raises:
-        ValueError: If ``windows`` does not have :data:`LANES` columns.
+        ValueError: If ``windows``, ``state``, ``gains`` or ``cost`` is not :data:`LANES`
+            lanes wide, or ``state`` has not 7 rows.
 
     """
-    if windows.shape[1] != LANES:
-        raise ValueError("window_costs: windows must have LANES columns")
+    if not _block_fits(windows, state, gains, cost.shape[0]):
+        raise ValueError("window_costs: windows, state, gains and cost must have LANES "
+                         "columns, and state 7 rows")
     if lag_free(plant):  # the same loop inlined, here compiled with both lag factors 1
         _window_costs(windows, state, gains, cost, soc_weight, plant, law)
     else:
@@ -178,11 +188,14 @@ def weighted_costs(windows: np.ndarray, state: np.ndarray, gains: np.ndarray,
         law: Lookup law parameters.
 
     Raises:
-        ValueError: If ``windows`` does not have :data:`LANES` columns.
+        ValueError: If ``windows``, ``state``, ``gains`` or ``cost`` is not :data:`LANES`
+            lanes wide, ``state`` has not 7 rows, or ``cost`` not one row per w_e.
 
     """
-    if windows.shape[1] != LANES:
-        raise ValueError("weighted_costs: windows must have LANES columns")
+    if not (_block_fits(windows, state, gains, cost.shape[1])
+            and cost.shape[0] == soc_weights.shape[0]):
+        raise ValueError("weighted_costs: windows, state, gains and cost must have LANES "
+                         "columns, state 7 rows and cost one row per w_e")
     if soc_weights.shape[0] == 1:  # the fused one-w_e loop is about 1.5x faster
         window_costs(windows, state, gains, cost[0], soc_weights[0], plant, law)
     elif lag_free(plant):  # the same loop inlined, here compiled with both lag factors 1
