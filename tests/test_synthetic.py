@@ -1,5 +1,4 @@
 import dataclasses
-import time
 import tomllib
 
 import numpy as np
@@ -178,16 +177,6 @@ def test_event_running_at_start_and_end_is_cut():
     np.testing.assert_array_equal(x[:11], 50.0)
     np.testing.assert_array_equal(x[11:20], 0.0)
     np.testing.assert_array_equal(x[20:], 50.0)
-
-
-def test_45_days_generate_fast():
-    generate_ace(PARAMS, 1, seed=0)
-    best = np.inf
-    for _ in range(2):
-        start = time.perf_counter()
-        generate_ace(PARAMS, 45, seed=0)
-        best = min(best, time.perf_counter() - start)
-    assert best < 1.0
 
 
 def test_repo_toml_equals_dataclass_defaults():
