@@ -73,6 +73,16 @@ class Recorder:
         return info
 
 
+def replay(cfg, controller, w) -> tuple[MpcRun, float]:
+    """Replay ``controller`` on ``w`` from the config's initial state: the run, its wall time."""
+    state = PlantState.from_config(cfg)
+    t0 = time.perf_counter()
+    result = simulate_reference(controller, w, Plant.from_config(cfg), state)
+    wall = time.perf_counter() - t0
+    return MpcRun(result, controller.stats, controller.model.soc_weight, cfg.bes.energy_mwh,
+                  state), wall
+
+
 def compare_solvers(cfg, model, samples):
     """Cold OSQP, cvxpy's OSQP path and Clarabel on the sampled problems."""
     settings = osqp_settings(cfg)
@@ -154,12 +164,7 @@ def main() -> None:
     # ---- closed-loop replay, every tick timed ----------------------------------------
     controller = MpcController(cfg, HindsightForecast(w))
     recorder = Recorder(controller, max(1, ticks // args.samples))
-    state = PlantState.from_config(cfg)
-    t0 = time.perf_counter()
-    result = simulate_reference(controller, w[:ticks], Plant.from_config(cfg), state)
-    wall = time.perf_counter() - t0
-    run = MpcRun(result, controller.stats, controller.model.soc_weight, cfg.bes.energy_mwh,
-                 state)
+    run, wall = replay(cfg, controller, w[:ticks])
     st = run.stats
     tick_s, solver_s = np.asarray(st.tick_s[1:]), np.asarray(st.solver_s[1:])
     solve_s = np.asarray(st.solve_s[1:])

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import time
 from types import SimpleNamespace
 from typing import Any
 
@@ -27,15 +26,13 @@ import cvxpy as cp
 import numpy as np
 import osqp
 import scipy.sparse as sp
+from bench_mpc import Recorder, replay  # this script's folder is on the path
 
 from agcctl.config import load_config
 from agcctl.inputs import load_ace
-from agcctl.model.loop import Plant, PlantState
 from agcctl.mpc import HindsightForecast, MpcController
 from agcctl.mpc.controller import osqp_settings
 from agcctl.mpc.qp import CompiledQp
-from agcctl.mpc.run import MpcRun
-from agcctl.sim.simulate import simulate_reference
 
 WINDOWS = (("size-200mw-15min", 0), ("size-200mw-15min", 15_000), ("size-200mw-15min", 30_000),
            ("size-400mw-15min", 0), ("size-400mw-15min", 15_000), ("size-200mw-60min", 0))
@@ -64,7 +61,7 @@ def parse_variant(text: str) -> dict[str, Any]:
     return out
 
 
-def replay(config: str, offset: int, ticks: int, samples: int,
+def window(config: str, offset: int, ticks: int, samples: int,
            extra: dict[str, Any]) -> dict[str, Any]:
     """One window with the config's OSQP settings updated by ``extra``."""
     cfg = load_config(config)
@@ -74,31 +71,15 @@ def replay(config: str, offset: int, ticks: int, samples: int,
     qp = CompiledQp(controller.model.problem, SimpleNamespace(**settings))
     controller.qp = qp
     controller.reset()
-    solve, kept, calls = qp.solve, [], [0]
-    every = max(1, ticks // samples)
-
-    def sampled_solve(*args, **kwargs):
-        values = {k: v.copy() for k, v in controller.model.values.items()}
-        info = solve(*args, **kwargs)
-        if len(kept) < samples and info.solved and calls[0] % every == every // 2:
-            kept.append((values, info.objective))
-        calls[0] += 1
-        return info
-
-    qp.solve = sampled_solve
-    state = PlantState.from_config(cfg)
-    start = time.perf_counter()
-    result = simulate_reference(controller, w[:ticks], Plant.from_config(cfg), state)
-    wall = time.perf_counter() - start
-    run = MpcRun(result, controller.stats, controller.model.soc_weight, cfg.bes.energy_mwh,
-                 state)
+    recorder = Recorder(controller, max(1, ticks // samples))
+    run, wall = replay(cfg, controller, w[:ticks])
     gaps = []
-    for values, objective in kept:
+    for values, info in recorder.samples[:samples]:
         for p in controller.model.problem.parameters():
             p.value = values[p.id]
         controller.model.problem.solve(solver=cp.CLARABEL)
         reference = controller.model.problem.value
-        gaps.append(abs(objective - reference) / abs(reference))
+        gaps.append(abs(info.objective - reference) / abs(reference))
     iterations = np.asarray(run.stats.iterations[1:], dtype=float)
     return {"iterations": iterations, "J": run.objective, "wall": wall,
             "failures": run.stats.counts["solve_failures"], "gap": max(gaps, default=np.nan)}
@@ -124,7 +105,7 @@ def main() -> None:
     for config, offset in WINDOWS:
         print(f"\n{config}, test ticks {offset:,} … {offset + args.ticks:,}")
         for name, extra in variants.items():
-            r = replay(config, offset, args.ticks, args.samples, extra)
+            r = window(config, offset, args.ticks, args.samples, extra)
             results[name].append(r)
             base = results["config"][-1]
             print(f"  {name:32s} iterations {r['iterations'].mean():6.2f} / p99 "
