@@ -31,7 +31,7 @@ import secrets
 import shutil
 import signal
 import threading
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 
 from agcctl.errors import OutputError, os_reason
@@ -251,7 +251,16 @@ def _probe(path: Path, folder: Path) -> None:
         os.rmdir(probe)
 
 
-def check_output(path: str | os.PathLike[str], *, folder: bool = False) -> None:
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether ``a`` and ``b`` name the same file (links included; by path if one is absent)."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return a.resolve() == b.resolve()
+
+
+def check_output(path: str | os.PathLike[str], *, folder: bool = False,
+                 inputs: Iterable[str | os.PathLike[str] | None] = ()) -> None:
     """Check that ``path`` can be written, before any work: fail early with one line.
 
     Nothing is created (a hidden probe folder is made and removed again).
@@ -259,14 +268,20 @@ def check_output(path: str | os.PathLike[str], *, folder: bool = False) -> None:
     Args:
         path: The file (or with ``folder``, the folder) a command will write.
         folder: ``path`` is an output folder rather than a file.
+        inputs: Files the command reads (None entries are skipped); writing over one of
+            them is refused, since the input would be lost.
 
     Raises:
-        OutputError: If a file is where a folder goes (the path or a folder above it), a
-            folder is where the file goes, or the folder cannot be written (permissions,
-            a read-only file system, ``/proc``, ...).
+        OutputError: If ``path`` is one of the ``inputs``, a file is where a folder goes
+            (the path or a folder above it), a folder is where the file goes, or the folder
+            cannot be written (permissions, a read-only file system, ``/proc``, ...).
 
     """
     path = Path(path)
+    for source in inputs:
+        if source is not None and _same_file(path, Path(source)):
+            raise OutputError(f"cannot write {path}: it is the input file {source}; "
+                              "write the output to another path")
     with output_error(path):
         if folder:
             if os.path.lexists(path) and not path.is_dir():
@@ -279,10 +294,12 @@ def check_output(path: str | os.PathLike[str], *, folder: bool = False) -> None:
         _probe(path, _check_folder_for(path, where))
 
 
-def check_outputs(*paths: str | os.PathLike[str]) -> None:
-    """:func:`check_output` of every file in ``paths``."""
+def check_outputs(*paths: str | os.PathLike[str],
+                  inputs: Iterable[str | os.PathLike[str] | None] = ()) -> None:
+    """:func:`check_output` of every file in ``paths``, none of them one of ``inputs``."""
+    inputs = list(inputs)
     for path in paths:
-        check_output(path)
+        check_output(path, inputs=inputs)
 
 
 # ---------------------------------------------------------------------- one file

@@ -126,7 +126,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     controller, fsoc = command_line_controller(cfg, args.controller, args.fsoc, args.gains)
     ace = load_ace(args.data, args.split, era=era.name)
     out = args.out or Path("out") / f"simulate-{cfg.name}-{args.controller}"
-    check_outputs(out / "series.parquet", out / "metrics.json")  # fail before the work
+    check_outputs(out / "series.parquet", out / "metrics.json",  # fail before the work
+                  inputs=(args.data, args.fsoc))
     plant = Plant.from_config(cfg)
     result = simulate(controller, ace.values, plant, PlantState.from_config(cfg),
                       fast=not args.reference)

@@ -52,7 +52,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         raise AgcctlError(f"analyze: {args.controller!r} has no linear form; expected one of "
                           f"{', '.join(LAWS)} (the MPC re-solves a QP every tick)")
     if args.plot is not None:
-        check_outputs(*(args.plot / name for name in FIGURES))
+        check_outputs(*(args.plot / name for name in FIGURES), inputs=(args.fsoc,))
     controller, fsoc = command_line_controller(cfg, args.controller, args.fsoc, args.gains)
     loop = linearize(controller, Plant.from_config(cfg), args.soc)
     report = {"config": cfg.name, "soc_fraction": args.soc, **({"fsoc": fsoc} if fsoc else {}),

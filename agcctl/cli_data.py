@@ -141,7 +141,7 @@ def cmd_import(args: argparse.Namespace) -> int:
                            fill_gaps_max_s=args.fill_gaps, fill_nan=args.fill_nan,
                            clip=args.clip, dst=args.dst)
     report = Path(f"{args.out}.report.txt")
-    check_outputs(args.out, report)  # fail before reading the files
+    check_outputs(args.out, report, inputs=args.files)  # fail before reading the files
     data = import_signals(args.files, repair, args.signal)
     repairs = data.report or ["no notes: every file passed without repairs"]
     lines = ["validation report", *describe(data), "notes and repairs:",
@@ -172,8 +172,8 @@ def cmd_reconstruct(args: argparse.Namespace) -> int:
     from agcctl.data.reconstruct import reconstruct_frame
 
     cfg = load_config(args.config)
+    check_output(args.out, inputs=(args.file, args.config))
     data = read_signals(args.file)
-    check_output(args.out)
     out = reconstruct_frame(data.frame, cfg, source=str(args.file))
     held = int((~out["recovered"]).sum())
     write_canonical(SignalData(out[["ace_mw"]], str(args.file)), args.out)

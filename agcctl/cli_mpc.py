@@ -78,7 +78,7 @@ def cmd_mpc(args: argparse.Namespace) -> int:
         raise AgcctlError(f"--days {args.days!r}: expected at least one tick of "
                           f"{cfg.simulation.dt_s:g} s ({cfg.simulation.dt_s / SECONDS_PER_DAY:.2g} "
                           "days)")
-    check_outputs(out / "series.parquet", out / "metrics.json")
+    check_outputs(out / "series.parquet", out / "metrics.json", inputs=(args.data,))
     ace = load_ace(args.data, args.split, era=era.name)
     progress = not args.no_progress and sys.stderr.isatty()
     run = simulate_mpc(cfg, ace.values, n, soc_weight=args.soc_weight, progress=progress)

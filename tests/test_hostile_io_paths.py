@@ -182,3 +182,33 @@ def test_unreadable_folder_above_an_input(tmp_path: Path) -> None:
         assert not (tmp_path / "o").exists()
     finally:
         locked.chmod(0o755)
+
+
+def _rega_regd_csv(path: Path) -> Path:
+    """A file with RegA and RegD for ``agcctl data reconstruct``."""
+    frame = pd.read_csv(regd_csv(path))
+    frame["rega"] = 0.5 * frame["regd"]
+    frame.to_csv(path, index=False)
+    return path
+
+
+OVERWRITES = (
+    ("data-import", ("data", "import", "{input}", "--out", "{out}"), regd_csv),
+    ("data-reconstruct", ("data", "reconstruct", "{input}", "--out", "{out}"), _rega_regd_csv),
+)
+
+
+@pytest.mark.parametrize("how", ("same-path", "other-spelling", "hard-link"))
+@pytest.mark.parametrize("writer", OVERWRITES, ids=[w[0] for w in OVERWRITES])
+def test_output_over_an_input_is_refused(tmp_path: Path, writer: tuple, how: str) -> None:
+    source = writer[2](tmp_path / "in.csv")
+    out = {"same-path": "in.csv", "other-spelling": f"sub/../{source.name}",
+           "hard-link": "link.csv"}[how]
+    (tmp_path / "sub").mkdir()
+    if how == "hard-link":
+        os.link(source, tmp_path / out)
+    before = snapshot(tmp_path)
+    result = run([a.format(input="in.csv", out=out) for a in writer[1]], tmp_path)
+    line = assert_one_line(result, contains=out)
+    assert "it is the input file in.csv" in line, line
+    assert snapshot(tmp_path) == before
