@@ -10,7 +10,13 @@ import sys
 from pathlib import Path
 
 from agcctl.atomic import atomic_path, check_outputs, output_set, write_text_atomic
-from agcctl.cli_options import add_ace_input, add_config, add_no_progress, command_line_era
+from agcctl.cli_options import (
+    add_ace_input,
+    add_config,
+    add_no_progress,
+    comma_list,
+    command_line_era,
+)
 from agcctl.config import load_config, option_type
 from agcctl.controllers.registry import LAWS
 from agcctl.errors import AgcctlError
@@ -53,13 +59,15 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def _compare_names(text: str) -> tuple[str, ...]:
+    """The controllers of ``--compare``: some of :data:`BASELINES`, or none for ``none``."""
     if text.strip().lower() == "none":
         return ()
-    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    expected = f"some of {', '.join(BASELINES)} or none"
+    names = tuple(comma_list(text, "--compare", expected))
     unknown = [n for n in names if n not in BASELINES]
     if unknown:
         raise AgcctlError(f"--compare: unknown controller(s) {', '.join(unknown)}; expected "
-                          f"some of {', '.join(BASELINES)} or none")
+                          f"{expected}")
     return names
 
 

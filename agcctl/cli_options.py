@@ -20,7 +20,33 @@ if TYPE_CHECKING:
     from agcctl.data.eras import Era
 
 __all__ = ["GAINS", "add_ace_input", "add_config", "add_era", "add_gains", "add_no_progress",
-           "add_pjm_dir", "add_renamed_option", "command_line_controller", "command_line_era"]
+           "add_pjm_dir", "add_renamed_option", "comma_list", "command_line_controller",
+           "command_line_era"]
+
+
+def comma_list(text: str, option: str, expected: str) -> list[str]:
+    """The items of a comma-separated option value, each stripped of blanks.
+
+    Args:
+        text: The option's value, e.g. ``10,30,100``.
+        option: The option, for the message (``--soc-weights``).
+        expected: What the value should be, for the message.
+
+    Returns:
+        The items, none of them empty.
+
+    Raises:
+        ConfigError: ``OPTION 'TEXT': expected EXPECTED`` for a value without items, or
+            ``OPTION 'TEXT': item K is empty; expected EXPECTED`` (K counted from 1).
+
+    """
+    if not text.strip():
+        raise ConfigError(f"{option} {text!r}: expected {expected}")
+    items = [item.strip() for item in text.split(",")]
+    if "" in items:
+        raise ConfigError(f"{option} {text!r}: item {items.index('') + 1} is empty; expected "
+                          f"{expected}")
+    return items
 
 
 def add_config(parser: argparse.ArgumentParser, what: str = "") -> None:

@@ -15,10 +15,17 @@ from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 
 from agcctl.atomic import check_output, check_outputs, output_set, write_text_atomic
-from agcctl.cli_options import add_config, add_era, add_no_progress, add_pjm_dir, command_line_era
+from agcctl.cli_options import (
+    add_config,
+    add_era,
+    add_no_progress,
+    add_pjm_dir,
+    comma_list,
+    command_line_era,
+)
 from agcctl.config import DAYS, DAYS_MAX, SIZE_NAMES, Config, Range, load_config, option_type
 from agcctl.errors import ConfigError
-from agcctl.fsoc_file import save_table
+from agcctl.fsoc_file import check_table_path, save_table
 from agcctl.lqr_design import refuse_responses
 from agcctl.parallel import (
     Executor,
@@ -75,15 +82,15 @@ def parse_weights(text: str) -> list[float]:
     """Parse ``--soc-weights 1,3,10``: a non-empty comma-separated list of numbers >= 0.
 
     Raises:
-        ConfigError: On an empty list, a non-number or a negative value.
+        ConfigError: On an empty list or item, a non-number or a negative value.
 
     """
-    items = [t.strip() for t in text.split(",") if t.strip()]
+    expected = "comma-separated numbers >= 0, e.g. 10,30,100"
+    items = comma_list(text, "--soc-weights", expected)
     try:
         values = [float(t) for t in items]
     except ValueError:
-        raise ConfigError(f"--soc-weights {text!r}: expected comma-separated numbers >= 0, "
-                          "e.g. 10,30,100") from None
+        raise ConfigError(f"--soc-weights {text!r}: expected {expected}") from None
     return check_grid(values, "--soc-weights")
 
 
@@ -136,7 +143,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     tr.add_argument("--stride", type=option_type("--stride", "training.stride"), default=None,
                     help="ticks between window starts (default training.stride)")
     tr.add_argument("--out", metavar="FILE", type=Path, default=None,
-                    help="table file (default out/tables/<config>.npz)")
+                    help="table file, ending in .npz (default out/tables/<config>.npz)")
     _add_execution(tr)
     tr.set_defaults(func=cmd_train)
 
@@ -229,8 +236,10 @@ def cmd_train(args: argparse.Namespace) -> int:
     cfg, era, era_said = command_line_era(load_config(args.config), args.era, args.data)
     grid = parse_weights(args.soc_weights) if args.soc_weights is not None else None
     out = args.out or Path("out") / "tables" / f"{cfg.name}.npz"
+    check_table_path(out)
     pareto = out.with_name(f"{out.stem}-pareto.png")
-    check_outputs(out, *([pareto] if args.tune else []))  # fail before the work
+    check_outputs(out, *([pareto] if args.tune else []),  # fail before the work
+                  inputs=(args.data,))
     progress = progress_enabled(not args.no_progress)
     with _executing(args) as executor:
         series = load_training(args.data, args.train_days, era.name)
@@ -279,9 +288,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 def _configs(args: argparse.Namespace) -> tuple[list[Config], str, str]:
     """The sizes of ``--sizes`` under ``--era``, the era's name, and the run's era in words."""
     sizes = args.sizes
-    names = SIZE_NAMES if sizes is None else [s.strip() for s in sizes.split(",") if s.strip()]
-    if not names:
-        raise ConfigError(f"--sizes {sizes!r}: expected comma-separated config names")
+    names = (SIZE_NAMES if sizes is None
+             else comma_list(sizes, "--sizes", "comma-separated config names"))
     data = args.data if not getattr(args, "real_data", False) else "real"
     runs = [command_line_era(load_config(name), args.era, data) for name in names]
     return [cfg for cfg, _, _ in runs], runs[0][1].name, runs[0][2]
@@ -422,8 +430,10 @@ def cmd_regress(args: argparse.Namespace) -> int:
     configs, era, era_said = _configs(args)
     path = args.baseline or baseline_path(profile.name, era)
     baseline = None if args.update_baseline else load_baseline(path)
-    check_outputs(*([args.out] if args.out is not None else []),
-                  *([path] if args.update_baseline else []))  # fail before the work
+    if args.out is not None:  # fail before the work
+        check_output(args.out, inputs=(path,))
+    if args.update_baseline:
+        check_output(path)
     started = time.perf_counter()
     grid = parse_weights(args.soc_weights) if args.soc_weights is not None else None
     run = _table_run(args, profile, configs, None, True, grid,

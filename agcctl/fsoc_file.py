@@ -29,12 +29,13 @@ from typing import Any
 import numpy as np
 
 from agcctl.atomic import atomic_path
-from agcctl.config import SOC_WEIGHT, TICKS, Config, config_to_dict
+from agcctl.config import GAIN, SOC_WEIGHT, TICKS, Config, config_to_dict
 from agcctl.errors import ConfigError
 
 __all__ = ["COMPATIBILITY_LOOKUP_KEYS", "COMPATIBILITY_SECTIONS", "FORMAT", "FORMAT_VERSION",
-           "METADATA_FIELDS", "TableFile", "check_compatible", "check_metadata",
-           "compatibility_key", "fingerprint", "make_table_file", "read_table_file", "save_table"]
+           "METADATA_FIELDS", "TableFile", "check_compatible", "check_gains", "check_metadata",
+           "check_table_path", "compatibility_key", "fingerprint", "make_table_file",
+           "read_table_file", "save_table"]
 
 FORMAT = "agcctl-fsoc-table"
 FORMAT_VERSION = 1
@@ -112,6 +113,22 @@ def make_table_file(f_soc: np.ndarray, counts: np.ndarray, raw_mean: np.ndarray,
                      np.asarray(raw_mean, dtype=float), metadata)
 
 
+def check_table_path(path: str | Path) -> None:
+    """Refuse a table file name that does not end in ``.npz``, before any work.
+
+    :func:`agcctl.controllers.lookup.load_table` reads any other name as a CSV table.
+
+    Args:
+        path: Where a table file is to be written.
+
+    Raises:
+        ConfigError: ``PATH: unsupported output format for an f_SoC table (use .npz)``.
+
+    """
+    if Path(path).suffix != ".npz":
+        raise ConfigError(f"{path}: unsupported output format for an f_SoC table (use .npz)")
+
+
 def save_table(path: str | Path, table: TableFile) -> None:
     """Write a table file atomically.
 
@@ -120,9 +137,11 @@ def save_table(path: str | Path, table: TableFile) -> None:
         table: Table with provenance (see :func:`make_table_file`).
 
     Raises:
-        ConfigError: If the table would not read back (:func:`read_table_file`'s checks).
+        ConfigError: If ``path`` does not end in ``.npz`` (:func:`check_table_path`) or the
+            table would not read back (:func:`read_table_file`'s checks).
 
     """
+    check_table_path(path)
     _check_arrays(table.f_soc, table.counts, table.raw_mean, path)
     if table.metadata:
         check_metadata(table.metadata, path)
@@ -144,7 +163,7 @@ def read_table_file(path: str | Path) -> TableFile:
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as data:
-            f_soc = np.asarray(data["f_soc"], dtype=float)
+            f_soc = np.asarray(data["f_soc"])
             extra = {k: np.asarray(data[k]) for k in ("counts", "raw_mean", "metadata")
                      if k in data.files}
     except KeyError:
@@ -160,7 +179,8 @@ def read_table_file(path: str | Path) -> TableFile:
             raise ConfigError(f"{path}: corrupted table metadata: {exc}") from None
         check_metadata(metadata, path)
     _check_arrays(f_soc, extra.get("counts"), extra.get("raw_mean"), path)
-    return TableFile(f_soc, extra.get("counts"), extra.get("raw_mean"), metadata)
+    return TableFile(f_soc.astype(float, copy=False), extra.get("counts"), extra.get("raw_mean"),
+                     metadata)
 
 
 def _non_finite(value: Any, where: str = "") -> tuple[str, float] | None:
@@ -206,9 +226,36 @@ def check_metadata(metadata: Any, path: str | Path) -> None:
                           "finite number")
 
 
+def check_gains(f_soc: np.ndarray, path: str | Path, name: str = "array f_soc") -> None:
+    """Check the gains of an f_SoC table: real numbers, each within :data:`~agcctl.config.GAIN`.
+
+    That is the range of ``lookup.constant_gain``, the gain of every bin without a table.
+
+    Args:
+        f_soc: The gains as read, one per SoC bin (any dtype; bool and complex are refused).
+        path: The table file, for the message.
+        name: What holds the gains in the file, for the message.
+
+    Raises:
+        ConfigError: ``PATH: NAME: expected real numbers (gains in MW/MWh), got dtype D`` or
+            ``PATH: NAME, bin K = V: expected a number >= 0 up to 1e6 MW/MWh, as
+            lookup.constant_gain``.
+
+    """
+    f_soc = np.asarray(f_soc)
+    if f_soc.dtype.kind not in "iuf":
+        raise ConfigError(f"{path}: {name}: expected real numbers (gains in MW/MWh), got dtype "
+                          f"{f_soc.dtype}")
+    bad = ~(np.isfinite(f_soc) & (f_soc >= GAIN.low) & (f_soc <= GAIN.high))
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise ConfigError(f"{path}: {name}, bin {k} = {float(f_soc[k])!r}: expected "
+                          f"{GAIN.expected} MW/MWh, as lookup.constant_gain")
+
+
 def _check_arrays(f_soc: np.ndarray, counts: np.ndarray | None, raw_mean: np.ndarray | None,
                   path: str | Path) -> None:
-    """Check the arrays of a table file: finite gains >= 0; counts and means to match.
+    """Check the arrays of a table file: gains (:func:`check_gains`); counts and means to match.
 
     Raises:
         ConfigError: Naming the file, the array and the first bad entry.
@@ -218,11 +265,7 @@ def _check_arrays(f_soc: np.ndarray, counts: np.ndarray | None, raw_mean: np.nda
     if f_soc.ndim != 1 or f_soc.size == 0:
         raise ConfigError(f"{path}: array f_soc has shape {f_soc.shape}, expected one gain per "
                           "SoC bin")
-    bad = ~(np.isfinite(f_soc) & (f_soc >= 0))
-    if bad.any():
-        k = int(np.flatnonzero(bad)[0])
-        raise ConfigError(f"{path}: array f_soc, bin {k} = {float(f_soc[k])!r}: expected a "
-                          "finite gain >= 0")
+    check_gains(f_soc, path)
     for name, array in (("counts", counts), ("raw_mean", raw_mean)):
         if array is not None and np.shape(array) != f_soc.shape:
             raise ConfigError(f"{path}: array {name} has shape {np.shape(array)}, expected "

@@ -1,4 +1,8 @@
-"""The one check of a numeric series handed to the library: one-dimensional and finite."""
+"""The one check of a numeric series handed to the library: one-dimensional and finite.
+
+:func:`ace_series` adds the physical range of uncorrected ACE that the data readers apply
+(:data:`agcctl.data.readers.ACE_LIMIT_MW`).
+"""
 
 from __future__ import annotations
 
@@ -6,7 +10,7 @@ import numpy as np
 
 from agcctl.errors import DataError
 
-__all__ = ["finite_series"]
+__all__ = ["ace_series", "finite_series"]
 
 
 def finite_series(values: object, name: str, *, allow_empty: bool = True) -> np.ndarray:
@@ -26,11 +30,12 @@ def finite_series(values: object, name: str, *, allow_empty: bool = True) -> np.
 
     """
     try:
-        array = np.ascontiguousarray(values, dtype=np.float64)
+        array = np.asarray(values, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise DataError(f"{name}: expected a series of numbers ({exc})") from None
-    if array.ndim != 1:
+    if array.ndim != 1:  # checked before ascontiguousarray, which makes a 0-d array 1-d
         raise DataError(f"{name}: expected a one-dimensional series, got shape {array.shape}")
+    array = np.ascontiguousarray(array)
     if not allow_empty and array.size == 0:
         raise DataError(f"{name}: the series is empty")
     bad = np.flatnonzero(~np.isfinite(array))
@@ -38,4 +43,35 @@ def finite_series(values: object, name: str, *, allow_empty: bool = True) -> np.
         k = int(bad[0])
         raise DataError(f"{name}: non-finite value at tick {k} ({float(array[k])!r}; "
                         f"{bad.size} in all)")
+    return array
+
+
+def ace_series(values: object, name: str, *, allow_empty: bool = True) -> np.ndarray:
+    """:func:`finite_series` of uncorrected ACE (MW), each value within ±1e6 MW.
+
+    The bound is the data readers' :data:`agcctl.data.readers.ACE_LIMIT_MW`
+    (docs/data-formats.md, "Range of ACE").
+
+    Args:
+        values: Anything ``numpy`` turns into an array.
+        name: What the series is, for the message (e.g. ``a.npy: ACE``).
+        allow_empty: Whether a series of length 0 is accepted.
+
+    Returns:
+        The series, as :func:`finite_series` returns it.
+
+    Raises:
+        DataError: Those of :func:`finite_series`, or ``NAME: value V at tick K outside
+            ±1e6 MW, the physical range of uncorrected ACE``.
+
+    """
+    from agcctl.data.readers import ACE_LIMIT_MW  # pandas: not for the light entry points
+
+    array = finite_series(values, name, allow_empty=allow_empty)
+    out = np.flatnonzero(np.abs(array) > ACE_LIMIT_MW)
+    if out.size:
+        k = int(out[0])
+        limit = f"{ACE_LIMIT_MW:g}".replace("e+0", "e")
+        raise DataError(f"{name}: value {array[k]:g} at tick {k} outside ±{limit} MW, the "
+                        "physical range of uncorrected ACE")
     return array

@@ -24,7 +24,7 @@ from agcctl.cli_options import add_ace_input, add_config, add_no_progress, comma
 from agcctl.config import DATA_STEP_S, DAYS_MAX, Config, Range, load_config, option_type
 from agcctl.controllers.registry import LAWS
 from agcctl.errors import AgcctlError, DataError, run_command
-from agcctl.series import finite_series
+from agcctl.series import ace_series
 from agcctl.timebase import SECONDS_PER_DAY, day_ticks
 
 __all__ = ["EMULATOR_DURATION", "REPLAY_TICKS", "RUNTIME_CONFIG", "STATUS_LINE_INTERVAL_S",
@@ -157,7 +157,8 @@ def load_ace_input(data: str | None, split: str | None, era: str | None = None
         ``(values, source)``.
 
     Raises:
-        DataError: If the file is unreadable or not a finite one-dimensional series.
+        DataError: If the file is unreadable or not a finite one-dimensional series within
+            the data readers' ±1e6 MW (:func:`agcctl.series.ace_series`).
 
     """
     import numpy as np
@@ -172,7 +173,7 @@ def load_ace_input(data: str | None, split: str | None, era: str | None = None
         if values.dtype.kind not in "fiu":
             raise DataError(f"{data}: expected a numeric array of ACE in MW, got dtype "
                             f"{values.dtype}")
-        return finite_series(values, f"{data}: ACE", allow_empty=False), Path(data).name
+        return ace_series(values, f"{data}: ACE", allow_empty=False), Path(data).name
     from agcctl.inputs import load_ace
 
     ace = load_ace(data, split) if era is None else load_ace(data, split, era=era)

@@ -8,10 +8,12 @@ import pandas as pd
 import pytest
 from conftest import synthetic_w
 
+from agcctl import cli_table
 from agcctl.cli import main
 from agcctl.config import load_config
 from agcctl.controllers.lookup import load_table
 from agcctl.fsoc_file import read_table_file
+from agcctl.perftable.regress import BASELINE_DIR, load_baseline
 
 SIZES = "size-200mw-15min,size-400mw-15min"
 
@@ -175,7 +177,10 @@ def free_port():
 
 @pytest.mark.parametrize("args, message", [
     (["--train-days", "0.005"], "shorter than one window"),
-    (["--tune", "--soc-weights", ","], "empty w_e grid"),
+    (["--tune", "--soc-weights", ","], "--soc-weights ',': item 1 is empty; expected "
+     "comma-separated numbers >= 0, e.g. 10,30,100"),
+    (["--tune", "--soc-weights", "1,,2"], "--soc-weights '1,,2': item 2 is empty"),
+    (["--tune", "--soc-weights", ""], "--soc-weights '': expected comma-separated numbers"),
     (["--tune", "--soc-weights", "1,-2"], "w_e = -2.0"),
     (["--tune", "--soc-weights", "a,b"], "--soc-weights"),
     (["--soc-weight", "-1"], "--soc-weight"),
@@ -191,6 +196,91 @@ def test_train_bad_input_is_one_line_exit_2_and_writes_nothing(ace_file, tmp_pat
     assert code == 2
     assert message in one_error_line(capsys)
     assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def no_work(*args, **kwargs):
+    pytest.fail("the command started its work before refusing its input")
+
+
+@pytest.mark.parametrize("name", ["t.csv", "t.txt", "t", "t.NPZ"])
+def test_train_refuses_an_out_that_is_no_npz_before_the_work(ace_file, tmp_path, capsys,
+                                                              monkeypatch, name):
+    monkeypatch.setattr(cli_table, "load_training", no_work)
+    out = tmp_path / name
+    assert main(["train", "--data", str(ace_file), "--out", str(out), "--no-progress"]) == 2
+    assert one_error_line(capsys) == (f"agcctl: error: {out}: unsupported output format for "
+                                      "an f_SoC table (use .npz)")
+    assert list(tmp_path.iterdir()) == []
+
+
+def shipped_quick_baseline(edit):
+    document = json.loads((BASELINE_DIR / "table-quick.json").read_text())
+    edit(document)
+    return json.dumps(document)
+
+
+def put_row(key, value):
+    return lambda document: document["rows"][0].update({key: value})
+
+
+def drop_row_key(key):
+    return lambda document: document["rows"][0].pop(key)
+
+
+def inf_metric(document):
+    document["rows"][0]["metrics"]["lqr"]["ace2_mean"] = float("inf")
+
+
+def repeat_row(document):
+    document["rows"].append(document["rows"][0])
+
+
+BAD_BASELINES = [
+    ("list", "[]", "baseline is a list, expected an object with the keys profile, data, rows"),
+    ("nan", '{"a": NaN}', "cannot read baseline: NaN is not valid JSON"),
+    ("no rows", '{"profile": "quick", "data": {}}',
+     "baseline field rows is missing (expected a list, one row per size)"),
+    ("data list", '{"profile": "quick", "data": [], "rows": []}',
+     "baseline field data is a list, expected an object"),
+    ("row number", '{"profile": "quick", "data": {}, "rows": [3]}',
+     "baseline field rows[0] is a number, expected an object"),
+    ("inf metric", shipped_quick_baseline(inf_metric),
+     "cannot read baseline: Infinity is not valid JSON"),
+    ("no f_soc", shipped_quick_baseline(drop_row_key("f_soc")),
+     "baseline field rows[0].f_soc is missing"),
+    ("size number", shipped_quick_baseline(put_row("size", 200)),
+     "baseline field rows[0].size is a number, expected a string"),
+    ("size twice", shipped_quick_baseline(repeat_row),
+     "= 'size-200mw-15min': the size of rows[0] too, expected one row per size"),
+]
+
+
+@pytest.mark.parametrize("name, text, message", BAD_BASELINES, ids=[b[0] for b in BAD_BASELINES])
+def test_regress_reports_a_malformed_baseline_as_bad_input_not_drift(tmp_path, capsys,
+                                                                    monkeypatch, name, text,
+                                                                    message):
+    monkeypatch.setattr(cli_table, "_table_run", no_work)
+    baseline = tmp_path / "b.json"
+    baseline.write_text(text)
+    assert main(["regress", "--baseline", str(baseline), "--sizes", "size-200mw-15min"]) == 2
+    line = one_error_line(capsys)
+    assert line.startswith(f"agcctl: error: {baseline}: ") and message in line
+
+
+def test_every_shipped_baseline_is_a_baseline():
+    for path in sorted(BASELINE_DIR.glob("table-*.json")):
+        assert {row["size"] for row in load_baseline(path)["rows"]} >= {"size-200mw-15min"}
+
+
+@pytest.mark.parametrize("command", ["table", "regress"])
+def test_an_empty_size_in_the_list_is_refused(tmp_path, capsys, monkeypatch, command):
+    monkeypatch.setattr(cli_table, "_table_run", no_work)
+    monkeypatch.chdir(tmp_path)
+    assert main([command, "--sizes", "size-200mw-15min,,size-400mw-15min"]) == 2
+    assert one_error_line(capsys) == ("agcctl: error: --sizes 'size-200mw-15min,,size-400mw-"
+                                      "15min': item 2 is empty; expected comma-separated config "
+                                      "names")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_corrupted_table_file_is_one_line_exit_2(ace_file, tmp_path, capsys):

@@ -7,8 +7,9 @@ import pytest
 
 from agcctl import config, errors
 from agcctl.config import load_config
+from agcctl.data.readers import ACE_LIMIT_MW
 from agcctl.errors import AgcctlError, ConfigError, DataError, OptionError
-from agcctl.series import finite_series
+from agcctl.series import ace_series, finite_series
 
 
 def test_every_bad_input_error_is_a_value_error_but_the_option_error():
@@ -26,6 +27,7 @@ def test_one_except_value_error_catches_bad_input_from_the_library():
 
 @pytest.mark.parametrize("values, message", [
     (np.zeros((2, 2)), "expected a one-dimensional series, got shape (2, 2)"),
+    (np.array(5.0), "expected a one-dimensional series, got shape ()"),
     ([], "the series is empty"),
     ([0.0, 1.0, np.inf, np.nan], "non-finite value at tick 2 (inf; 2 in all)"),
     (["a"], "expected a series of numbers"),
@@ -34,6 +36,16 @@ def test_the_series_check_names_the_series_and_the_problem(values, message):
     with pytest.raises(DataError) as info:
         finite_series(values, "w", allow_empty=False)
     assert str(info.value) == f"w: {message}" or str(info.value).startswith(f"w: {message}")
+
+
+def test_the_ace_series_check_applies_the_readers_range():
+    assert ace_series([ACE_LIMIT_MW, -ACE_LIMIT_MW], "w").tolist() == [1e6, -1e6]
+    with pytest.raises(DataError) as info:
+        ace_series([0.0, 1.0, -1e300], "w")
+    assert str(info.value) == ("w: value -1e+300 at tick 2 outside ±1e6 MW, the physical "
+                               "range of uncorrected ACE")
+    with pytest.raises(DataError, match=r"w: expected a one-dimensional series, got shape \(\)"):
+        ace_series(np.array(5.0), "w")
 
 
 def _lqr_config(tmp_path, body):

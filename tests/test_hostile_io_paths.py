@@ -12,6 +12,7 @@ command with CAP_DAC_OVERRIDE dropped (or are skipped with one line where that f
 from __future__ import annotations
 
 import os
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,6 +26,8 @@ from test_hostile_io_support import (
     run,
     snapshot,
 )
+
+from agcctl.perftable.regress import BASELINE_DIR
 
 
 @dataclass(frozen=True)
@@ -211,4 +214,15 @@ def test_output_over_an_input_is_refused(tmp_path: Path, writer: tuple, how: str
     result = run([a.format(input="in.csv", out=out) for a in writer[1]], tmp_path)
     line = assert_one_line(result, contains=out)
     assert "it is the input file in.csv" in line, line
+    assert snapshot(tmp_path) == before
+
+
+def test_train_and_regress_refuse_writing_over_their_input(tmp_path: Path) -> None:
+    (tmp_path / "t.npz").write_bytes(b"not read: refused before")
+    shutil.copy(BASELINE_DIR / "table-quick.json", tmp_path / "b.json")
+    before = snapshot(tmp_path)
+    for args, name in ((["train", "--data", "t.npz", "--out", "t.npz"], "t.npz"),
+                       (["regress", "--baseline", "b.json", "--out", "b.json"], "b.json")):
+        line = assert_one_line(run(args, tmp_path), contains=f"it is the input file {name}")
+        assert f"cannot write {name}" in line, line
     assert snapshot(tmp_path) == before

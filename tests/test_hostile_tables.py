@@ -135,6 +135,14 @@ ARRAY_MEMBERS = [
     ("nan gain", lambda t: {"f_soc": bad_f_soc(t, np.nan)}, "array f_soc, bin 17 = nan"),
     ("inf gain", lambda t: {"f_soc": bad_f_soc(t, np.inf)}, "array f_soc, bin 17 = inf"),
     ("negative gain", lambda t: {"f_soc": bad_f_soc(t, -1.0)}, "array f_soc, bin 17 = -1.0"),
+    ("huge gain", lambda t: {"f_soc": bad_f_soc(t, 1e300)}, "array f_soc, bin 17 = 1e+300: "
+     "expected a number >= 0 up to 1e6 MW/MWh, as lookup.constant_gain"),
+    ("gain above the cap", lambda t: {"f_soc": bad_f_soc(t, 1.000001e6)},
+     "array f_soc, bin 17 = 1000001.0: expected a number >= 0 up to 1e6"),
+    ("complex gains", lambda t: {"f_soc": t.f_soc * (1 + 1j)},
+     "array f_soc: expected real numbers (gains in MW/MWh), got dtype complex128"),
+    ("bool gains", lambda t: {"f_soc": t.f_soc > 5.0},
+     "array f_soc: expected real numbers (gains in MW/MWh), got dtype bool"),
     ("2-D gains", lambda t: {"f_soc": t.f_soc.reshape(20, 25)}, "array f_soc has shape (20, 25)"),
     ("no gains", lambda t: {"f_soc": np.zeros(0)}, "array f_soc has shape (0,)"),
     ("short counts", lambda t: {"counts": t.fitted.counts[:10]}, "array counts has shape (10,)"),
@@ -150,6 +158,27 @@ def test_edited_arrays_are_one_line(folder, capsys, trained, name, arrays, expec
     table = write_table(folder / "t.npz", trained, **arrays(trained))
     assert main(simulate(folder, table)) == 2
     assert_one_line(capsys.readouterr().err, str(table), expect)
+
+
+def test_a_gain_at_the_cap_of_lookup_constant_gain_is_read(folder, trained):
+    table = write_table(folder / "t.npz", trained, f_soc=bad_f_soc(trained, 1e6))
+    assert read_table_file(table).f_soc[17] == 1e6
+
+
+def test_csv_tables_are_checked_like_npz_in_one_line_without_warnings(folder, trained):
+    plain = folder / "plain.npz"
+    np.savez(plain, f_soc=np.full(500, 1e300))
+    huge = folder / "huge.csv"
+    huge.write_text("8.0\n" * 3 + "1e300\n" * 497)
+    empty = folder / "empty.csv"
+    empty.write_text("")
+    members = [(plain, "array f_soc, bin 0 = 1e+300: expected a number >= 0 up to 1e6"),
+               (huge, "f_SoC table, bin 3 = 1e+300: expected a number >= 0 up to 1e6 MW/MWh"),
+               (empty, "f_SoC table has shape (0,), expected (500,)")]
+    for table, expect in members:
+        done = run_cli("analyze", "--fsoc", str(table), cwd=folder)
+        assert done.returncode == 2, done.stderr
+        assert_one_line(done.stderr, str(table), expect)  # one line: no numpy warning either
 
 
 @pytest.mark.parametrize("name, edit, expect", [
@@ -181,3 +210,7 @@ def test_the_trained_table_reads_back_and_bad_metadata_is_never_written(tmp_path
     with pytest.raises(ConfigError, match="soc_weight = nan"):
         save_table(tmp_path / "bad.npz", bad)
     assert not (tmp_path / "bad.npz").exists()
+    with pytest.raises(ConfigError, match=r"t\.csv: unsupported output format for an f_SoC "
+                       r"table \(use \.npz\)"):
+        save_table(tmp_path / "t.csv", table)
+    assert not (tmp_path / "t.csv").exists()

@@ -98,6 +98,8 @@ def test_cli_writes_series_metrics_counters_and_regret(tmp_path, capsys):
     (["--days", "1"], "needs 43230 ticks of ACE, but the data have 200"),
     (["--soc-weight", "-1"], "--soc-weight -1.0: expected a number >= 0"),
     (["--compare", "pjm,magic"], "unknown controller"),
+    (["--compare", ""], "--compare '': expected some of lookup, lqr, pjm or none"),
+    (["--compare", "pjm,,lqr"], "--compare 'pjm,,lqr': item 2 is empty; expected some of"),
     (["--days", "0"], "--days 0.0: expected a positive number"),
 ])
 def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys, extra, message):

@@ -136,6 +136,24 @@ def test_npy_input_is_validated(tmp_path, capsys):
     assert "expected a numeric array of ACE in MW" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("values, message", [
+    ([1.0, 1e300, 2.0], "bad.npy: ACE: value 1e+300 at tick 1 outside ±1e6 MW, the physical "
+     "range of uncorrected ACE"),
+    ([0.0, -1.5e6], "bad.npy: ACE: value -1.5e+06 at tick 1 outside ±1e6 MW"),
+    (5.0, "bad.npy: ACE: expected a one-dimensional series, got shape ()"),
+])
+def test_npy_input_has_the_range_and_shape_of_the_data_files(tmp_path, capsys, values,
+                                                             message):
+    bad = tmp_path / "bad.npy"
+    np.save(bad, np.array(values))
+    out = tmp_path / "out"
+    assert main(["replay", "--lockstep", "--data", str(bad), "--channel", "cli-npy-range",
+                 "--out", str(out), *VIRTUAL]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("agcctl: error: ") and message in err and err.count("\n") == 1, err
+    assert not out.exists()
+
+
 def test_emulator_command_answers_setpoints_and_reports(tmp_path, capsys):
     link = open_link("virtual", "cli-emulator", [M.status.frame_id, M.heartbeat.frame_id])
     stats = tmp_path / "emu.json"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import NamedTuple
 
@@ -12,7 +13,7 @@ from agcctl.config import Config
 from agcctl.controllers.base import AgcController
 from agcctl.controllers.registry import register_law
 from agcctl.errors import ConfigError
-from agcctl.fsoc_file import check_compatible, read_table_file
+from agcctl.fsoc_file import check_compatible, check_gains, read_table_file
 from agcctl.model.agc import AgcParams, integral_gain
 from agcctl.model.plant import JIT, clip
 from agcctl.resources import data_dir
@@ -59,7 +60,8 @@ def load_table(path: str | Path, bins: int, cfg: Config | None = None) -> np.nda
 
     Raises:
         ConfigError: If the file is missing, unreadable or corrupted, was trained for
-            another config, has the wrong length, or holds non-finite or negative gains.
+            another config, has the wrong length, or holds a gain that is not a real number
+            in [0, 1e6] (:func:`agcctl.fsoc_file.check_gains`).
 
     """
     path = Path(path)
@@ -70,13 +72,14 @@ def load_table(path: str | Path, bins: int, cfg: Config | None = None) -> np.nda
         table = stored.f_soc
     else:
         try:
-            table = np.loadtxt(path, delimiter=",", comments="#", ndmin=1, dtype=float)
+            with warnings.catch_warnings():  # an empty file: the shape check below says it
+                warnings.filterwarnings("ignore", "loadtxt: input contained no data")
+                table = np.loadtxt(path, delimiter=",", comments="#", ndmin=1, dtype=float)
         except (OSError, ValueError) as exc:
             raise ConfigError(f"{path}: cannot read f_SoC table: {exc}") from None
     if table.ndim != 1 or table.size != bins:
         raise ConfigError(f"{path}: f_SoC table has shape {table.shape}, expected ({bins},)")
-    if not np.all(np.isfinite(table)) or np.any(table < 0):
-        raise ConfigError(f"{path}: f_SoC table must hold finite gains >= 0")
+    check_gains(table, path, "f_SoC table")
     return table
 
 

@@ -17,8 +17,8 @@ from agcctl.data.eras import DEFAULT_ERA
 from agcctl.errors import AgcctlError
 from agcctl.resources import data_dir
 
-__all__ = ["ATOL", "BASELINE_DIR", "DEFAULT_RTOL", "Drift", "ROW_KEYS", "SUMMARIZED_LIST",
-           "baseline_document", "baseline_path", "compare", "load_baseline"]
+__all__ = ["ATOL", "BASELINE_DIR", "BASELINE_KEYS", "DEFAULT_RTOL", "Drift", "ROW_KEYS",
+           "SUMMARIZED_LIST", "baseline_document", "baseline_path", "compare", "load_baseline"]
 
 DEFAULT_RTOL = 1e-9
 """Default relative tolerance on every number.
@@ -38,6 +38,11 @@ BASELINE_DIR = data_dir() / "baseline"
 ROW_KEYS = ("size", "label", "soc_weight", "window_ticks", "metrics", "f_soc", "thin_bins",
             "tuning")
 """Row entries the baseline keeps (the paper's values and derived percentages are not)."""
+
+BASELINE_KEYS = {"profile": (str, "a string, the profile"),
+                 "data": (dict, "an object, the data of each split"),
+                 "rows": (list, "a list, one row per size")}
+"""Top-level keys of a baseline (:func:`baseline_document`), with their JSON type and meaning."""
 
 SUMMARIZED_LIST = 10
 """Number lists longer than this are reported as one line (count, worst element)."""
@@ -64,21 +69,78 @@ def baseline_document(document: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def _json_type(value: Any) -> str:
+    """The JSON type of a parsed value, for messages."""
+    names = {dict: "an object", list: "a list", str: "a string", bool: "true or false",
+             type(None): "null"}
+    return names.get(type(value), "a number")
+
+
+def _refuse_constant(name: str) -> float:
+    """``parse_constant`` of :func:`json.loads`: NaN and ±Infinity are not JSON."""
+    raise ValueError(f"{name} is not valid JSON (a baseline holds finite numbers or null)")
+
+
 def load_baseline(path: str | Path) -> dict[str, Any]:
-    """Read a baseline file.
+    """Read a baseline file and check that it is one.
+
+    A baseline is what :func:`baseline_document` gives: an object with the keys of
+    :data:`BASELINE_KEYS`, each row an object with every key of :data:`ROW_KEYS` and a
+    ``size`` (a string) of its own; valid JSON, so no ``NaN`` or ``Infinity``.
+
+    Args:
+        path: The baseline file.
+
+    Returns:
+        The baseline document.
 
     Raises:
-        AgcctlError: If it is missing or not valid JSON; the message says how to make one.
+        AgcctlError: If it is missing, not valid JSON or not a baseline; the message names
+            the file and the field, and says how to make one when there is none.
 
     """
     path = Path(path)
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        document = json.loads(path.read_text(encoding="utf-8"),
+                              parse_constant=_refuse_constant)
     except FileNotFoundError:
         raise AgcctlError(f"{path}: no baseline file; create it with agcctl regress "
                           "--update-baseline") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (OSError, ValueError) as exc:  # json.JSONDecodeError, UnicodeDecodeError
         raise AgcctlError(f"{path}: cannot read baseline: {exc}") from None
+    _check_baseline(document, path)
+    return document
+
+
+def _check_baseline(document: Any, path: Path) -> None:
+    """Refuse a parsed document that is not a baseline (see :func:`load_baseline`)."""
+    if not isinstance(document, dict):
+        raise AgcctlError(f"{path}: baseline is {_json_type(document)}, expected an object "
+                          f"with the keys {', '.join(BASELINE_KEYS)} (agcctl regress "
+                          "--update-baseline writes one)")
+    for key, (kind, expected) in BASELINE_KEYS.items():
+        if key not in document:
+            raise AgcctlError(f"{path}: baseline field {key} is missing (expected {expected})")
+        if not isinstance(document[key], kind):
+            raise AgcctlError(f"{path}: baseline field {key} is {_json_type(document[key])}, "
+                              f"expected {expected}")
+    sizes: dict[str, int] = {}
+    for i, row in enumerate(document["rows"]):
+        if not isinstance(row, dict):
+            raise AgcctlError(f"{path}: baseline field rows[{i}] is {_json_type(row)}, "
+                              "expected an object, the row of one size")
+        missing = [key for key in ROW_KEYS if key not in row]
+        if missing:
+            raise AgcctlError(f"{path}: baseline field rows[{i}].{missing[0]} is missing "
+                              f"(expected the keys {', '.join(ROW_KEYS)})")
+        size = row["size"]
+        if not isinstance(size, str):
+            raise AgcctlError(f"{path}: baseline field rows[{i}].size is {_json_type(size)}, "
+                              "expected a string, the config name")
+        if size in sizes:
+            raise AgcctlError(f"{path}: baseline field rows[{i}].size = {size!r}: the size of "
+                              f"rows[{sizes[size]}] too, expected one row per size")
+        sizes[size] = i
 
 
 @dataclass(frozen=True)

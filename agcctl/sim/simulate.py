@@ -22,12 +22,11 @@ import pandas as pd
 from agcctl.controllers import Controller, Observation
 from agcctl.controllers.base import AgcController
 from agcctl.controllers.registry import LAWS, built_in
-from agcctl.data.readers import ACE_LIMIT_MW
 from agcctl.errors import AgcctlError
 from agcctl.model.agc import measure
 from agcctl.model.loop import PLANT_STATE, Plant, PlantState, check_rega_path, settle
 from agcctl.model.plant import bes_step
-from agcctl.series import finite_series
+from agcctl.series import ace_series
 from agcctl.sim.compiled import COLUMNS, STATE, closed_loop, closed_loop_uncached
 
 __all__ = ["Quantization", "SimResult", "compiled", "simulate", "simulate_fast",
@@ -65,15 +64,6 @@ class SimResult:
                  pd.date_range(start, periods=n, freq=pd.Timedelta(seconds=self.dt_s),
                                name="timestamp"))
         return pd.DataFrame({c: self.data[i] for i, c in enumerate(COLUMNS)}, index=index)
-
-
-def _as_ace(w: np.ndarray) -> np.ndarray:
-    w = finite_series(w, "uncorrected ACE")
-    if np.any(np.abs(w) > ACE_LIMIT_MW):
-        k = int(np.flatnonzero(np.abs(w) > ACE_LIMIT_MW)[0])
-        raise ValueError(f"uncorrected ACE {w[k]:g} MW at tick {k} is outside the physical "
-                         f"range ±{ACE_LIMIT_MW:g} MW")
-    return w
 
 
 def _series(n: int) -> np.ndarray:
@@ -139,7 +129,7 @@ def simulate_reference(controller: Controller, w: np.ndarray, plant: Plant,
 
     """
     check_rega_path(controller, plant)
-    w = _as_ace(w)
+    w = ace_series(w, "uncorrected ACE")
     out = _series(w.shape[0])
     pg, setpoint, pe, soc, integral, seen = (state.pg, state.setpoint, state.pe, state.soc,
                                              state.integral, state.ace_seen)
@@ -195,7 +185,7 @@ def simulate_fast(controller: AgcController, w: np.ndarray, plant: Plant,
         raise TypeError(f"no compiled path for {type(controller).__name__}; "
                         "use simulate_reference")
     check_rega_path(controller, plant)
-    w = _as_ace(w)
+    w = ace_series(w, "uncorrected ACE")
     out = _series(w.shape[0])
     names = type(controller).state_names
     cs = controller.state()
