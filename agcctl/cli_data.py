@@ -12,7 +12,13 @@ from agcctl.atomic import check_output, check_outputs, output_set, write_text_at
 from agcctl.cli_options import add_config, add_pjm_dir
 from agcctl.config import Range, load_config, option_type
 from agcctl.data.eras import DEFAULT_ERA, ERAS, era_span
-from agcctl.data.readers import RepairOptions, SignalData, read_signals, write_canonical
+from agcctl.data.readers import (
+    RepairOptions,
+    SignalData,
+    canonical_format,
+    read_signals,
+    write_canonical,
+)
 
 __all__ = ["CALIBRATION_LOOP", "EVALUATIONS", "FILL_GAP_S", "LOOP_CONFIG",
            "RECORD_DAYS", "SEED", "SPLIT_CHOICES", "add_commands", "cmd_calibrate", "cmd_import",
@@ -141,7 +147,8 @@ def cmd_import(args: argparse.Namespace) -> int:
                            fill_gaps_max_s=args.fill_gaps, fill_nan=args.fill_nan,
                            clip=args.clip, dst=args.dst)
     report = Path(f"{args.out}.report.txt")
-    check_outputs(args.out, report, inputs=args.files)  # fail before reading the files
+    canonical_format(args.out)  # fail before reading the files
+    check_outputs(args.out, report, inputs=args.files)
     data = import_signals(args.files, repair, args.signal)
     repairs = data.report or ["no notes: every file passed without repairs"]
     lines = ["validation report", *describe(data), "notes and repairs:",
@@ -172,6 +179,7 @@ def cmd_reconstruct(args: argparse.Namespace) -> int:
     from agcctl.data.reconstruct import reconstruct_frame
 
     cfg = load_config(args.config)
+    canonical_format(args.out)
     check_output(args.out, inputs=(args.file, args.config))
     data = read_signals(args.file)
     out = reconstruct_frame(data.frame, cfg, source=str(args.file))
@@ -229,6 +237,7 @@ def cmd_real_ace(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     seed = DEFAULT_REAL_SEED if args.seed is None else args.seed
     out = args.out or cache_root() / "real" / f"real-ace-{args.split}.parquet"
+    canonical_format(out)
     check_output(out)
     splits = real_data_splits(cfg, seed=seed, data_dir=args.pjm_dir)
     for name, frame in splits.items():

@@ -153,6 +153,85 @@ def test_signals_on_different_timestamps(tmp_path, capsys):
     fails(capsys, tmp_path, "import", str(a), str(d), expect="import signals with different")
 
 
+T = ["2020-01-01 00:00:00", "2020-01-01 00:00:02", "2020-01-01 00:00:04"]
+HOSTILE = {  # name: (lines of the file, extra options, the key words of the one-line error)
+    "year 9999": (["timestamp,ace_mw", "9999-12-31 00:00:00,1", "9999-12-31 00:00:02,1"], [],
+                  "row 2: timestamp 9999-12-31 00:00:00 outside the supported range "
+                  "1677-09-22 00:00:00 to 2262-04-11 23:47:16"),
+    "past 2262": (["timestamp,ace_mw", "2262-04-12 00:00:00,1", "2262-04-12 00:00:02,1"], [],
+                  "row 2: timestamp 2262-04-12 00:00:00 outside the supported range"),
+    "wide 9999": (["Time,12/31/9999", "0:00:00,0.1", "0:00:02,0.1"], ["--signal", "regd"],
+                  "row 2, column '12/31/9999': timestamp 9999-12-31 00:00:00 outside"),
+    "booleans": (["timestamp,ace_mw", *(f"{t},{v}" for t, v in zip(T, ["False", "True"] * 2))],
+                 [], "row 2, column 'ace_mw': not a number: False"),
+    "same name twice": (["timestamp,ace_mw,ace_mw", *(f"{t},1,2" for t in T)], [],
+                        "duplicate column names (case-insensitive): 'ace_mw' and 'ace_mw'"),
+    "no date": (["Time,2/30/2017", "0:00:00,0.1", "0:00:02,0.1"], ["--signal", "regd"],
+                "column '2/30/2017': header is not a valid date (expected M/D/YYYY or "
+                "YYYY-MM-DD)"),
+    "no date nor signal": (["Time,hello", "0:00:00,0.1", "0:00:02,0.1"], ["--signal", "regd"],
+                           "column 'hello': header is neither a date (M/D/YYYY or YYYY-MM-DD)"),
+    "half seconds": (["timestamp,ace_mw", *(f"{t}.5,1" for t in T)], [],
+                     "row 2: timestamp 2020-01-01 00:00:00.500000 has a fraction of a second"),
+    "epoch seconds": (["timestamp,ace_mw", "1577836800,1", "1577836802,1"], [],
+                      "row 2: cannot parse timestamp 1577836800"),
+    "trailing commas": (["timestamp,ace_mw", *(f"{t},0.0," for t in T)], [],
+                        "row 2: 3 fields, but the header line names 2 columns (a trailing comma?)"),
+}
+
+
+@pytest.mark.parametrize("command", ["import", "info"])
+@pytest.mark.parametrize("case", list(HOSTILE))
+def test_hostile_csv_is_one_line_and_exit_2(tmp_path, capsys, command, case):
+    lines, options, expect = HOSTILE[case]
+    path = tmp_path / "y.csv"
+    path.write_text("\n".join(lines) + "\n")
+    fails(capsys, tmp_path, command, str(path), *options, expect=expect)
+
+
+def test_hostile_parquet_is_one_line_and_exit_2(tmp_path, capsys):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    dup = tmp_path / "dup.parquet"
+    pq.write_table(pa.table([pa.array(pd.date_range(DAY, periods=3, freq="2s")), [1.0] * 3,
+                             [2.0] * 3], names=["timestamp", "ace_mw", "ace_mw"]), dup)
+    fails(capsys, tmp_path, "info", str(dup), expect="duplicate column names (case-insensitive): "
+          "'ace_mw' and 'ace_mw'")
+    late = tmp_path / "y3000.parquet"
+    pd.DataFrame({"timestamp": pd.date_range("3000-01-01", periods=3, freq="2s", unit="us"),
+                  "ace_mw": 1.0}).to_parquet(late, index=False)
+    fails(capsys, tmp_path, "import", str(late), expect="row 1: timestamp 3000-01-01 00:00:00 "
+          "outside the supported range")
+
+
+def test_reconstruct_refuses_boolean_signals(tmp_path, capsys):
+    src = tmp_path / "signals.parquet"
+    pd.DataFrame({"timestamp": pd.date_range(DAY, periods=4, freq="2s"),
+                  "rega": [True, False] * 2, "regd": [False, True] * 2}).to_parquet(src)
+    fails(capsys, tmp_path, "reconstruct", str(src), "--out", str(tmp_path / "out.parquet"),
+          expect="row 1, column 'rega': not a number: True")
+
+
+@pytest.mark.parametrize("command", ["import", "reconstruct"])
+@pytest.mark.parametrize("out", ["out.txt", ".csv", "out.csv.zip"])
+def test_bad_output_format_is_refused_first(tmp_path, capsys, monkeypatch, command, out):
+    import agcctl.cli_data
+
+    def unexpected(*args, **kwargs):
+        raise AssertionError("the input was read before the output was checked")
+
+    monkeypatch.setattr(agcctl.cli_data, "read_signals", unexpected)
+    monkeypatch.setattr("agcctl.data.importer.import_signals", unexpected)
+    src = long_csv(tmp_path / "a.csv", stamps(10), wave(10))
+    code = main(["data", command, str(src), "--out", str(tmp_path / out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "\n" not in err, err
+    assert err == f"agcctl: error: {tmp_path / out}: unsupported output format (use .parquet, "\
+        ".csv or .csv.gz)", err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv"]
+
+
 def test_info_missing_file(tmp_path, capsys):
     fails(capsys, tmp_path, "info", str(tmp_path / "absent.csv"), expect="file not found")
 

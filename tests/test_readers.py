@@ -224,7 +224,7 @@ def test_wide_signal_unknown_is_error(tmp_path):
 
 def test_wide_header_neither_date_nor_signal(tmp_path):
     path = write_wide(tmp_path / "w.csv", day_times(0, 20), {"RegA": [0] * 11, "foo": [0] * 11})
-    raises(path, "column 'foo'", "neither a date nor a signal")
+    raises(path, "column 'foo': header is neither a date (M/D/YYYY or YYYY-MM-DD) nor a signal")
 
 
 def test_dst_fall_back_repeated_hour_chronological(tmp_path):
@@ -271,6 +271,158 @@ def test_workbook_without_expected_sheets(tmp_path):
         path, sheet_name="Sheet1", index=False
     )
     raises(path, "no sheet named 'Traditional' (RegA) or 'Dynamic' (RegD)", "'Sheet1'")
+
+
+# --------------------------------------------------------------------------- hostile input
+
+
+RANGE = "outside the supported range 1677-09-22 00:00:00 to 2262-04-11 23:47:16"
+
+
+def write_csv(path: Path, *lines: str) -> Path:
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def clock(start: str, n: int, step: float = 2) -> list[str]:
+    """``n`` ISO timestamps from ``start`` (any year 1-9999, beyond what pandas holds)."""
+    t0 = dt.datetime.fromisoformat(start)
+    return [(t0 + dt.timedelta(seconds=i * step)).isoformat(sep=" ") for i in range(n)]
+
+
+@pytest.mark.parametrize("start", ["9999-12-31 00:00:00", "0001-01-01 00:00:00",
+                                   "1000-06-15 00:00:00", "1677-09-21 00:12:44",
+                                   "2262-04-12 00:00:00"])
+def test_timestamp_outside_datetime64_ns_is_an_error(tmp_path, start):
+    path = write_csv(tmp_path / "y.csv", "timestamp,ace_mw", *(f"{t},1.0" for t in clock(start, 4)))
+    raises(path, f"row 2: timestamp {start} {RANGE} (pandas' datetime64[ns])")
+
+
+def test_timestamps_running_past_the_last_second(tmp_path):
+    times = clock("2262-04-11 23:47:10", 6)
+    path = write_csv(tmp_path / "late.csv", "timestamp,regd", *(f"{t},0.1" for t in times))
+    raises(path, f"row 6: timestamp 2262-04-11 23:47:18 {RANGE}")
+
+
+@pytest.mark.parametrize("start", ["1677-09-22 00:00:00", "2262-04-11 23:47:14"])
+def test_first_and_last_supported_seconds(tmp_path, start):
+    path = write_csv(tmp_path / "end.csv", "timestamp,regd", *(f"{t},0.1" for t in clock(start, 2)))
+    data = read_signals(path)
+    assert data.frame.index[0] == pd.Timestamp(start)
+    assert data.days() == [pd.Timestamp(start).date()]
+
+
+def test_times_more_than_292_years_apart(tmp_path):
+    lines = [f"{t},0.1" for t in clock("1677-09-22 00:00:00", 2) + clock("2262-04-11 23:47:14", 2)]
+    raises(write_csv(tmp_path / "ends.csv", "timestamp,regd", *lines),
+           "row 5: timestamp 2262-04-11 23:47:16 is more than 292 years after 1677-09-22 00:00:00 "
+           "(row 2)")
+
+
+def test_parquet_microsecond_timestamps_in_year_3000(tmp_path):
+    path = tmp_path / "y3000.parquet"
+    times = pd.date_range("3000-01-01", periods=4, freq="2s", unit="us")
+    pd.DataFrame({"timestamp": times, "ace_mw": 1.0}).to_parquet(path)
+    raises(path, f"row 1: timestamp 3000-01-01 00:00:00 {RANGE}")
+
+
+@pytest.mark.parametrize("header", ["8/1/0001", "12/31/9999"])
+def test_wide_date_outside_datetime64_ns(tmp_path, header):
+    path = write_csv(tmp_path / "w.csv", f"Time,{header}", "0:00:00,0.1", "0:00:02,0.1")
+    raises(path, f"row 2, column '{header}': timestamp", RANGE, signal="regd")
+
+
+def test_wide_day_running_past_the_last_second(tmp_path):
+    path = write_csv(tmp_path / "w.csv", "Time,4/11/2262", "23:47:16,0.1", "23:47:18,0.1")
+    raises(path, f"row 3, column '4/11/2262': timestamp 2262-04-11 23:47:18 {RANGE}",
+           signal="regd")
+
+
+@pytest.mark.parametrize(("cells", "expect"), [
+    (["False", "True", "False", "True"], "row 2, column 'ace_mw': not a number: False"),
+    (["True", "", "False", "True"], "row 2, column 'ace_mw': not a number: True"),
+    (["1.0", "True", "0.5", "0.2"], "row 3, column 'ace_mw': not a number: 'True'"),
+])
+def test_true_false_is_not_a_number(tmp_path, cells, expect):
+    lines = [f"{t},{c}" for t, c in zip(clock("2020-01-01 00:00:00", 4), cells)]
+    raises(write_csv(tmp_path / "b.csv", "timestamp,ace_mw", *lines), expect)
+
+
+def test_boolean_parquet_column_is_not_a_number(tmp_path):
+    path = tmp_path / "b.parquet"
+    pd.DataFrame({"timestamp": stamps(4), "regd": [True, False, True, False]}).to_parquet(path)
+    raises(path, "row 1, column 'regd': not a number: True")
+
+
+def test_wide_true_false_column_is_not_a_number(tmp_path):
+    path = write_wide(tmp_path / "w.csv", day_times(0, 6), {"RegD": ["True", "False"] * 2})
+    raises(path, "row 2, column 'RegD': not a number: True")
+
+
+@pytest.mark.parametrize(("header", "second"), [("ace_mw,ace_mw", "ace_mw"),
+                                                ("ace_mw,ACE_MW", "ACE_MW")])
+def test_duplicate_csv_column_names(tmp_path, header, second):
+    lines = [f"{t},1,2" for t in clock("2020-01-01 00:00:00", 3)]
+    path = write_csv(tmp_path / "d.csv", f"timestamp,{header}", *lines)
+    raises(path, f"duplicate column names (case-insensitive): 'ace_mw' and '{second}'")
+
+
+def test_duplicate_parquet_column_names(tmp_path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    path = tmp_path / "d.parquet"
+    times = pa.array(pd.date_range(T0, periods=3, freq="2s"))
+    pq.write_table(pa.table([times, [1.0, 2, 3], [1.0, 2, 3]],
+                            names=["timestamp", "ace_mw", "ace_mw"]), path)
+    message = raises(path, "duplicate column names (case-insensitive): 'ace_mw' and 'ace_mw'")
+    assert "FieldRef" not in message
+
+
+@pytest.mark.parametrize("header", ["2/30/2017", "13/1/2017", "2017-02-30"])
+def test_wide_header_that_is_no_valid_date(tmp_path, header):
+    path = write_wide(tmp_path / "w.csv", day_times(0, 20), {header: [0.1] * 11})
+    raises(path, f"column '{header}': header is not a valid date (expected M/D/YYYY or "
+           "YYYY-MM-DD)", signal="regd")
+
+
+def test_wide_single_column_must_be_a_date_or_name_its_signal(tmp_path):
+    path = write_wide(tmp_path / "RegD.csv", day_times(0, 20), {"hello": [0.1] * 11})
+    raises(path, "column 'hello': header is neither a date (M/D/YYYY or YYYY-MM-DD)",
+           signal="regd")
+
+
+@pytest.mark.parametrize("first", ["2020-01-01 00:00:00.5", "2020-01-01 00:00:00.000001"])
+def test_fraction_of_a_second_in_a_timestamp(tmp_path, first):
+    times = clock(first, 4)
+    path = write_csv(tmp_path / "f.csv", "timestamp,regd", *(f"{t},0.1" for t in times))
+    raises(path, f"row 2: timestamp {pd.Timestamp(first)} has a fraction of a second "
+           "(expected whole seconds)")
+
+
+def test_fraction_of_a_second_in_parquet(tmp_path):
+    path = tmp_path / "f.parquet"
+    times = pd.date_range("2020-01-01 00:00:00.5", periods=4, freq="2s")
+    pd.DataFrame({"timestamp": times, "regd": 0.1}).to_parquet(path)
+    raises(path, "row 1: timestamp 2020-01-01 00:00:00.500000 has a fraction of a second")
+
+
+def test_fraction_of_a_second_in_a_time_of_day(tmp_path):
+    path = write_wide(tmp_path / "w.csv", ["0:00:00", "0:00:02.5"], {"8/1/2017": [0.1, 0.1]})
+    raises(path, "row 3: time of day '0:00:02.5' has a fraction of a second", signal="regd")
+
+
+@pytest.mark.parametrize(("cell", "shown"), [("0.0", "0.0"), ("1577836800", "1577836800")])
+def test_unparseable_number_shows_plain_value(tmp_path, cell, shown):
+    path = write_csv(tmp_path / "n.csv", "timestamp,regd", f"{cell},0.1")
+    message = raises(path, f"row 2: cannot parse timestamp {shown}")
+    assert "np." not in message
+
+
+def test_trailing_comma_on_every_row(tmp_path):
+    lines = [f"{t},0.1," for t in clock("2020-01-01 00:00:00", 3)]
+    path = write_csv(tmp_path / "t.csv", "timestamp,regd", *lines)
+    raises(path, "row 2: 3 fields, but the header line names 2 columns (a trailing comma?)")
 
 
 # --------------------------------------------------------------------------- formats

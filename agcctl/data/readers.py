@@ -10,8 +10,9 @@ Accepted inputs (see ``docs/data-formats.md``):
 * PJM workbooks (``.xlsx``) with sheets ``Traditional`` (RegA) and ``Dynamic`` (RegD) in the
   wide layout.
 
-Every problem raises :class:`agcctl.errors.DataError` with a one-line message naming the file,
-the row (1-based line number of the file; data row for parquet) and the problem. Repairs are
+Times must be whole seconds within :data:`FIRST_TIME` ... :data:`LAST_TIME`. Every problem raises
+:class:`agcctl.errors.DataError` with a one-line message naming the file, the row (1-based line
+number of the file; data row for parquet) and the problem. Repairs are
 opt-in through :class:`RepairOptions`; each repair that fires adds a line to
 :attr:`SignalData.report`. All checks are vectorized with numpy.
 """
@@ -30,8 +31,9 @@ import pandas as pd
 from agcctl.atomic import atomic_path
 from agcctl.errors import DataError
 
-__all__ = ["ACE_LIMIT_MW", "SIGNALS", "STEP_S", "RepairOptions", "SignalData", "read_signals",
-           "segment_starts", "write_canonical"]
+__all__ = ["ACE_LIMIT_MW", "FIRST_TIME", "LAST_TIME", "SIGNALS", "STEP_S", "RepairOptions",
+           "SignalData", "canonical_format", "read_signals", "segment_starts",
+           "write_canonical"]
 
 SIGNALS = ("rega", "regd", "ace_mw")
 """Canonical signal columns, in canonical order."""
@@ -44,6 +46,13 @@ ACE_LIMIT_MW = 1e6
 times the load of the largest interconnection, so any real ACE lies far inside it, and the
 squares and sums the controllers and metrics take of it stay finite (docs/data-formats.md)."""
 
+FIRST_TIME = pd.Timestamp.min.ceil("D").as_unit("s")
+"""Earliest accepted time, 1677-09-22 00:00:00: the first midnight datetime64[ns] holds (the
+day of every sample must be one, see :meth:`SignalData.days`)."""
+
+LAST_TIME = pd.Timestamp.max.floor("s").as_unit("s")
+"""Latest accepted time, 2262-04-11 23:47:16: the last whole second datetime64[ns] holds."""
+
 UNDATED_DAY = dt.date(1970, 1, 1)
 """Day on which times of an undated wide file (e.g. a 40-minute test signal) are placed."""
 
@@ -52,6 +61,7 @@ _STEP = STEP_S * _NS
 _HOUR = 3600 * _NS
 _DAY = 86400 * _NS
 _DST_BEFORE = 3 * _HOUR  # DST changes happen on the local clock before 03:00
+_MAX_SPAN = np.iinfo(np.int64).max  # ns, about 292 years: longest exact int64 difference
 _CLIP_TOLERANCE = 1.05
 _PER_UNIT = ("rega", "regd")
 _DST_MODES = ("error", "drop-repeat")
@@ -60,6 +70,9 @@ _SIGNAL_WORD = re.compile(r"(?<![a-z])(rega|regd|traditional|dynamic)(?:test)?(?
 _TIME_OF_DAY = r"(?:\d+ days?,? )?\d{1,2}:\d{2}:\d{2}(?:\.\d+)?"
 _EXCEL_TIME = r"1899-12-3[01] \d{2}:\d{2}:\d{2}(?:\.\d+)?"
 _EXCEL_EPOCH = pd.Timestamp("1899-12-30")
+_SECOND_TOLERANCE = 1e-3  # a time of day this close to a whole second is that second (Excel)
+_DATE_HEADER = re.compile(r"\d{1,2}/\d{1,2}/\d{4}|\d{4}-\d{1,2}-\d{1,2}")
+_DATE_FORMS = "M/D/YYYY or YYYY-MM-DD"
 _MAGIC = {b"PAR1": "parquet", b"PK\x03\x04": "xlsx", b"\x1f\x8b": "gzip"}
 _SUFFIX_KIND = {".parquet": "parquet", ".pq": "parquet", ".xlsx": "xlsx", ".xlsm": "xlsx"}
 
@@ -145,7 +158,7 @@ class _Table:
 
     context: str  # "file.csv" or "book.xlsx: sheet 'Dynamic'", starts every message
     label: str  # "" or "sheet 'Dynamic': ", starts every report note
-    times: np.ndarray  # int64 ns since epoch, naive local clock
+    times: np.ndarray  # datetime64 of any unit, naive local clock (_validate checks the range)
     values: dict[str, np.ndarray]  # signal -> float64
     rows: np.ndarray  # 1-based row of each sample in the file
     headers: dict[str, str]  # signal -> its column header (long and undated wide files)
@@ -193,7 +206,7 @@ def read_signals(
     path = Path(path)
     name = str(path)
     repair = repair or RepairOptions()
-    day = pd.Timestamp(date or UNDATED_DAY).normalize()
+    day = pd.Timestamp(date or UNDATED_DAY).date()
     kind = _sniff(path)
     if kind == "xlsx":
         tables = _workbook_tables(path, day)
@@ -223,6 +236,25 @@ def read_signals(
     return SignalData(_combine(frames, tables, name), name, report)
 
 
+def canonical_format(path: str | os.PathLike[str]) -> str:
+    """The format :func:`write_canonical` writes to ``path``: ``"parquet"`` or ``"csv"``.
+
+    Commands call it before their work, so that a bad ``--out`` fails first.
+
+    Args:
+        path: ``.parquet``/``.pq`` for parquet, ``.csv`` or ``.csv.gz`` for CSV.
+
+    Raises:
+        DataError: The extension names no supported format.
+    """
+    path = Path(path)
+    if path.suffix.lower() in (".parquet", ".pq"):
+        return "parquet"
+    if "".join(s.lower() for s in path.suffixes[-2:]).endswith((".csv", ".csv.gz")):
+        return "csv"
+    raise DataError(f"{path}: unsupported output format (use .parquet, .csv or .csv.gz)")
+
+
 def write_canonical(data: SignalData, path: str | os.PathLike[str]) -> Path:
     """Write ``data.frame`` in the canonical long format, atomically.
 
@@ -237,16 +269,10 @@ def write_canonical(data: SignalData, path: str | os.PathLike[str]) -> Path:
         The path written.
 
     Raises:
-        DataError: The extension names no supported format.
+        DataError: The extension names no supported format (:func:`canonical_format`).
     """
     path = Path(path)
-    suffix = "".join(s.lower() for s in path.suffixes[-2:])
-    if path.suffix.lower() in (".parquet", ".pq"):
-        kind = "parquet"
-    elif suffix.endswith((".csv", ".csv.gz")):
-        kind = "csv"
-    else:
-        raise DataError(f"{path}: unsupported output format (use .parquet, .csv or .csv.gz)")
+    kind = canonical_format(path)
     table = data.frame.rename_axis("timestamp").reset_index()
     with atomic_path(path) as tmp:
         if kind == "parquet":
@@ -256,7 +282,7 @@ def write_canonical(data: SignalData, path: str | os.PathLike[str]) -> Path:
                 tmp,
                 index=False,
                 date_format="%Y-%m-%d %H:%M:%S",
-                compression="gzip" if suffix.endswith(".gz") else None,
+                compression="gzip" if path.suffix.lower() == ".gz" else None,
             )
     return path
 
@@ -274,8 +300,8 @@ def _error(context: str, problem: str, row: int | None = None, column: str | Non
 
 
 def _show(value: object) -> str:
-    """Short repr of a cell value for messages."""
-    text = repr(value)
+    """Short repr of a cell value for messages; a numpy scalar shows as its value (``0.0``)."""
+    text = repr(value.item() if isinstance(value, np.generic) else value)
     return text if len(text) <= 40 else text[:37] + "..."
 
 
@@ -300,30 +326,56 @@ def _sniff(path: Path) -> str:
 
 
 def _read_csv(path: Path, gzip: bool) -> pd.DataFrame:
-    """Read a CSV keeping blank lines, so that row i is line i + 2 of the file."""
+    """Read a CSV keeping blank lines, so that row i is line i + 2 of the file.
+
+    pandas renames a repeated column name (``ace_mw`` becomes ``ace_mw.1``), so the header
+    line is read once more as written and checked for duplicates; and it silently takes the
+    first fields of rows longer than the header (a trailing comma) as the index, which is an
+    error here.
+    """
+    options = {"compression": "gzip" if gzip else None, "skip_blank_lines": False,
+               "encoding": "utf-8-sig"}
     try:
-        df = pd.read_csv(
-            path,
-            compression="gzip" if gzip else None,
-            skip_blank_lines=False,
-            encoding="utf-8-sig",
-        )
+        df = pd.read_csv(path, **options)
+        header = pd.read_csv(path, header=None, nrows=1, dtype=str, **options).iloc[0]
     except pd.errors.EmptyDataError:
         raise DataError(f"{path}: file is empty") from None
     except (ValueError, OSError, EOFError) as e:  # ParserError and UnicodeDecodeError too
         raise _error(str(path), f"cannot read as CSV: {e}") from e
+    if not isinstance(df.index, pd.RangeIndex):
+        n = len(df.columns)
+        raise _error(str(path), f"{n + df.index.nlevels} fields, but the header line names {n} "
+                     "columns (a trailing comma?)", row=2)
+    _check_unique_names(list(header), str(path))
     return _trim(df, str(path))
 
 
 def _read_parquet(path: Path) -> pd.DataFrame:
     """Read a parquet file, turning a ``timestamp`` index back into a column."""
+    import pyarrow.parquet as pq  # pandas' parquet engine; loaded only for parquet files
+
     try:
+        _check_unique_names(pq.read_schema(path).names, str(path))
         df = pd.read_parquet(path)
+    except DataError:
+        raise
     except Exception as e:  # pyarrow raises several unrelated types
         raise _error(str(path), f"cannot read parquet: {e}") from e
     if "timestamp" not in df.columns and df.index.name == "timestamp":
         df = df.reset_index()
     return _trim(df, str(path))
+
+
+def _check_unique_names(names: list[object], context: str) -> None:
+    """Raise when two non-blank column names are equal, ignoring case and surrounding blanks."""
+    seen: dict[str, str] = {}
+    for name in names:
+        key = "" if pd.isna(name) else str(name).strip().lower()
+        if key in seen:
+            raise _error(context, "duplicate column names (case-insensitive): "
+                         f"'{seen[key]}' and '{name}'")
+        if key:
+            seen[key] = str(name)
 
 
 def _trim(df: pd.DataFrame, context: str) -> pd.DataFrame:
@@ -337,7 +389,7 @@ def _trim(df: pd.DataFrame, context: str) -> pd.DataFrame:
     return df.iloc[: last[-1] + 1]
 
 
-def _workbook_tables(path: Path, day: pd.Timestamp) -> list[_Table]:
+def _workbook_tables(path: Path, day: dt.date) -> list[_Table]:
     """One wide table per ``Traditional``/``Dynamic`` sheet of a PJM workbook."""
     try:
         with pd.ExcelFile(path, engine="openpyxl") as book:
@@ -379,10 +431,10 @@ def _signal_from_name(text: str) -> str | None:
 
 
 def _to_float(col: pd.Series, context: str, rows: np.ndarray, column: str) -> np.ndarray:
-    """Float64 values of a column; text cells are an error naming the row and column."""
+    """Float64 values of a column; text or True/False cells are an error naming row and column."""
     if pd.api.types.is_numeric_dtype(col) and not pd.api.types.is_bool_dtype(col):
         return col.to_numpy(dtype=np.float64, na_value=np.nan)
-    num = pd.to_numeric(col, errors="coerce")
+    num = pd.to_numeric(col.astype("string"), errors="coerce")  # as text, True is no number
     bad = (num.isna() & col.notna()).to_numpy()
     if bad.any():
         k = int(bad.argmax())
@@ -392,9 +444,7 @@ def _to_float(col: pd.Series, context: str, rows: np.ndarray, column: str) -> np
 
 def _long_table(df: pd.DataFrame, context: str, first_row: int) -> _Table:
     """Table of a long file: ``timestamp`` plus signal columns (names case-insensitive)."""
-    names = {str(c).strip().lower(): str(c) for c in df.columns}
-    if len(names) < len(df.columns):
-        raise _error(context, "duplicate column names (case-insensitive)")
+    names = {str(c).strip().lower(): str(c) for c in df.columns}  # unique: _read_csv/_parquet
     signals = [s for s in SIGNALS if s in names]
     found = ", ".join(f"'{c}'" for c in df.columns)
     if "timestamp" not in names:  # a parquet file's time column under another name
@@ -418,12 +468,13 @@ def _long_table(df: pd.DataFrame, context: str, first_row: int) -> _Table:
 
 
 def _parse_timestamps(col: pd.Series, context: str, rows: np.ndarray) -> np.ndarray:
-    """Int64 ns of ISO 8601 timestamps; a UTC offset is dropped keeping the local clock."""
+    """Datetime64 (of the parsed unit) of ISO 8601 timestamps; a UTC offset is dropped."""
     if pd.api.types.is_datetime64_any_dtype(col):
         ts = col
     else:
+        text = col.astype(str) if pd.api.types.is_numeric_dtype(col) else col  # no epochs
         try:
-            ts = pd.to_datetime(col, format="ISO8601", errors="coerce")
+            ts = pd.to_datetime(text, format="ISO8601", errors="coerce")
         except (ValueError, TypeError) as e:  # e.g. mixed UTC offsets
             raise _error(context, f"cannot parse timestamps: {e}", column="timestamp") from e
     if isinstance(ts.dtype, pd.DatetimeTZDtype):
@@ -434,7 +485,7 @@ def _parse_timestamps(col: pd.Series, context: str, rows: np.ndarray) -> np.ndar
         raw = col.iloc[k]
         problem = "missing timestamp" if pd.isna(raw) else f"cannot parse timestamp {_show(raw)}"
         raise _error(context, problem, int(rows[k]))
-    return ts.to_numpy(dtype="datetime64[ns]").view(np.int64)
+    return ts.to_numpy()
 
 
 def _first_is_time_of_day(df: pd.DataFrame) -> bool:
@@ -447,7 +498,7 @@ def _time_of_day(col: pd.Series, context: str, rows: np.ndarray) -> np.ndarray:
     """Int64 seconds after midnight (0..86400) of a wide file's time column.
 
     Accepts ``H:MM:SS`` text or Excel cells (times, timedeltas, day fractions, 1899-12-30/31
-    datetimes for 24:00).
+    datetimes for 24:00) on whole seconds (within :data:`_SECOND_TOLERANCE`).
     """
     text = col.astype(str).str.strip()
     is_text = text.str.fullmatch(_TIME_OF_DAY, na=False)
@@ -457,28 +508,41 @@ def _time_of_day(col: pd.Series, context: str, rows: np.ndarray) -> np.ndarray:
     if excel.any():
         secs[excel] = (pd.to_datetime(text[excel]) - _EXCEL_EPOCH).dt.total_seconds().to_numpy()
     bad = ~(np.isfinite(secs) & (secs >= 0) & (secs <= 86400))
-    if bad.any():
-        k = int(bad.argmax())
+    secs = np.where(bad, 0.0, secs)  # the bad cells are reported below
+    off = np.abs(secs - np.rint(secs)) > _SECOND_TOLERANCE
+    if (bad | off).any():
+        k = int((bad | off).argmax())
         raw = col.iloc[k]
-        problem = (
-            "missing time of day"
-            if pd.isna(raw)
-            else f"cannot read time of day {_show(raw)} (expected H:MM:SS within 0:00:00-24:00:00)"
-        )
+        if pd.isna(raw):
+            problem = "missing time of day"
+        elif bad[k]:
+            problem = (f"cannot read time of day {_show(raw)} (expected H:MM:SS within "
+                       "0:00:00-24:00:00)")
+        else:
+            problem = (f"time of day {_show(raw)} has a fraction of a second (expected whole "
+                       "seconds)")
         raise _error(context, problem, int(rows[k]))
     return np.rint(secs).astype(np.int64)
 
 
-def _header_date(header: object) -> pd.Timestamp | None:
-    """The date a wide column header names (``8/1/2017``, ``2017-08-01``, Excel date), if any."""
-    if isinstance(header, (dt.date, dt.datetime)):
-        return pd.Timestamp(header).normalize()
-    for fmt in ("%m/%d/%Y", "%Y-%m-%d"):
-        try:
-            return pd.Timestamp(dt.datetime.strptime(str(header).strip(), fmt))
-        except ValueError:
-            pass
-    return None
+def _header_date(header: object, context: str) -> dt.date | None:
+    """The date a wide column header names (``8/1/2017``, ``2017-08-01``, Excel date), if any.
+
+    Raises:
+        DataError: The header has the form of a date but is none (``2/30/2017``, ``13/1/2017``).
+    """
+    if isinstance(header, dt.datetime):
+        return header.date()
+    if isinstance(header, dt.date):
+        return header
+    text = str(header).strip()
+    if not _DATE_HEADER.fullmatch(text):
+        return None
+    try:
+        return dt.datetime.strptime(text, "%m/%d/%Y" if "/" in text else "%Y-%m-%d").date()
+    except ValueError:
+        raise _error(context, f"header is not a valid date (expected {_DATE_FORMS})",
+                     column=text) from None
 
 
 def _wide_table(
@@ -486,7 +550,7 @@ def _wide_table(
     context: str,
     label: str,
     fallback: tuple[str, str] | None,
-    day: pd.Timestamp,
+    day: dt.date,
 ) -> _Table:
     """Table of a PJM wide layout: a time-of-day column, then date or signal columns.
 
@@ -494,7 +558,7 @@ def _wide_table(
         df: The sheet; first column times of day.
         context: Message prefix (file, sheet).
         label: Report-note prefix.
-        fallback: (signal, where it came from) for columns whose headers do not name one.
+        fallback: (signal, where it came from) of date columns when the top-left cell names none.
         day: Day for undated files.
     """
     n = len(df)
@@ -522,10 +586,10 @@ def _wide_table(
             f"{label}dropped the final midnight row {df.iloc[-1, 0]} (row {n + 1}) of "
             f"{len(columns)} column(s): it is the next day's 00:00:00"
         )
-    secs, rows = secs[:keep], rows[:keep]
+    clock, rows = secs[:keep].astype("timedelta64[s]"), rows[:keep]
     values = {c: v[:keep] for c, v in values.items()}
 
-    dates = {c: _header_date(c) for c in columns}
+    dates = {c: _header_date(c, context) for c in columns}
     dated = sorted((c for c in columns if dates[c] is not None), key=dates.__getitem__)
     if dated:
         undated = [c for c in columns if dates[c] is None]
@@ -549,7 +613,7 @@ def _wide_table(
         return _Table(
             context,
             label,
-            np.concatenate([dates[c].value + secs * _NS for c in dated]),
+            np.concatenate([np.datetime64(dates[c], "s") + clock for c in dated]),
             {sig: np.concatenate([values[c] for c in dated])},
             np.tile(rows, len(dated)),
             {},
@@ -560,19 +624,18 @@ def _wide_table(
 
     signals: dict[str, str] = {}
     for c in columns:
-        sig = _signal_from_name(str(c)) or (fallback[0] if fallback and len(columns) == 1 else None)
+        sig = _signal_from_name(str(c))
         if sig is None:
-            raise _error(
-                context, "header is neither a date nor a signal name (RegA/RegD)", column=str(c)
-            )
+            raise _error(context, f"header is neither a date ({_DATE_FORMS}) nor a signal name "
+                         "(RegA/RegD)", column=str(c))
         if sig in signals:
             raise _error(context, f"second {sig} column (first is '{signals[sig]}')", column=str(c))
         signals[sig] = c
-    notes.append(f"{label}no dates in the file: times placed on {day.date()}")
+    notes.append(f"{label}no dates in the file: times placed on {day}")
     return _Table(
         context,
         label,
-        day.value + secs * _NS,
+        np.datetime64(day, "s") + clock,
         {s: values[c] for s, c in signals.items()},
         rows,
         {s: str(c) for s, c in signals.items()},
@@ -593,10 +656,38 @@ def _seconds(delta_ns: int) -> str:
     return f"{delta_ns / _NS:g}"
 
 
+def _times_ns(t: _Table) -> np.ndarray:
+    """Int64 ns of a table's times, checked.
+
+    Each must be a whole second within FIRST_TIME ... LAST_TIME, and all lie within about
+    292 years of each other, so that every difference of two is exact in int64 ns.
+    """
+    times = t.times
+    out = (times < FIRST_TIME.to_datetime64()) | (times > LAST_TIME.to_datetime64())
+    bad = out | (times != times.astype("datetime64[s]"))
+    if bad.any():
+        k = int(bad.argmax())
+        stamp = pd.Timestamp(times[k])
+        if out[k]:
+            problem = (f"timestamp {stamp} outside the supported range {FIRST_TIME} to "
+                       f"{LAST_TIME} (pandas' datetime64[ns])")
+        else:
+            problem = f"timestamp {stamp} has a fraction of a second (expected whole seconds)"
+        raise t.error(k, problem)
+    ns = times.astype("datetime64[ns]").view(np.int64)
+    lo, hi = int(ns.argmin()), int(ns.argmax())
+    if int(ns[hi]) - int(ns[lo]) > _MAX_SPAN:
+        raise t.error(hi, f"timestamp {_stamp(ns[hi])} is more than 292 years after "
+                      f"{_stamp(ns[lo])} (row {t.rows[lo]}): a file's times must lie within "
+                      "292 years of each other")
+    return ns
+
+
 def _validate(t: _Table, repair: RepairOptions, allow_day_gaps: bool):
     """Check (and repair where asked) a table; return (frame, report notes)."""
     notes: list[str] = []
-    ts, pos, vals = t.times, np.arange(len(t.times)), dict(t.values)
+    ts = _times_ns(t)
+    pos, vals = np.arange(len(ts)), dict(t.values)
 
     def take(index: np.ndarray) -> None:
         nonlocal ts, pos
