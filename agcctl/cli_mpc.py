@@ -110,6 +110,13 @@ def cmd_mpc(args: argparse.Namespace) -> int:
         write_text_atomic(stage / "metrics.json", json_text(summary, NULL_REASONS))
     _print_summary(cfg.name, ace.source, ace.split, summary, era_said)
     print(f"wrote {out / 'series.parquet'} and {out / 'metrics.json'}")
+    s = summary["mpc"]
+    plan, pjm = s.get("fallback_plan_moves", 0), s.get("fallback_pjm_moves", 0)
+    if plan + pjm:  # said last and on stderr, so that it is not lost among the figures
+        print(f"agcctl: warning: {plan + pjm:.0f} of {n:,} moves were fallbacks after failed "
+              f"solves (the last good plan's {plan:.0f}, PJM's {pjm:.0f}): J is not the "
+              "hindsight bound, nor are the regrets measured against it (docs/mpc.md, "
+              "'Fallback and counters')", file=sys.stderr)
     return 0
 
 

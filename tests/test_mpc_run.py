@@ -91,7 +91,23 @@ def test_cli_writes_series_metrics_counters_and_regret(tmp_path, capsys):
     assert summary["ticks"] == 150 and set(summary["regret"]) == {"pjm", "lookup"}
     assert summary["mpc"]["solves"] >= 150 and "tick_p99_ms" in summary["mpc"]
     assert summary["metrics"]["ace2_mean"] == pytest.approx(np.mean(series["p_ace"] ** 2))
-    assert "regret" in capsys.readouterr().out
+    said = capsys.readouterr()
+    assert "regret" in said.out and summary["mpc"].get("solve_failures", 0) == 0
+    assert "warning" not in said.err
+
+
+def test_cli_warns_when_moves_were_fallbacks(tmp_path, capsys):
+    cfg, data = write_inputs(tmp_path, 200)
+    cfg.write_text(cfg.read_text() + "max_iter = 2\n")  # no solve can converge
+    days = 150 * 2.0 / 86400
+    assert main(["mpc", "--config", str(cfg), "--data", str(data), "--days", str(days),
+                 "--out", str(tmp_path / "out"), "--compare", "pjm", "--no-progress"]) == 0
+    summary = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    moves = sum(summary["mpc"].get(f"fallback_{k}_moves", 0) for k in ("plan", "pjm"))
+    assert moves == 150
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("agcctl: warning: 150 of 150 moves were fallbacks") and "\n" not in err
+    assert "J is not the hindsight bound" in err
 
 
 @pytest.mark.parametrize("extra, message", [
