@@ -765,7 +765,7 @@ def resolve_config_path(name_or_path: str | Path | None) -> Path:
         Path of an existing config file.
 
     Raises:
-        ConfigError: If no such file exists.
+        ConfigError: If no such file exists (a folder is not one).
 
     """
     if name_or_path is None:
@@ -775,6 +775,9 @@ def resolve_config_path(name_or_path: str | Path | None) -> Path:
     for candidate in candidates:
         if candidate.is_file():
             return candidate
+    if path.is_dir():
+        raise ConfigError(f"{name_or_path}: is a folder; expected a TOML config file or one of: "
+                          + ", ".join(SIZE_NAMES))
     raise ConfigError(
         f"{name_or_path}: config file not found (give a path or one of: "
         + ", ".join(SIZE_NAMES) + ")"

@@ -69,6 +69,10 @@ def bus_settings(cfg: Config, args: argparse.Namespace) -> tuple[str, str, Path]
     """
     from runtime.messages import DEFAULT_DBC
 
+    for option in ("interface", "channel", "dbc"):
+        if getattr(args, option) == "":  # as in the [can] section, a name cannot be empty
+            raise AgcctlError(f"--{option} '': expected a {option} name, or leave the option "
+                              f"out for can.{option}")
     dbc = args.dbc or cfg.can.dbc
     return (args.interface or cfg.can.interface, args.channel or cfg.can.channel,
             Path(dbc) if dbc else DEFAULT_DBC)

@@ -90,6 +90,9 @@ def test_inconsistent_soc_bounds():
 def test_not_found_and_not_toml(tmp_path):
     with pytest.raises(ConfigError, match="config file not found"):
         load_config(tmp_path / "nope.toml")
+    with pytest.raises(ConfigError, match="is a folder; expected a TOML config file or one of: "
+                       "size-200mw-15min"):
+        load_config(tmp_path)
     p = tmp_path / "x.toml"
     p.write_text("[bes\n")
     with pytest.raises(ConfigError, match="not valid TOML"):

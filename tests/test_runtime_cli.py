@@ -154,6 +154,19 @@ def test_npy_input_has_the_range_and_shape_of_the_data_files(tmp_path, capsys, v
     assert not out.exists()
 
 
+@pytest.mark.parametrize("option", ["--interface", "--channel", "--dbc"])
+def test_empty_bus_option_is_refused(tmp_path, capsys, option):
+    ace = tmp_path / "ace.npy"
+    np.save(ace, np.zeros(5))
+    args = ["replay", "--lockstep", "--data", str(ace), "--out", str(tmp_path / "out"),
+            "--no-progress", "--local-emulator", "--interface", "virtual", option, ""]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err == (f"agcctl: error: {option} '': expected a {option[2:]} name, or leave the "
+                   f"option out for can.{option[2:]}\n"), err
+    assert not (tmp_path / "out").exists()
+
+
 def test_emulator_command_answers_setpoints_and_reports(tmp_path, capsys):
     link = open_link("virtual", "cli-emulator", [M.status.frame_id, M.heartbeat.frame_id])
     stats = tmp_path / "emu.json"
