@@ -76,7 +76,7 @@ def cmd_mpc(args: argparse.Namespace) -> int:
     from agcctl.data.eras import law_text
     from agcctl.metrics import NULL_REASONS, config_metrics
     from agcctl.mpc.oracle import solve_oracle
-    from agcctl.mpc.run import regrets, simulate_mpc
+    from agcctl.mpc.run import bound_warning, regrets, simulate_mpc
 
     cfg, era, era_said = command_line_era(load_config(args.config), args.era, args.data)
     out = args.out or Path("out") / f"mpc-{cfg.name}"
@@ -110,13 +110,10 @@ def cmd_mpc(args: argparse.Namespace) -> int:
         write_text_atomic(stage / "metrics.json", json_text(summary, NULL_REASONS))
     _print_summary(cfg.name, ace.source, ace.split, summary, era_said)
     print(f"wrote {out / 'series.parquet'} and {out / 'metrics.json'}")
-    s = summary["mpc"]
-    plan, pjm = s.get("fallback_plan_moves", 0), s.get("fallback_pjm_moves", 0)
-    if plan + pjm:  # said last and on stderr, so that it is not lost among the figures
-        print(f"agcctl: warning: {plan + pjm:.0f} of {n:,} moves were fallbacks after failed "
-              f"solves (the last good plan's {plan:.0f}, PJM's {pjm:.0f}): J is not the "
-              "hindsight bound, nor are the regrets measured against it (docs/mpc.md, "
-              "'Fallback and counters')", file=sys.stderr)
+    rivals = {name: row["objective"] for name, row in summary["regret"].items()}
+    warning = bound_warning(cfg, run.objective, rivals, summary["mpc"], n)
+    if warning:  # said last and on stderr, so that it is not lost among the figures
+        print(f"agcctl: warning: {warning}", file=sys.stderr)
     return 0
 
 

@@ -9,6 +9,7 @@ import argparse
 import contextlib
 import glob
 import json
+import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterator, Mapping
@@ -50,7 +51,7 @@ from agcctl.perftable.regress import (
     load_baseline,
 )
 from agcctl.perftable.report import format_text, run_document, to_json, write_reports
-from agcctl.perftable.run import ColumnFn, TableRun, default_cache_dir, run_table
+from agcctl.perftable.run import BUILTIN_COLUMNS, ColumnFn, TableRun, default_cache_dir, run_table
 from agcctl.training.initial import window_starts
 from agcctl.training.train import evaluations_per_window, search_params, train
 from agcctl.training.tuning import check_grid, tune_soc_weight
@@ -421,6 +422,21 @@ def _report_table(args: argparse.Namespace, run: TableRun, trace_cfg: Config, ou
     if cached and cache_dir is not None:
         print(f"tables from the cache ({cache_dir}): {', '.join(cached)}")
     print("wrote " + ", ".join(str(p) for p in paths + figures))
+    _warn_no_bound(run)
+
+
+def _warn_no_bound(run: TableRun) -> None:
+    """One stderr line per size whose MPC column is no hindsight bound (last, not lost)."""
+    for size in run.sizes:
+        mpc = size.metrics.get("mpc")
+        if not mpc:
+            continue
+        from agcctl.mpc.run import bound_warning  # cvxpy is loaded once the column ran
+
+        rivals = {c: mpc[f"objective_{c}"] for c in BUILTIN_COLUMNS if f"objective_{c}" in mpc}
+        warning = bound_warning(size.cfg, mpc["objective"], rivals, mpc, int(mpc["ticks"]))
+        if warning:
+            print(f"agcctl: warning: {size.cfg.name}: {warning}", file=sys.stderr)
 
 
 def cmd_regress(args: argparse.Namespace) -> int:

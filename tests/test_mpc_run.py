@@ -13,7 +13,7 @@ from agcctl.config import Config
 from agcctl.controllers import build_controller
 from agcctl.model.loop import Plant, PlantState
 from agcctl.mpc.oracle import solve_oracle
-from agcctl.mpc.run import mpc_table_column, objective, simulate_mpc
+from agcctl.mpc.run import bound_warning, mpc_table_column, objective, simulate_mpc
 from agcctl.sim.simulate import simulate
 
 N = 30
@@ -108,6 +108,58 @@ def test_cli_warns_when_moves_were_fallbacks(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert err.startswith("agcctl: warning: 150 of 150 moves were fallbacks") and "\n" not in err
     assert "J is not the hindsight bound" in err
+
+
+def test_bound_warning_names_the_rivals_that_beat_the_mpc_and_fallbacks_come_first():
+    cfg = Config()
+    assert bound_warning(cfg, 10.0, {"pjm": 30.0, "lqr": 10.0}, {}, 100) is None
+    said = bound_warning(cfg, 10.0, {"pjm": 30.0, "lqr": 9.5, "lookup": 2.0}, {}, 100)
+    assert said.startswith("lqr (J = 9.5), lookup (J = 2) beat the hindsight MPC (J = 10 MW²) "
+                           "on these 100 ticks: here J is no bound")
+    assert "pjm" not in said and "generator deadband (2 MW)" in said and "\n" not in said
+    fell = bound_warning(cfg, 10.0, {"lqr": 9.5}, {"fallback_pjm_moves": 3.0}, 100)
+    assert fell.startswith("3 of 100 moves were fallbacks after failed solves")
+
+
+def test_cli_warns_when_a_causal_controller_beats_the_mpc(tmp_path, capsys):
+    # a slow 10 MW sine: the generator deadband (2 MW), which the plan leaves out after the
+    # next tick, holds Pg where the 15-minute plan expects it to move; PJM and LQR end up
+    # below the MPC (measured in docs/mpc.md, 'When the MPC is no bound')
+    cfg = tmp_path / "slow.toml"
+    cfg.write_text("[bes]\npower_mw = 200.0\nduration_min = 15.0\n[mpc]\ntime_budget_s = 60.0\n")
+    n = 43 + 451
+    t = pd.date_range("2026-03-01", periods=n, freq="2s")
+    w = 10.0 * np.sin(2 * np.pi * np.arange(n) * 2.0 / 43_200)
+    data = tmp_path / "slow.csv"
+    pd.DataFrame({"timestamp": t.strftime("%Y-%m-%d %H:%M:%S"), "ace_mw": w}).to_csv(
+        data, index=False)
+    days = 43 * 2.0 / 86400
+    assert main(["mpc", "--config", str(cfg), "--data", str(data), "--days", str(days),
+                 "--out", str(tmp_path / "out"), "--compare", "pjm,lqr", "--no-progress"]) == 0
+    summary = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert summary["ticks"] == 43 and summary["mpc"].get("fallback_pjm_moves", 0) == 0
+    assert max(row["regret"] for row in summary["regret"].values()) < 0
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("agcctl: warning: pjm (J = ") and "\n" not in err
+    assert ", lqr (J = " in err and "beat the hindsight MPC" in err and "no bound" in err
+
+
+def test_table_warns_per_size_whose_mpc_column_is_no_bound(capsys):
+    from types import SimpleNamespace
+
+    from agcctl.cli_table import _warn_no_bound
+
+    cfg = Config()
+    good = {"objective": 5.0, "ticks": 10.0, "objective_proposed": 6.0, "objective_lqr": 7.0,
+            "objective_pjm": 8.0}
+    bad = {**good, "objective_lqr": 4.0}
+    run = SimpleNamespace(sizes=[SimpleNamespace(cfg=cfg, metrics={"mpc": good}),
+                                 SimpleNamespace(cfg=cfg, metrics={"mpc": bad}),
+                                 SimpleNamespace(cfg=cfg, metrics={})])
+    _warn_no_bound(run)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert err[0].startswith(f"agcctl: warning: {cfg.name}: lqr (J = 4) beat the hindsight MPC")
 
 
 @pytest.mark.parametrize("extra, message", [

@@ -17,8 +17,8 @@ from agcctl.mpc.controller import MpcController, MpcStats
 from agcctl.mpc.forecast import HindsightForecast
 from agcctl.sim.simulate import SimResult, simulate, simulate_reference
 
-__all__ = ["BASELINES", "MpcRun", "mpc_table_column", "objective", "regrets", "replay_ticks",
-           "simulate_mpc"]
+__all__ = ["BASELINES", "MpcRun", "bound_warning", "mpc_table_column", "objective", "regrets",
+           "replay_ticks", "simulate_mpc"]
 
 BASELINES = tuple(LAWS)
 """The causal controllers an MPC run is compared with."""
@@ -200,3 +200,38 @@ def mpc_table_column(cfg: Config, w_test: np.ndarray, w_e: float, *,
         out[f"objective_{name}"] = row["objective"]
         out[f"regret_{name}"] = row["regret"]
     return out
+
+
+def bound_warning(cfg: Config, objective_mw2: float, rivals: dict[str, float],
+                  counts: dict[str, float], ticks: int) -> str | None:
+    """Why an MPC run's J is no hindsight bound, in one line; None when nothing says so.
+
+    Two things show it: moves that were fallbacks after failed solves (J then holds PJM's
+    or stale plans' moves), and a causal controller with a lower J on the same ticks.
+
+    Args:
+        cfg: Configuration of the run (for the generator deadband named in the text).
+        objective_mw2: The MPC's J (MW²).
+        rivals: J of each causal controller run on the same ticks (MW²), by name.
+        counts: The controller's counters (``fallback_plan_moves``, ``fallback_pjm_moves``).
+        ticks: Ticks replayed.
+
+    Returns:
+        The warning's text (without a prefix), or None.
+    """
+    plan, pjm = counts.get("fallback_plan_moves", 0), counts.get("fallback_pjm_moves", 0)
+    if plan + pjm:
+        return (f"{plan + pjm:.0f} of {ticks:,} moves were fallbacks after failed solves (the "
+                f"last good plan's {plan:.0f}, PJM's {pjm:.0f}): J is not the hindsight bound, "
+                "nor are the regrets measured against it (docs/mpc.md, 'Fallback and counters')")
+    better = [f"{name} (J = {j:.6g})" for name, j in rivals.items() if j < objective_mw2]
+    if not better:
+        return None
+    deadband = Plant.from_config(cfg).gen.deadband_mw
+    return (f"{', '.join(better)} beat the hindsight MPC (J = {objective_mw2:.6g} MW²) on these "
+            f"{ticks:,} ticks: here J is no bound, and the regrets are not what is left to gain. "
+            f"Known causes: ACE moves of the size of the generator deadband ({deadband:g} MW), "
+            "which the plan leaves out after the next tick, and a span short against the "
+            "horizon, whose plan may give up its first ticks for later ones (docs/mpc.md, "
+            "'When the MPC is no bound')")
+
