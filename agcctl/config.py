@@ -459,8 +459,9 @@ class MpcConfig:
     )
     replan_ticks: int = config_field(1, "ticks", "replan every m ticks", STRIDE)
     time_budget_s: float = config_field(
-        1.0, "s", "solve-time budget per tick; past it the last good plan is followed",
-        TIMEOUT,
+        0.0, "s", "solve-time budget per tick, 0 for none (the bound then does not depend on "
+        "the machine's speed); past it the last good plan is followed",
+        Range(0, 1e6, text="a number of seconds from 0 (no budget) up to 1e6"),
     )
     soc_weight_source: str = config_field(
         "training", "", "w_e: training (training.soc_weight, the lookup's) or mpc "

@@ -158,7 +158,7 @@ def main() -> None:
     n_horizon = cfg.mpc.horizon_ticks
     w = load_ace(None, "test").values[: max(ticks, oracle_ticks) + n_horizon + 1]
     print(f"{cfg.name}: N = {n_horizon}, replan every {cfg.mpc.replan_ticks} tick, "
-          f"budget {cfg.mpc.time_budget_s} s, OSQP eps {cfg.mpc.eps_abs:g}, alpha "
+          f"budget {cfg.mpc.time_budget_s or 'none'} s, OSQP eps {cfg.mpc.eps_abs:g}, alpha "
           f"{cfg.mpc.alpha:g}, polishing {cfg.mpc.polishing}; {load()}")
 
     # ---- closed-loop replay, every tick timed ----------------------------------------

@@ -1,6 +1,7 @@
 """The hindsight MPC in closed loop: protocol, quality, fallback, counters and bad input."""
 
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -30,9 +31,9 @@ def w():
 
 @pytest.fixture(scope="module")
 def run(w):
-    # a budget no solve reaches even on a loaded machine: the counters then depend on the
-    # solver alone (the budget itself is tested below)
-    return simulate_mpc(mpc_cfg(time_budget_s=60.0), w, TICKS)
+    # the default has no time budget: the counters depend on the solver alone (the budget
+    # itself is tested below)
+    return simulate_mpc(mpc_cfg(), w, TICKS)
 
 
 def test_follows_the_controller_protocol(w):
@@ -46,7 +47,7 @@ def test_beats_every_causal_controller_on_its_own_objective(run, w):
 
 
 def test_with_the_loops_response_dynamics_it_still_beats_every_causal_controller(w):
-    cfg = with_dynamics(mpc_cfg(time_budget_s=60.0), *DYNAMICS["filter+lag"])
+    cfg = with_dynamics(mpc_cfg(), *DYNAMICS["filter+lag"])
     run = simulate_mpc(cfg, w, TICKS)
     c = run.stats.counts
     assert c["solve_failures"] == 0 and c["fallback_pjm_moves"] == 0
@@ -81,6 +82,19 @@ def test_no_time_budget_means_pjm_throughout(w):
     np.testing.assert_array_equal(run.result.data, pjm.data)
     c = run.stats.counts
     assert c["fallback_pjm_moves"] == 40 and c["time_limit"] == 40
+
+
+def test_by_default_the_run_does_not_depend_on_the_clock(w, monkeypatch):
+    import agcctl.mpc.controller as controller_module
+
+    quick = simulate_mpc(mpc_cfg(), w, 40)
+    clock = itertools.count(0.0, 5.0)  # every reading 5 s after the last: a very slow host
+    monkeypatch.setattr(controller_module.time, "perf_counter", lambda: next(clock))
+    slow = simulate_mpc(mpc_cfg(), w, 40)
+    np.testing.assert_array_equal(slow.result.data, quick.result.data)
+    assert slow.stats.counts["time_limit"] == 0 and slow.stats.counts["fallback_pjm_moves"] == 0
+    budget = simulate_mpc(mpc_cfg(time_budget_s=1.0), w, 40)  # a budget does depend on it
+    assert budget.stats.counts["fallback_pjm_moves"] == 40
 
 
 def test_replans_every_m_ticks(w):

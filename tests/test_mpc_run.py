@@ -126,7 +126,7 @@ def test_cli_warns_when_a_causal_controller_beats_the_mpc(tmp_path, capsys):
     # next tick, holds Pg where the 15-minute plan expects it to move; PJM and LQR end up
     # below the MPC (measured in docs/mpc.md, 'When the MPC is no bound')
     cfg = tmp_path / "slow.toml"
-    cfg.write_text("[bes]\npower_mw = 200.0\nduration_min = 15.0\n[mpc]\ntime_budget_s = 60.0\n")
+    cfg.write_text("[bes]\npower_mw = 200.0\nduration_min = 15.0\n")
     n = 43 + 451
     t = pd.date_range("2026-03-01", periods=n, freq="2s")
     w = 10.0 * np.sin(2 * np.pi * np.arange(n) * 2.0 / 43_200)

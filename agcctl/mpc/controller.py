@@ -15,8 +15,9 @@ RegA is the shared path (it runs a :class:`~agcctl.controllers.PjmController` al
 whose RegD is the fallback). Every ``replan_ticks`` ticks the controller solves the model
 over the next N ticks (:class:`~agcctl.mpc.model.MpcModel` through
 :class:`~agcctl.mpc.qp.CompiledQp`) and sends the plan's moves; if a solve fails or runs
-past ``time_budget_s``, it sends the next move of the last good plan, or the PJM RegD once
-that plan is used up, and counts the event in :attr:`MpcController.stats`.
+past ``time_budget_s`` (none by default, so that the bound does not depend on the machine's
+speed), it sends the next move of the last good plan, or the PJM RegD once that plan is used
+up, and counts the event in :attr:`MpcController.stats`.
 """
 
 from __future__ import annotations
@@ -327,7 +328,7 @@ class MpcController:
         clips, cost = None, None
         made = False
         for _ in range(passes):
-            if made and time.perf_counter() - start >= mpc.time_budget_s:
+            if made and 0 < mpc.time_budget_s <= time.perf_counter() - start:
                 break
             new_clips = self._clips(regd_guess, w, pg1, soc, integral1, rega0, obs.p_ace,
                                     obs.pe)
@@ -357,8 +358,9 @@ class MpcController:
     def _solve(self, start: float) -> Prediction | None:
         """One OSQP solve within the tick's remaining budget; None (and counted) on failure."""
         stats = self.stats
-        left = self.cfg.mpc.time_budget_s - (time.perf_counter() - start)
-        if left <= 0:
+        budget = self.cfg.mpc.time_budget_s
+        left = budget - (time.perf_counter() - start) if budget > 0 else 0.0  # 0: no limit
+        if budget > 0 and left <= 0:
             stats.failure(self._tick, "no time left", "the tick's time budget is spent")
             stats.counts["time_limit"] += 1
             return None

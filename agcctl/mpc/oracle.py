@@ -26,10 +26,7 @@ from agcctl.mpc.model import Prediction
 from agcctl.mpc.run import objective, replay_ticks
 from agcctl.sim.simulate import SimResult, simulate_reference
 
-__all__ = ["NO_BUDGET_S", "OracleResult", "PlanPlayback", "solve_oracle"]
-
-NO_BUDGET_S = 1e9
-"""Time budget given to the oracle's solves (s): in effect none."""
+__all__ = ["OracleResult", "PlanPlayback", "solve_oracle"]
 
 
 class PlanPlayback:
@@ -127,7 +124,7 @@ def solve_oracle(cfg: Config, w: np.ndarray, n_ticks: int | None = None, *,
         raise AgcctlError(f"oracle needs at least 2 ticks, got {n}")
     oracle_cfg = dataclasses.replace(cfg, mpc=dataclasses.replace(
         cfg.mpc, horizon_ticks=n, initial_passes=cfg.mpc.oracle_passes,
-        time_budget_s=NO_BUDGET_S))
+        time_budget_s=0.0))  # no budget
     state = state or PlantState.from_config(cfg)
     start = time.perf_counter()
     controller = MpcController(oracle_cfg, forecast, soc_weight, initial_regd)
