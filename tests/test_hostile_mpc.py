@@ -305,7 +305,8 @@ def test_iteration_limit_in_closed_loop_means_pjm_throughout(w):
                              PlantState.from_config(cfg))
     np.testing.assert_array_equal(run.result.data, pjm.data)
     c = run.stats.counts
-    assert c["status:maximum iterations reached"] == c["solve_failures"] == c["solves"] == 20
+    # two solves a tick: the relaxation, then the first plan from zeros in its place
+    assert c["status:maximum iterations reached"] == c["solve_failures"] == c["solves"] == 40
     assert c["fallback_pjm_moves"] == 20 and "status:solved" not in c
 
 

@@ -97,6 +97,20 @@ def test_by_default_the_run_does_not_depend_on_the_clock(w, monkeypatch):
     assert budget.stats.counts["fallback_pjm_moves"] == 40
 
 
+def test_ace_far_smaller_than_the_battery_still_gives_a_bound():
+    # a 10 MW sine against 200 MW / 15 min with the full horizon: the relaxation behind the
+    # first plan does not converge here (before, no plan was ever made and every move was
+    # PJM's); the first plan then starts from zeros
+    cfg = Config()
+    n = 43
+    w = 10.0 * np.sin(2 * np.pi * np.arange(n + cfg.mpc.horizon_ticks + 1) * 2.0 / 600.0)
+    run = simulate_mpc(cfg, w, n)
+    c = run.stats.counts
+    assert c["fallback_pjm_moves"] == 0 and c["fallback_plan_moves"] == 0
+    for name, row in regrets(cfg, w, run, ("lqr", "pjm")).items():
+        assert row["regret"] > 1.0, name
+
+
 def test_replans_every_m_ticks(w):
     run = simulate_mpc(mpc_cfg(replan_ticks=4), w, 40)
     assert run.stats.counts["replans"] == 10

@@ -312,12 +312,14 @@ class MpcController:
             regd_guess = self.initial_regd.copy()
             passes = mpc.initial_passes
         elif first:
-            # the relaxation's directions and plan are the first guess
+            # the relaxation's directions and plan are the first guess; where it does not
+            # converge (ACE far smaller than the battery: simultaneous charge and discharge
+            # is then an almost flat direction of its objective), a plan of zeros is
             model.set_directions(None)
             relaxed = self._solve(start)
-            if relaxed is None:
+            if relaxed is None and self._time_left(start) == 0.0:
                 return False
-            regd_guess = relaxed.regd
+            regd_guess = np.zeros(self.horizon) if relaxed is None else relaxed.regd
             passes = mpc.initial_passes
         else:
             self.qp.shift_warm_start(self._plan_age)
@@ -328,7 +330,7 @@ class MpcController:
         clips, cost = None, None
         made = False
         for _ in range(passes):
-            if made and 0 < mpc.time_budget_s <= time.perf_counter() - start:
+            if made and self._time_left(start) == 0.0:
                 break
             new_clips = self._clips(regd_guess, w, pg1, soc, integral1, rega0, obs.p_ace,
                                     obs.pe)
@@ -355,16 +357,23 @@ class MpcController:
             break
         return made
 
+    def _time_left(self, start: float) -> float | None:
+        """Seconds left of the tick's time budget (0.0 when spent), None without a budget."""
+        budget = self.cfg.mpc.time_budget_s
+        if budget == 0:
+            return None
+        return max(0.0, budget - (time.perf_counter() - start))
+
     def _solve(self, start: float) -> Prediction | None:
         """One OSQP solve within the tick's remaining budget; None (and counted) on failure."""
         stats = self.stats
-        budget = self.cfg.mpc.time_budget_s
-        left = budget - (time.perf_counter() - start) if budget > 0 else 0.0  # 0: no limit
-        if budget > 0 and left <= 0:
+        left = self._time_left(start)
+        if left == 0.0:
             stats.failure(self._tick, "no time left", "the tick's time budget is spent")
             stats.counts["time_limit"] += 1
             return None
-        info = self.qp.solve(time_limit_s=left, values=self.model.values)
+        info = self.qp.solve(time_limit_s=0.0 if left is None else left,
+                             values=self.model.values)
         stats.record(info, self._tick)
         if not info.solved:
             return None
