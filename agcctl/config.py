@@ -748,6 +748,11 @@ def _check_consistency(config: Config, source: str) -> None:
             f"expected more than emulator.heartbeat_interval_s = "
             f"{config.emulator.heartbeat_interval_s!r}"
         )
+    if config.mpc.replan_ticks > config.mpc.horizon_ticks:  # else the plan runs out: PJM's moves
+        raise ConfigError(
+            f"{source}: mpc.replan_ticks = {config.mpc.replan_ticks!r}: expected at most "
+            f"mpc.horizon_ticks = {config.mpc.horizon_ticks!r}"
+        )
     if abs(config.generator.initial_mw) > config.generator.capacity_mw:
         raise ConfigError(
             f"{source}: generator.initial_mw = {config.generator.initial_mw!r}: expected "

@@ -87,6 +87,17 @@ def test_inconsistent_soc_bounds():
         config_from_dict(data)
 
 
+def test_replanning_less_often_than_the_horizon_is_refused():
+    # the plan would run out before the next one: PJM's moves in between, under the MPC's name
+    data = {"bes": {"power_mw": 1.0, "duration_min": 1.0},
+            "mpc": {"horizon_ticks": 450, "replan_ticks": 451}}
+    with pytest.raises(ConfigError, match=r"x\.toml: mpc\.replan_ticks = 451: expected at most "
+                       r"mpc\.horizon_ticks = 450"):
+        config_from_dict(data, source="x.toml")
+    data["mpc"]["replan_ticks"] = 450
+    assert config_from_dict(data).mpc.replan_ticks == 450
+
+
 def test_not_found_and_not_toml(tmp_path):
     with pytest.raises(ConfigError, match="config file not found"):
         load_config(tmp_path / "nope.toml")
