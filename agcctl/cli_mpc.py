@@ -76,7 +76,7 @@ def cmd_mpc(args: argparse.Namespace) -> int:
     from agcctl.data.eras import law_text
     from agcctl.metrics import NULL_REASONS, config_metrics
     from agcctl.mpc.oracle import solve_oracle
-    from agcctl.mpc.run import bound_warning, regrets, simulate_mpc
+    from agcctl.mpc.run import REGRET_UNDEFINED, bound_warning, regrets, simulate_mpc
 
     cfg, era, era_said = command_line_era(load_config(args.config), args.era, args.data)
     out = args.out or Path("out") / f"mpc-{cfg.name}"
@@ -107,7 +107,8 @@ def cmd_mpc(args: argparse.Namespace) -> int:
     with output_set(out) as stage:  # series and metrics: both new or both old
         with atomic_path(stage / "series.parquet") as tmp:
             run.result.frame(start=ace.start).to_parquet(tmp)
-        write_text_atomic(stage / "metrics.json", json_text(summary, NULL_REASONS))
+        write_text_atomic(stage / "metrics.json",
+                          json_text(summary, {**NULL_REASONS, "regret": REGRET_UNDEFINED}))
     _print_summary(cfg.name, ace.source, ace.split, summary, era_said)
     print(f"wrote {out / 'series.parquet'} and {out / 'metrics.json'}")
     rivals = {name: row["objective"] for name, row in summary["regret"].items()}

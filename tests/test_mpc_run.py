@@ -13,7 +13,7 @@ from agcctl.config import Config
 from agcctl.controllers import build_controller
 from agcctl.model.loop import Plant, PlantState
 from agcctl.mpc.oracle import solve_oracle
-from agcctl.mpc.run import bound_warning, mpc_table_column, objective, simulate_mpc
+from agcctl.mpc.run import bound_warning, mpc_table_column, objective, regret, simulate_mpc
 from agcctl.sim.simulate import simulate
 
 N = 30
@@ -108,6 +108,26 @@ def test_cli_warns_when_moves_were_fallbacks(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert err.startswith("agcctl: warning: 150 of 150 moves were fallbacks") and "\n" not in err
     assert "J is not the hindsight bound" in err
+
+
+def test_regret_where_the_mpc_objective_is_zero():
+    assert regret(3.0, 2.0) == 0.5
+    assert regret(0.0, 0.0) == 0.0
+    assert regret(1e-9, 0.0) == float("inf")
+
+
+def test_cli_on_zero_ace_reports_zero_regrets(tmp_path, capsys):
+    cfg, data = write_inputs(tmp_path, 200)
+    t = pd.date_range("2026-03-01", periods=200, freq="2s")
+    pd.DataFrame({"timestamp": t.strftime("%Y-%m-%d %H:%M:%S"), "ace_mw": 0.0}).to_csv(
+        data, index=False)
+    days = 150 * 2.0 / 86400
+    assert main(["mpc", "--config", str(cfg), "--data", str(data), "--days", str(days),
+                 "--out", str(tmp_path / "out"), "--compare", "pjm,lqr", "--no-progress"]) == 0
+    summary = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert summary["metrics"]["objective"] == 0.0
+    assert [row["regret"] for row in summary["regret"].values()] == [0.0, 0.0]
+    assert capsys.readouterr().err == ""
 
 
 def test_bound_warning_names_the_rivals_that_beat_the_mpc_and_fallbacks_come_first():

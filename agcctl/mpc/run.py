@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,8 +18,8 @@ from agcctl.mpc.controller import MpcController, MpcStats
 from agcctl.mpc.forecast import HindsightForecast
 from agcctl.sim.simulate import SimResult, simulate, simulate_reference
 
-__all__ = ["BASELINES", "MpcRun", "bound_warning", "mpc_table_column", "objective", "regrets",
-           "replay_ticks", "simulate_mpc"]
+__all__ = ["BASELINES", "REGRET_UNDEFINED", "MpcRun", "bound_warning", "mpc_table_column",
+           "objective", "regret", "regrets", "replay_ticks", "simulate_mpc"]
 
 BASELINES = tuple(LAWS)
 """The causal controllers an MPC run is compared with."""
@@ -157,8 +158,20 @@ def regrets(cfg: Config, w: np.ndarray, run: MpcRun,
         j = objective(result, run.soc_weight, run.energy_mwh)
         out[name] = {"ace2_mean": ace2_mean(result["p_ace"]),
                      "e2_mean": e2_mean(result["soc"], run.energy_mwh), "objective": j,
-                     "regret": (j - j_mpc) / j_mpc}
+                     "regret": regret(j, j_mpc)}
     return out
+
+
+REGRET_UNDEFINED = ("undefined: the MPC's J is 0 (no ACE and the SoC at E/2 throughout) and "
+                    "this controller's is not")
+"""Why a regret is null in a metrics file (:func:`regret` is then infinite)."""
+
+
+def regret(objective_mw2: float, mpc_objective_mw2: float) -> float:
+    """(J − J_mpc) / J_mpc; 0 where both are 0, infinite where only J_mpc is."""
+    if mpc_objective_mw2 == 0:
+        return 0.0 if objective_mw2 == 0 else math.inf
+    return (objective_mw2 - mpc_objective_mw2) / mpc_objective_mw2
 
 
 def mpc_table_column(cfg: Config, w_test: np.ndarray, w_e: float, *,
