@@ -314,7 +314,7 @@ class MpcController:
         elif first:
             # the relaxation's directions and plan are the first guess; where it does not
             # converge (ACE far smaller than the battery: simultaneous charge and discharge
-            # is then an almost flat direction of its objective), a plan of zeros is
+            # is then an almost flat direction of its objective), a plan of zeros is instead
             model.set_directions(None)
             relaxed = self._solve(start)
             if relaxed is None and self._time_left(start) == 0.0:
