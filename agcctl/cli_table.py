@@ -51,7 +51,7 @@ from agcctl.perftable.regress import (
     load_baseline,
 )
 from agcctl.perftable.report import format_text, run_document, to_json, write_reports
-from agcctl.perftable.run import BUILTIN_COLUMNS, ColumnFn, TableRun, default_cache_dir, run_table
+from agcctl.perftable.run import ColumnFn, TableRun, default_cache_dir, run_table
 from agcctl.training.initial import window_starts
 from agcctl.training.train import evaluations_per_window, search_params, train
 from agcctl.training.tuning import check_grid, tune_soc_weight
@@ -433,7 +433,8 @@ def _warn_no_bound(run: TableRun) -> None:
             continue
         from agcctl.mpc.run import bound_warning  # cvxpy is loaded once the column ran
 
-        rivals = {c: mpc[f"objective_{c}"] for c in BUILTIN_COLUMNS if f"objective_{c}" in mpc}
+        rivals = {key.removeprefix("objective_"): value for key, value in mpc.items()
+                  if key.startswith("objective_")}
         warning = bound_warning(size.cfg, mpc["objective"], rivals, mpc, int(mpc["ticks"]))
         if warning:
             print(f"agcctl: warning: {size.cfg.name}: {warning}", file=sys.stderr)

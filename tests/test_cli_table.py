@@ -154,8 +154,11 @@ def test_an_extra_column_joins_the_table(ace_file):
 
     calls = []
 
-    def bound(cfg, w_test, soc_weight, f_soc):
+    def bound(cfg, w_test, soc_weight, f_soc, rivals):
         calls.append((cfg.name, w_test.size, soc_weight, f_soc.shape))
+        assert list(rivals) == ["proposed", "lqr", "pjm"]  # no designed columns in this run
+        assert rivals["proposed"][1] == "lookup" and np.array_equal(rivals["proposed"][2], f_soc)
+        assert rivals["pjm"] == (cfg, "pjm", None)
         return {"ace2_mean": 1000.0, "e2_mean": 2.0}
 
     data = load_split(PROFILES["quick"], ace_file, 1.0)
@@ -315,13 +318,20 @@ def test_table_with_mpc_adds_the_bound_and_the_regrets(ace_file, tmp_path, capsy
     row = json.loads((out / "table.json").read_text())["rows"][0]
     mpc = row["metrics"]["mpc"]
     assert mpc["ticks"] == 216 and mpc["solves"] >= 216
-    for column in ("proposed", "lqr", "pjm"):
+    compared = ("proposed", "lqr", "pjm", "lqr_designed", "proposed_designed")
+    assert {f"regret_{c}" for c in compared} <= set(mpc)  # every causal column of the row
+    for column in compared:
         j = mpc[f"objective_{column}"]
         assert mpc[f"regret_{column}"] == pytest.approx((j - mpc["objective"]) / mpc["objective"])
     # the bound is a bound: over 216 ticks no causal controller beats the hindsight MPC
-    assert min(mpc[f"regret_{c}"] for c in ("proposed", "lqr", "pjm")) > 0
-    assert " | regret proposed | " in (out / "table.md").read_text()
-    assert "mpc regret_proposed" in (out / "table.csv").read_text().splitlines()[0]
+    assert min(mpc[f"regret_{c}"] for c in compared) > 0
+    # the designed columns' J is that of their own controllers, not a copy of the paper's
+    assert mpc["objective_lqr_designed"] != mpc["objective_lqr"]
+    markdown = (out / "table.md").read_text()
+    assert " | regret proposed | " in markdown and " | regret proposed_designed | " in markdown
+    head = (out / "table.csv").read_text().splitlines()[0]
+    assert "mpc regret_proposed" in head and "mpc regret_lqr_designed" in head
+    assert "regret lqr_designed" in text
     assert (out / "regret.png").stat().st_size > 10_000
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,7 +20,7 @@ from agcctl.mpc.forecast import HindsightForecast
 from agcctl.sim.simulate import SimResult, simulate, simulate_reference
 
 __all__ = ["BASELINES", "REGRET_UNDEFINED", "MpcRun", "bound_warning", "mpc_table_column",
-           "objective", "regret", "regrets", "replay_ticks", "simulate_mpc"]
+           "objective", "regret", "regrets", "replay_ticks", "rival_regrets", "simulate_mpc"]
 
 BASELINES = tuple(LAWS)
 """The causal controllers an MPC run is compared with."""
@@ -148,17 +149,34 @@ def regrets(cfg: Config, w: np.ndarray, run: MpcRun,
         Per controller: ``ace2_mean``, ``e2_mean``, ``objective`` J and
         ``regret`` = (J − J_mpc) / J_mpc.
     """
+    return rival_regrets(w, run, {name: (cfg, name, table if name == "lookup" else None)
+                                  for name in controllers})
+
+
+def rival_regrets(w: np.ndarray, run: MpcRun,
+                  rivals: Mapping[str, tuple[Config, str, np.ndarray | None]]
+                  ) -> dict[str, dict[str, float]]:
+    """:func:`regrets` of controllers that each have their own configuration.
+
+    Args:
+        w: The uncorrected ACE of the MPC run.
+        run: The MPC run.
+        rivals: By the name to report: (configuration, controller name, f_SoC table or
+            None), each of the same plant as the MPC's (a table row's causal columns).
+
+    Returns:
+        By name, as :func:`regrets`; J with the MPC run's w_e.
+    """
     n = len(run.result)
-    plant = Plant.from_config(cfg)
     j_mpc = run.objective
     out = {}
-    for name in controllers:
-        controller = build_controller(cfg, name, table if name == "lookup" else None)
-        result = simulate(controller, np.asarray(w)[:n], plant, run.state)
+    for label, (cfg, name, table) in rivals.items():
+        controller = build_controller(cfg, name, table)
+        result = simulate(controller, np.asarray(w)[:n], Plant.from_config(cfg), run.state)
         j = objective(result, run.soc_weight, run.energy_mwh)
-        out[name] = {"ace2_mean": ace2_mean(result["p_ace"]),
-                     "e2_mean": e2_mean(result["soc"], run.energy_mwh), "objective": j,
-                     "regret": regret(j, j_mpc)}
+        out[label] = {"ace2_mean": ace2_mean(result["p_ace"]),
+                      "e2_mean": e2_mean(result["soc"], run.energy_mwh), "objective": j,
+                      "regret": regret(j, j_mpc)}
     return out
 
 
@@ -176,12 +194,15 @@ def regret(objective_mw2: float, mpc_objective_mw2: float) -> float:
 
 def mpc_table_column(cfg: Config, w_test: np.ndarray, w_e: float, *,
                      table: np.ndarray | None = None, n_ticks: int | None = None,
-                     progress: bool = False) -> dict[str, float]:
+                     progress: bool = False,
+                     rivals: Mapping[str, tuple[Config, str, np.ndarray | None]] | None = None
+                     ) -> dict[str, float]:
     """The MPC column of the performance table for one storage size, with the regrets.
 
     Replays the MPC with w_e on ``w_test`` from the config's initial state for ``n_ticks``
-    ticks (reading N ticks further ahead), then runs PJM, LQR and the lookup controller
-    (with ``table``) on the same ticks from the same state.
+    ticks (reading N ticks further ahead), then runs the causal controllers (by default
+    PJM, LQR and the lookup controller with ``table``) on the same ticks from the same
+    state.
 
     Cost: one OSQP solve per tick (``replan_ticks`` = 1), a few ms each (``docs/mpc.md``
     has the measured figures), so minutes per simulated day.
@@ -193,6 +214,8 @@ def mpc_table_column(cfg: Config, w_test: np.ndarray, w_e: float, *,
         table: The lookup controller's f_SoC table; None means its configured source.
         n_ticks: Ticks to replay; None means ``len(w_test) − N``.
         progress: Show a progress bar on stderr.
+        rivals: The causal controllers instead, by the name to report them under, as in
+            :func:`rival_regrets` (a table row's columns, designed ones included).
 
     Returns:
         ``ace2_mean`` (MW²), ``e2_mean`` (MWh²), ``objective`` J (MW²), ``ticks``, the
@@ -209,7 +232,9 @@ def mpc_table_column(cfg: Config, w_test: np.ndarray, w_e: float, *,
            "e2_mean": e2_mean(run.result["soc"], run.energy_mwh), "objective": run.objective,
            "ticks": float(len(run.result))}
     out.update({k: float(v) for k, v in sorted(run.stats.counts.items())})
-    for name, row in regrets(cfg, w_test, run, table=table).items():
+    compared = (rival_regrets(w_test, run, rivals) if rivals is not None
+                else regrets(cfg, w_test, run, table=table))
+    for name, row in compared.items():
         out[f"objective_{name}"] = row["objective"]
         out[f"regret_{name}"] = row["regret"]
     return out

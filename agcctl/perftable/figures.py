@@ -34,7 +34,8 @@ __all__ = ["LABELS", "RMS_TICKS", "TICKS_PER_DAY", "check_trace_day", "moving_rm
 TICKS_PER_DAY = day_ticks(1, DATA_STEP_S)
 """Ticks of one day at Δ = 2 s."""
 
-LABELS = {"proposed": "Proposed", "lqr": "LQR", "pjm": "PJM"}
+LABELS = {"proposed": "Proposed", "lqr": "LQR", "pjm": "PJM", "lqr_designed": "LQR (designed)",
+          "proposed_designed": "Proposed (designed)"}
 
 RMS_TICKS = 150
 """Window of the moving RMS of the trace's ACE panel (150 ticks = 5 min at 2 s)."""
@@ -155,11 +156,11 @@ def plot_regret(sizes: list[SizeResult], path: Path) -> Path:
     """Regret (J − J_mpc)/J_mpc of each controller per size, on the MPC's ticks (bars)."""
     fig, ax = plt.subplots(figsize=(8, 4.2))
     x = np.arange(len(sizes))
-    width = 0.8 / len(BUILTIN_COLUMNS)
-    for i, column in enumerate(BUILTIN_COLUMNS):
+    compared = [c for c in LABELS if all(f"regret_{c}" in s.metrics["mpc"] for s in sizes)]
+    width = 0.8 / len(compared)
+    for i, column in enumerate(compared):
         values = [100.0 * s.metrics["mpc"][f"regret_{column}"] for s in sizes]
-        ax.bar(x + (i - (len(BUILTIN_COLUMNS) - 1) / 2) * width, values, width,
-               label=LABELS[column])
+        ax.bar(x + (i - (len(compared) - 1) / 2) * width, values, width, label=LABELS[column])
     ax.set_xticks(x, [f"{s.cfg.bes.power_mw:g} MW/{s.cfg.bes.duration_min:g} min"
                       for s in sizes], fontsize=8)
     ax.set_ylabel("regret (J − J_mpc)/J_mpc, %")

@@ -10,6 +10,7 @@ size's w_e and trained table, so that J = mean P_ace² + w_e·mean e² and the r
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,7 +18,7 @@ import numpy as np
 from agcctl.config import Config
 from agcctl.errors import ConfigError
 from agcctl.parallel import progress_enabled
-from agcctl.perftable.run import BUILTIN_COLUMNS
+from agcctl.perftable.run import Rival
 from agcctl.timebase import day_ticks
 
 __all__ = ["MpcColumn", "mpc_ticks"]
@@ -46,21 +47,18 @@ class MpcColumn:
     progress: bool = False
 
     def __call__(self, cfg: Config, w_test: np.ndarray, soc_weight: float,
-                 f_soc: np.ndarray) -> dict[str, float]:
-        """Replay the MPC on one size's test split and run the causal controllers beside it.
+                 f_soc: np.ndarray, rivals: Mapping[str, Rival]) -> dict[str, float]:
+        """Replay the MPC on one size's test split and run the row's causal columns beside it.
 
         Returns:
             The metrics of :func:`agcctl.mpc.run.mpc_table_column`, the causal controllers
             named by their table column (``regret_proposed``, ``regret_lqr``,
-            ``regret_pjm``, and ``objective_…``).
+            ``regret_pjm``, the designed columns' where the row has them, and
+            ``objective_…``). ``f_soc`` is the Proposed column's table, already in
+            ``rivals``.
         """
         from agcctl.mpc.run import mpc_table_column  # cvxpy/OSQP only when asked for
 
-        metrics = mpc_table_column(cfg, w_test, soc_weight, table=f_soc,
-                                   n_ticks=mpc_ticks(cfg, self.days),
-                                   progress=progress_enabled(self.progress))
-        for name, controller in BUILTIN_COLUMNS.items():
-            for key in ("objective", "regret"):
-                metrics[f"{key}_{name}"] = metrics.pop(f"{key}_{controller}")
-        return metrics
-
+        return mpc_table_column(cfg, w_test, soc_weight, rivals=rivals,
+                                n_ticks=mpc_ticks(cfg, self.days),
+                                progress=progress_enabled(self.progress))

@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -19,8 +20,8 @@ from agcctl.perftable.paper import paper_values
 from agcctl.perftable.run import BUILTIN_COLUMNS, TableRun
 from agcctl.training.train import code_version
 
-__all__ = ["BASELINES", "INDICES", "MPC_NOTE", "REGRET_HEADING", "REGRET_WIDTHS", "columns",
-           "format_text", "has_regrets", "improvement_pct", "regret_cells", "regret_heads",
+__all__ = ["BASELINES", "INDICES", "MPC_NOTE", "REGRET_HEADING", "columns", "format_text",
+           "has_regrets", "improvement_pct", "regret_cells", "regret_columns", "regret_heads",
            "run_document", "size_label", "table_rows", "to_csv", "to_json", "to_markdown",
            "write_reports"]
 
@@ -118,23 +119,24 @@ def format_text(rows: list[dict[str, Any]]) -> str:
                 cells.append(f"{ours:+.1f} [{theirs}]")
         lines.append(f"{row['label']:13s} " + " ".join(f"{c:>{width}s}" for c in cells))
     if has_regrets(rows):
-        lines += ["", MPC_NOTE, REGRET_HEADING, _regret_line(regret_heads())]
-        lines += [_regret_line(regret_cells(row)) for row in rows]
+        heads, compared = regret_heads(rows), regret_columns(rows)
+        widths = [13] + [max(len(h), 8) for h in heads[1:]]
+        lines += ["", MPC_NOTE, REGRET_HEADING, _regret_line(heads, widths)]
+        lines += [_regret_line(regret_cells(row, compared), widths) for row in rows]
     return "\n".join(lines) + "\n"
 
 
-def _regret_line(cells: list[str]) -> str:
+def _regret_line(cells: list[str], widths: list[int]) -> str:
     """One line of the regret table for a terminal: the label left, numbers right-aligned."""
     label, *numbers = cells
-    return " ".join([f"{label:{REGRET_WIDTHS[0]}s}"]
-                    + [f"{c:>{w}s}" for c, w in zip(numbers, REGRET_WIDTHS[1:])])
+    return " ".join([f"{label:{widths[0]}s}"]
+                    + [f"{c:>{w}s}" for c, w in zip(numbers, widths[1:], strict=True)])
 
 
 MPC_NOTE = ("mpc: the hindsight MPC (perfect forecast) runs on the first ticks of the test "
             "split only (column ticks below); its ACE² and e² are over those ticks.")
 REGRET_HEADING = ("J = mean P_ace² + w_e·mean e² (10³ MW²) on the MPC's ticks, and regret "
                   "(J − J_mpc)/J_mpc, %")
-REGRET_WIDTHS = (13, 8, 9, 11, 9, 9, 16, 11, 11, 10)
 
 
 def has_regrets(rows: list[dict[str, Any]]) -> bool:
@@ -142,21 +144,35 @@ def has_regrets(rows: list[dict[str, Any]]) -> bool:
     return any("regret_proposed" in row["metrics"].get("mpc", {}) for row in rows)
 
 
-def regret_heads() -> list[str]:
+def regret_columns(rows: list[dict[str, Any]]) -> list[str]:
+    """The table columns with a regret in some row's MPC column, in table order."""
+    return [c for c in columns(rows)
+            if any(f"regret_{c}" in row["metrics"].get("mpc", {}) for row in rows)]
+
+
+def regret_heads(rows: list[dict[str, Any]]) -> list[str]:
     """Headings of the regret table."""
-    return (["BES", "ticks", "J mpc"] + [f"J {c}" for c in BUILTIN_COLUMNS]
-            + [f"regret {c}" for c in BUILTIN_COLUMNS] + ["fallbacks"])
+    compared = regret_columns(rows)
+    return (["BES", "ticks", "J mpc"] + [f"J {c}" for c in compared]
+            + [f"regret {c}" for c in compared] + ["fallbacks"])
 
 
-def regret_cells(row: dict[str, Any]) -> list[str]:
-    """One size's regret-table cells (empty when the size has no MPC column)."""
+def regret_cells(row: dict[str, Any], compared: list[str]) -> list[str]:
+    """One size's regret-table cells for the columns ``compared`` (empty where it has none).
+
+    A row without the MPC column, or without one of the columns, has empty cells there.
+    """
     mpc = row["metrics"].get("mpc", {})
     if "regret_proposed" not in mpc:
-        return [row["label"]] + [""] * (len(REGRET_WIDTHS) - 1)
+        return [row["label"]] + [""] * (3 + 2 * len(compared))
     fallbacks = mpc.get("fallback_plan_moves", 0.0) + mpc.get("fallback_pjm_moves", 0.0)
+
+    def cell(key: str, text: Callable[[float], str]) -> str:
+        return text(mpc[key]) if key in mpc else ""
+
     return ([row["label"], f"{mpc['ticks']:,.0f}", f"{mpc['objective'] * 1e-3:.2f}"]
-            + [f"{mpc[f'objective_{c}'] * 1e-3:.2f}" for c in BUILTIN_COLUMNS]
-            + [f"{100 * mpc[f'regret_{c}']:+.1f}" for c in BUILTIN_COLUMNS]
+            + [cell(f"objective_{c}", lambda v: f"{v * 1e-3:.2f}") for c in compared]
+            + [cell(f"regret_{c}", lambda v: f"{100 * v:+.1f}") for c in compared]
             + [f"{fallbacks:,.0f}"])
 
 
@@ -169,7 +185,7 @@ def _flat_columns(rows: list[dict[str, Any]]) -> list[tuple[str, str, str]]:
         out += [(f"{index} improvement vs {o} %", "improvement_pct", o) for o in BASELINES]
     if has_regrets(rows):
         out += [(f"mpc {key}_{c}", "mpc", f"{key}_{c}") for key in ("objective", "regret")
-                for c in BUILTIN_COLUMNS]
+                for c in regret_columns(rows)]
         out += [("mpc objective", "mpc", "objective"), ("mpc ticks", "mpc", "ticks")]
     return out
 
@@ -220,10 +236,10 @@ def to_markdown(rows: list[dict[str, Any]]) -> str:
     lines += ["", "Improvement = 100·(other − Proposed)/other: positive when Proposed is "
               "smaller."]
     if has_regrets(rows):
-        heads = regret_heads()
+        heads, compared = regret_heads(rows), regret_columns(rows)
         lines += ["", MPC_NOTE, "", REGRET_HEADING + ":", "",
                   "| " + " | ".join(heads) + " |", "|---|" + "---:|" * (len(heads) - 1)]
-        lines += ["| " + " | ".join(regret_cells(row)) + " |" for row in rows]
+        lines += ["| " + " | ".join(regret_cells(row, compared)) + " |" for row in rows]
     return "\n".join(lines) + "\n"
 
 

@@ -60,16 +60,23 @@ from agcctl.training.train import (
 )
 from agcctl.training.tuning import TuningResult, check_grid, tune_soc_weight
 
-__all__ = ["BUILTIN_COLUMNS", "ColumnFn", "SizeResult", "TableCache", "TableRun",
-           "default_cache_dir", "run_column", "run_size", "run_table", "test_metrics"]
+__all__ = ["BUILTIN_COLUMNS", "ColumnFn", "Rival", "SizeResult", "TableCache", "TableRun",
+           "default_cache_dir", "designed_configs", "rivals", "run_column", "run_size",
+           "run_table", "test_metrics"]
 
-ColumnFn = Callable[[Config, np.ndarray, float, np.ndarray], Mapping[str, float]]
-"""An extra table column: ``fn(cfg, test_ace, soc_weight, f_soc) -> metrics`` with at least
-``ace2_mean`` (MW²) and ``e2_mean`` (MWh²), run on the test split (its first contiguous
-piece) from the config's initial state; ``soc_weight`` is the size's w_e and ``f_soc`` its
-trained table. The sizes run in parallel processes, so with more than one size and
-worker ``fn`` must pickle (a module-level function or an instance of a module-level
-class)."""
+Rival = tuple[Config, str, "np.ndarray | None"]
+"""A causal controller of a table row: its configuration, controller name and f_SoC table
+(None for a controller without one)."""
+
+ColumnFn = Callable[[Config, np.ndarray, float, np.ndarray, Mapping[str, Rival]],
+                    Mapping[str, float]]
+"""An extra table column: ``fn(cfg, test_ace, soc_weight, f_soc, rivals) -> metrics`` with
+at least ``ace2_mean`` (MW²) and ``e2_mean`` (MWh²), run on the test split (its first
+contiguous piece) from the config's initial state; ``soc_weight`` is the size's w_e,
+``f_soc`` its trained table and ``rivals`` the row's causal columns by name
+(:func:`rivals`), for a column that compares them. The sizes run in parallel processes, so
+with more than one size and worker ``fn`` must pickle (a module-level function or an
+instance of a module-level class)."""
 
 BUILTIN_COLUMNS = {"proposed": "lookup", "lqr": "lqr", "pjm": "pjm"}
 """Table columns of the built-in controllers: column name -> controller name."""
@@ -208,6 +215,27 @@ class TableCache:
         return trained.table_file(), False
 
 
+def designed_configs(cfg: Config, gains: GainTuning) -> tuple[Config, Config]:
+    """The configurations of the designed columns: ``(lqr_designed, proposed_designed)``."""
+    return (dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, gain_source="loop")),
+            with_lookup_gains(cfg, gains.kp, gains.ki_per_min))
+
+
+def rivals(size: SizeResult) -> dict[str, Rival]:
+    """The causal columns of a size by table column name, as :data:`Rival` entries.
+
+    The built-in columns, and the designed ones where the size has them.
+    """
+    out: dict[str, Rival] = {
+        column: (size.cfg, controller, size.table.f_soc if controller == "lookup" else None)
+        for column, controller in BUILTIN_COLUMNS.items()}
+    if size.designed is not None and size.designed_table is not None:
+        lqr, designed = designed_configs(size.cfg, size.designed)
+        out["lqr_designed"] = (lqr, "lqr", None)
+        out["proposed_designed"] = (designed, "lookup", size.designed_table.f_soc)
+    return out
+
+
 def _designed(cfg: Config, data: SplitData, profile: Profile, cache: TableCache,
               executor: Executor, grid: Sequence[float] | None, progress: bool
               ) -> tuple[GainTuning, TableFile, dict[str, dict[str, float]]]:
@@ -221,13 +249,13 @@ def _designed(cfg: Config, data: SplitData, profile: Profile, cache: TableCache,
         cfg, w_train, kp_grid=train_cfg.gain_kp_grid, ki_grid=train_cfg.gain_ki_grid,
         soc_weights=weights, stride=stride, max_fast_radius=train_cfg.max_fast_radius,
         executor=executor, progress=progress))
-    designed = with_lookup_gains(cfg, gains.kp, gains.ki_per_min)
+    _, designed = designed_configs(cfg, gains)
     table, _ = cache.table(designed, training_settings(designed, gains.soc_weight,
                                                        profile.stride), w_train,
                            lambda: train(designed, w_train, soc_weight=gains.soc_weight,
                                          stride=profile.stride, executor=executor,
                                          progress=progress, data_source=data.train.source))
-    lqr = dataclasses.replace(cfg, lqr=dataclasses.replace(cfg.lqr, gain_source="loop"))
+    lqr, designed = designed_configs(cfg, gains)
     metrics = {"lqr_designed": test_metrics(lqr, test_pieces, "lqr"),
                "proposed_designed": test_metrics(designed, test_pieces, "lookup",
                                                  table.f_soc)}
@@ -339,15 +367,15 @@ def run_column(fn: ColumnFn, sizes: Sequence[SizeResult], w_test: np.ndarray,
     Returns:
         Per size, in order, the column's metrics as floats.
     """
-    chunks = [(s.cfg, w_test, s.soc_weight, s.table.f_soc) for s in sizes]
+    chunks = [(s.cfg, w_test, s.soc_weight, s.table.f_soc, rivals(s)) for s in sizes]
     return executor.map(_column_metrics, (fn,), chunks, [1] * len(chunks), desc=desc,
                         progress=progress, processes=True, unit="size")
 
 
 def _column_metrics(fn: ColumnFn, cfg: Config, w_test: np.ndarray, soc_weight: float,
-                    f_soc: np.ndarray) -> dict[str, float]:
+                    f_soc: np.ndarray, size_rivals: Mapping[str, Rival]) -> dict[str, float]:
     """One size's metrics of a column, as floats (one chunk of :func:`run_column`)."""
-    return {k: float(v) for k, v in fn(cfg, w_test, soc_weight, f_soc).items()}
+    return {k: float(v) for k, v in fn(cfg, w_test, soc_weight, f_soc, size_rivals).items()}
 
 
 def _side_by_side(size: Callable[[Config], SizeResult], configs: Sequence[Config]
