@@ -22,7 +22,7 @@ Module map (the equation each holds is in docs/model.md unless said otherwise):
 - ``agcctl.data``: readers, importers, reconstruction of ACE, the calibrated surrogate;
 - ``agcctl.perftable``: the performance table and its regression (docs/regression.md);
 - ``agcctl.config``, ``agcctl.errors``, ``agcctl.atomic``: configuration, errors, output sets;
-- ``agcctl.cli*``: the command line; the ``runtime`` package adds its commands through the
+- ``agcctl.cli``: the command line; the ``runtime`` package adds its commands through the
   ``agcctl.commands`` entry-point group.
 """
 

@@ -3,7 +3,7 @@
 Importing numpy, pandas and numba takes seconds, and a KeyboardInterrupt there would end
 in a traceback. The package imports this module first; when the process is the ``agcctl``
 command (the console script or ``python -m agcctl``, not a library user or a test), it
-replaces the default SIGINT handler until :mod:`agcctl.cli` has imported everything and
+replaces the default SIGINT handler until :mod:`agcctl.cli.app` has imported everything and
 calls :func:`done`; from there :func:`agcctl.errors.run_command` handles Ctrl-C.
 """
 
@@ -25,7 +25,7 @@ def _is_command() -> bool:
     if os.path.basename(sys.argv[0] if sys.argv else "") in ("agcctl", "agcctl.exe"):
         return True
     argv = list(getattr(sys, "orig_argv", ()))
-    return any(a == "-m" and b == "agcctl" for a, b in zip(argv, argv[1:]))
+    return any(a == "-m" and b in ("agcctl", "agcctl.cli") for a, b in zip(argv, argv[1:]))
 
 
 _installed = (_is_command() and threading.current_thread() is threading.main_thread()

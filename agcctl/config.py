@@ -867,7 +867,7 @@ def option_type(flag: str, accepted: Range | str) -> Callable[[str], Any]:
     The shared validator of every numeric command-line option: an option that overrides a
     config key (``--stride``) takes that key's range, others one of the ranges above
     (``--train-days``: :data:`DAYS`). It raises :class:`~agcctl.errors.OptionError`, which
-    argparse does not catch, so that :func:`agcctl.cli.main` reports it as the one line
+    argparse does not catch, so that :func:`agcctl.cli.app.main` reports it as the one line
     ``agcctl: error: --stride 0: expected a positive integer up to 1000000000``.
 
     Args:

@@ -149,7 +149,7 @@ def exit_now_if_interrupted(code: int) -> None:
     The command has cleaned up by then (its ``finally`` blocks ran, the previous outputs
     are intact); what is skipped is the interpreter's teardown, which takes seconds with
     the compiled kernels loaded and joins worker threads still finishing a chunk.
-    Called by the ``agcctl`` entry point only, never when :func:`agcctl.cli.main` is
+    Called by the ``agcctl`` entry point only, never when :func:`agcctl.cli.app.main` is
     called with arguments (tests, scripts).
 
     Args:

@@ -20,7 +20,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from agcctl.cli_options import add_ace_input, add_config, add_no_progress, command_line_era
+from agcctl.cli.options import add_ace_input, add_config, add_no_progress, command_line_era
 from agcctl.config import DATA_STEP_S, DAYS_MAX, Config, Range, load_config, option_type
 from agcctl.controllers.registry import LAWS
 from agcctl.errors import AgcctlError, DataError, run_command

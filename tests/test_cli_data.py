@@ -216,12 +216,12 @@ def test_reconstruct_refuses_boolean_signals(tmp_path, capsys):
 @pytest.mark.parametrize("command", ["import", "reconstruct"])
 @pytest.mark.parametrize("out", ["out.txt", ".csv", "out.csv.zip"])
 def test_bad_output_format_is_refused_first(tmp_path, capsys, monkeypatch, command, out):
-    import agcctl.cli_data
+    import agcctl.cli.data
 
     def unexpected(*args, **kwargs):
         raise AssertionError("the input was read before the output was checked")
 
-    monkeypatch.setattr(agcctl.cli_data, "read_signals", unexpected)
+    monkeypatch.setattr(agcctl.cli.data, "read_signals", unexpected)
     monkeypatch.setattr("agcctl.data.importer.import_signals", unexpected)
     src = long_csv(tmp_path / "a.csv", stamps(10), wave(10))
     code = main(["data", command, str(src), "--out", str(tmp_path / out)])

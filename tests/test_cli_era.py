@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 from hostile_support import assert_one_line, run_cli
 
-from agcctl.cli_options import command_line_era
+from agcctl.cli.options import command_line_era
 from agcctl.config import load_config
 from agcctl.data import eras
 from agcctl.inputs import load_ace

@@ -8,8 +8,8 @@ import pandas as pd
 import pytest
 from conftest import synthetic_w
 
-from agcctl import cli_table
 from agcctl.cli import main
+from agcctl.cli import table as cli_table
 from agcctl.config import load_config
 from agcctl.controllers.lookup import load_table
 from agcctl.fsoc_file import read_table_file

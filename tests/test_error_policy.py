@@ -76,7 +76,7 @@ def test_an_old_key_beside_its_new_name_is_refused(tmp_path):
 
 def test_the_old_simulate_option_still_works_with_one_deprecation_line(tmp_path, capsys,
                                                                        monkeypatch):
-    from agcctl.cli import build_parser
+    from agcctl.cli.app import build_parser
 
     monkeypatch.setattr(config, "_DEPRECATION_SAID", set())
     args = build_parser().parse_args(["simulate", "--table", "gains.csv"])

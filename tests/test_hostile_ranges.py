@@ -21,7 +21,7 @@ import pandas as pd
 import pytest
 from hostile_support import assert_one_line, run_cli, snapshot
 
-from agcctl.cli import build_parser, main
+from agcctl.cli.app import build_parser, main
 from agcctl.config import SECTIONS, Range, field_range
 
 REQUIRED = {"bes": {"power_mw": 200.0, "duration_min": 15.0}}

@@ -167,7 +167,7 @@ def test_cli_warns_when_a_causal_controller_beats_the_mpc(tmp_path, capsys):
 def test_table_warns_per_size_whose_mpc_column_is_no_bound(capsys):
     from types import SimpleNamespace
 
-    from agcctl.cli_table import _warn_no_bound
+    from agcctl.cli.table import _warn_no_bound
 
     cfg = Config()
     good = {"objective": 5.0, "ticks": 10.0, "objective_proposed": 6.0, "objective_lqr": 7.0,

@@ -10,7 +10,7 @@ import numpy as np
 
 from agcctl.analysis import LinearLoop, frequency_response, linearize, loop_report
 from agcctl.atomic import atomic_path, check_outputs, output_set
-from agcctl.cli_options import add_config, add_gains, command_line_controller
+from agcctl.cli.options import add_config, add_gains, command_line_controller
 from agcctl.config import FRACTION_RANGE, load_config, option_type
 from agcctl.controllers.registry import LAWS
 from agcctl.errors import AgcctlError

@@ -15,9 +15,13 @@ from typing import NoReturn
 
 import numpy as np
 
-from agcctl import __version__, _startup, cli_analyze, cli_data, cli_mpc, cli_table
+from agcctl import __version__, _startup
 from agcctl.atomic import atomic_path, check_outputs, output_set, write_text_atomic
-from agcctl.cli_options import (
+from agcctl.cli import analyze as cli_analyze
+from agcctl.cli import data as cli_data
+from agcctl.cli import mpc as cli_mpc
+from agcctl.cli import table as cli_table
+from agcctl.cli.options import (
     add_ace_input,
     add_config,
     add_gains,

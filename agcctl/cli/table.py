@@ -16,7 +16,7 @@ from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 
 from agcctl.atomic import check_output, check_outputs, output_set, write_text_atomic
-from agcctl.cli_options import (
+from agcctl.cli.options import (
     add_config,
     add_era,
     add_no_progress,

@@ -1,6 +1,6 @@
 """Options that several commands share, each defined once.
 
-Every command module (``agcctl/cli*.py``, and the runtime's commands, which plug in through
+Every command module (``agcctl/cli/*.py``, and the runtime's commands, which plug in through
 the ``agcctl.commands`` entry-point group) adds these with the functions here, the way
 python-can's ``can/cli.py`` gives every tool the same bus options. The module imports
 nothing of the command modules, so the imports run one way.

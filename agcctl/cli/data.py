@@ -9,7 +9,7 @@ import pandas as pd
 
 from agcctl._jit_cache import cache_root
 from agcctl.atomic import check_output, check_outputs, output_set, write_text_atomic
-from agcctl.cli_options import add_config, add_pjm_dir
+from agcctl.cli.options import add_config, add_pjm_dir
 from agcctl.config import Range, load_config, option_type
 from agcctl.data.eras import DEFAULT_ERA, ERAS, era_span
 from agcctl.data.readers import (

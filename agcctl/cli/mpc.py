@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from agcctl.atomic import atomic_path, check_outputs, output_set, write_text_atomic
-from agcctl.cli_options import (
+from agcctl.cli.options import (
     add_ace_input,
     add_config,
     add_no_progress,
