@@ -22,9 +22,10 @@ from typing import Any
 
 from agcctl.errors import ConfigError, OptionError
 from agcctl.resources import configs_dir
+from agcctl.timebase import STEP_S
 
 __all__ = ["AgcConfig", "BesConfig", "CONFIG_DIR", "COUNT_MAX", "CanConfig", "Config",
-           "DATA_STEP_S", "DAYS", "DAYS_MAX", "DEFAULT_SIZE", "EFFICIENCY_RANGE", "EmulatorConfig",
+           "DAYS", "DAYS_MAX", "DEFAULT_SIZE", "EFFICIENCY_RANGE", "EmulatorConfig",
            "FRACTION_RANGE", "GAIN", "GAIN_MAX", "GAIN_SOURCES", "GeneratorConfig",
            "INITIAL_SOC_MODES", "LQR_WEIGHT", "LookupConfig", "LqrConfig", "MpcConfig", "POWER",
            "POWER_MAX_MW", "PRESET_GAIN_ENTRY", "PjmConfig", "RENAMED_KEYS", "REQUIRED_KEYS",
@@ -170,14 +171,10 @@ DAYS_MAX = 10_000.0
 DAYS = Range(0, DAYS_MAX, low_open=True)
 """Day counts of the command line and the config (``--train-days``, ``mpc.table_days``)."""
 
-DATA_STEP_S = 2.0
-"""Time step of every ACE series the commands read (s): the data readers accept only PJM's
-2-s step (:data:`agcctl.data.readers.STEP_S`) and the synthetic default is sampled at it."""
-
 SPLITS = ("train", "test", "all")
 """Parts of a dataset a run can use: the first ``train_days`` days, the rest, or all."""
 
-TICK = Range(DATA_STEP_S, DATA_STEP_S, text=f"{DATA_STEP_S}, the time step of the ACE data "
+TICK = Range(float(STEP_S), float(STEP_S), text=f"{float(STEP_S)}, the time step of the ACE data "
              "(every data file and the synthetic default are sampled every 2 s; "
              "docs/data-formats.md)")
 """``simulation.dt_s``: the tick must be the step of the data the loop runs on."""

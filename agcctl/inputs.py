@@ -10,9 +10,10 @@ import pandas as pd
 
 from agcctl.config import SPLITS
 from agcctl.data.eras import DEFAULT_ERA
-from agcctl.data.readers import STEP_S, read_signals, segment_starts
+from agcctl.data.readers import read_signals, segment_starts
 from agcctl.data.synthetic import default_dataset, train_test_split
 from agcctl.errors import DataError
+from agcctl.timebase import STEP_S
 
 __all__ = ["AceSeries", "TRAIN_DAYS", "load_ace", "load_ace_frame", "synthetic_frame"]
 

@@ -23,6 +23,7 @@ import numpy as np
 
 from agcctl.config import Config
 from agcctl.errors import ConfigError
+from agcctl.timebase import SECONDS_PER_HOUR
 
 __all__ = ["DESIGN_KEYS", "DESIGN_METHODS", "GAIN_DIGITS", "STATE_NAMES", "controller_gain",
            "delayed", "design_gain", "design_matrices", "loop_gain", "refuse_responses"]
@@ -62,7 +63,7 @@ def design_matrices(cfg: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
             [0.0, 0.0, 0.0, 0.0],
         ]
     )
-    b = np.array([[1 / m], [0.0], [0.0], [-1 / 3600.0]])
+    b = np.array([[1 / m], [0.0], [0.0], [-1 / SECONDS_PER_HOUR]])
     ratio = cfg.bes.power_mw / cfg.generator.capacity_mw
     q_rega = ratio**2 if lqr.q_rega < 0 else lqr.q_rega
     q_soc = (cfg.generator.capacity_mw / cfg.bes.energy_mwh) ** 2 if lqr.q_soc < 0 \

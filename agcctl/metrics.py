@@ -19,8 +19,9 @@ import pandas as pd
 from agcctl.config import Config
 from agcctl.pjm_score import performance_score
 from agcctl.series import finite_series
+from agcctl.timebase import SECONDS_PER_HOUR, STEP_S
 
-__all__ = ["NULL_REASONS", "REQUIRED_SERIES", "SECONDS_PER_HOUR", "SOC_LIMIT_TOL", "ace2_mean",
+__all__ = ["NULL_REASONS", "REQUIRED_SERIES", "SOC_LIMIT_TOL", "ace2_mean",
            "ace_p99_abs", "ace_rms", "compute_metrics", "config_metrics", "e2_mean",
            "equivalent_full_cycles", "pjm_metrics", "share_at_soc_limits", "soc_deviation",
            "throughput_mwh"]
@@ -30,8 +31,6 @@ REQUIRED_SERIES = ("p_ace", "regd", "pe", "soc")
 
 SOC_LIMIT_TOL = 1e-9
 """A tick is 'at a SoC limit' when soc is within ``SOC_LIMIT_TOL · E`` of a bound."""
-
-SECONDS_PER_HOUR = 3600.0
 
 _SHORT_RUN = ("undefined: the run is shorter than one 5-min PJM scoring window plus the "
               "5-min largest response delay (297 ticks of 2 s)")
@@ -66,12 +65,12 @@ def e2_mean(soc: np.ndarray, energy_mwh: float) -> float:
     return float(np.mean(np.square(soc_deviation(soc, energy_mwh))))
 
 
-def throughput_mwh(pe: np.ndarray, dt_s: float = 2.0) -> float:
+def throughput_mwh(pe: np.ndarray, dt_s: float = STEP_S) -> float:
     """Energy moved at the BES terminals, discharged plus charged: ``Σ|pe|·Δ/3600`` (MWh)."""
     return float(np.sum(np.abs(pe)) * dt_s / SECONDS_PER_HOUR)
 
 
-def equivalent_full_cycles(pe: np.ndarray, energy_mwh: float, dt_s: float = 2.0) -> float:
+def equivalent_full_cycles(pe: np.ndarray, energy_mwh: float, dt_s: float = STEP_S) -> float:
     """Equivalent full cycles ``throughput / (2·E)`` (one cycle = E out and E in)."""
     return throughput_mwh(pe, dt_s) / (2.0 * energy_mwh)
 
@@ -103,7 +102,7 @@ def compute_metrics(
     power_mw: float,
     soc_min_mwh: float,
     soc_max_mwh: float,
-    dt_s: float = 2.0,
+    dt_s: float = STEP_S,
 ) -> dict[str, float]:
     """Compute every metric of one simulation result.
 

@@ -43,6 +43,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 from agcctl.series import finite_series
+from agcctl.timebase import STEP_S
 
 __all__ = ["CONSTANT_TOL", "LOW_STD_THRESHOLD", "PerformanceScore", "SHIFT_RULES",
            "performance_score"]
@@ -104,7 +105,7 @@ def performance_score(
     pe: np.ndarray,
     power_mw: float,
     *,
-    dt_s: float = 2.0,
+    dt_s: float = STEP_S,
     sample_s: float = 10.0,
     window_s: float = 300.0,
     max_shift_s: float = 300.0,

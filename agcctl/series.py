@@ -1,7 +1,7 @@
 """The one check of a numeric series handed to the library: one-dimensional and finite.
 
 :func:`ace_series` adds the physical range of uncorrected ACE that the data readers apply
-(:data:`agcctl.data.readers.ACE_LIMIT_MW`).
+(:data:`ACE_LIMIT_MW`).
 """
 
 from __future__ import annotations
@@ -10,7 +10,12 @@ import numpy as np
 
 from agcctl.errors import DataError
 
-__all__ = ["ace_series", "finite_series"]
+__all__ = ["ACE_LIMIT_MW", "ace_series", "finite_series"]
+
+ACE_LIMIT_MW = 1e6
+"""Physical range of uncorrected ACE: |ace_mw| at most this (MW). A million MW is several
+times the load of the largest interconnection, so any real ACE lies far inside it, and the
+squares and sums the controllers and metrics take of it stay finite (docs/data-formats.md)."""
 
 
 def finite_series(values: object, name: str, *, allow_empty: bool = True) -> np.ndarray:
@@ -49,7 +54,7 @@ def finite_series(values: object, name: str, *, allow_empty: bool = True) -> np.
 def ace_series(values: object, name: str, *, allow_empty: bool = True) -> np.ndarray:
     """:func:`finite_series` of uncorrected ACE (MW), each value within ±1e6 MW.
 
-    The bound is the data readers' :data:`agcctl.data.readers.ACE_LIMIT_MW`
+    The bound is :data:`ACE_LIMIT_MW`, the one the data readers apply too
     (docs/data-formats.md, "Range of ACE").
 
     Args:
@@ -65,8 +70,6 @@ def ace_series(values: object, name: str, *, allow_empty: bool = True) -> np.nda
             ±1e6 MW, the physical range of uncorrected ACE``.
 
     """
-    from agcctl.data.readers import ACE_LIMIT_MW  # pandas: not for the light entry points
-
     array = finite_series(values, name, allow_empty=allow_empty)
     out = np.flatnonzero(np.abs(array) > ACE_LIMIT_MW)
     if out.size:

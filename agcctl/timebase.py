@@ -1,8 +1,20 @@
-"""Days in ticks: the one conversion of a number of days to ticks of the loop."""
+"""The time base: the 2-s step, seconds per hour and day, and days in ticks.
+
+Every ACE series the commands read and the loop itself are sampled at :data:`STEP_S`; every
+other module takes the step and the hour from here.
+"""
 
 from __future__ import annotations
 
-__all__ = ["SECONDS_PER_DAY", "day_ticks"]
+__all__ = ["SECONDS_PER_DAY", "SECONDS_PER_HOUR", "STEP_S", "day_ticks"]
+
+STEP_S = 2
+"""Time step of every ACE series the commands read and of the loop (s): PJM's regulation
+signals are sampled every 2 s, the data readers accept only this step and the synthetic
+default is sampled at it (an ``int``, so that it also makes ``numpy.timedelta64`` steps)."""
+
+SECONDS_PER_HOUR = 3600.0
+"""Seconds of one hour."""
 
 SECONDS_PER_DAY = 86_400.0
 """Seconds of one day."""

@@ -21,11 +21,11 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from agcctl.cli.options import add_ace_input, add_config, add_no_progress, command_line_era
-from agcctl.config import DATA_STEP_S, DAYS_MAX, Config, Range, load_config, option_type
+from agcctl.config import DAYS_MAX, Config, Range, load_config, option_type
 from agcctl.controllers.registry import LAWS
 from agcctl.errors import AgcctlError, DataError, run_command
 from agcctl.series import ace_series
-from agcctl.timebase import SECONDS_PER_DAY, day_ticks
+from agcctl.timebase import SECONDS_PER_DAY, STEP_S, day_ticks
 
 __all__ = ["EMULATOR_DURATION", "REPLAY_TICKS", "RUNTIME_CONFIG", "STATUS_LINE_INTERVAL_S",
            "add_bus_options", "add_commands", "add_vcan_commands", "build_emulator_parser",
@@ -39,7 +39,7 @@ STATUS_LINE_INTERVAL_S = 0.5
 RUNTIME_CONFIG = "BES, bus ([can]), runtime and emulator settings"
 """What the runtime's commands read from ``--config``."""
 
-REPLAY_TICKS = Range(1, day_ticks(DAYS_MAX, DATA_STEP_S), integer=True)
+REPLAY_TICKS = Range(1, day_ticks(DAYS_MAX, STEP_S), integer=True)
 """``replay --ticks``: up to the ticks of the longest series a command reads (DAYS_MAX days;
 the length of the series itself is checked once it is read)."""
 

@@ -7,9 +7,8 @@ import pytest
 
 from agcctl import config, errors
 from agcctl.config import load_config
-from agcctl.data.readers import ACE_LIMIT_MW
 from agcctl.errors import AgcctlError, ConfigError, DataError, OptionError
-from agcctl.series import ace_series, finite_series
+from agcctl.series import ACE_LIMIT_MW, ace_series, finite_series
 
 
 def test_every_bad_input_error_is_a_value_error_but_the_option_error():

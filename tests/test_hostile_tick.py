@@ -15,13 +15,13 @@ import pandas as pd
 import pytest
 from hostile_support import assert_one_line, run_cli, snapshot
 
-from agcctl.config import DATA_STEP_S, config_from_dict
-from agcctl.data.readers import STEP_S
+from agcctl.config import TICK, config_from_dict
 from agcctl.errors import ConfigError, DataError
+from agcctl.timebase import STEP_S
 
 
-def test_the_config_tick_is_the_readers_step():
-    assert DATA_STEP_S == float(STEP_S)
+def test_the_config_tick_is_the_time_base_step():
+    assert TICK.low == TICK.high == float(STEP_S)
 
 
 @pytest.mark.parametrize("dt", [5.0, 1.0, 2.5, 2.000001, 1.9999999, 4])

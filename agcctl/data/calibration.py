@@ -34,15 +34,11 @@ from agcctl.data.signal_stats import (
     hourly_mileage,
     power_spectrum,
 )
-from agcctl.data.synthetic import (
-    SECONDS_PER_DAY,
-    SECONDS_PER_HOUR,
-    SyntheticAceParams,
-    generate_ace,
-)
+from agcctl.data.synthetic import SyntheticAceParams, generate_ace
 from agcctl.errors import ConfigError
 from agcctl.model.loop import Plant, PlantState
 from agcctl.sim.simulate import simulate
+from agcctl.timebase import SECONDS_PER_DAY, SECONDS_PER_HOUR, STEP_S
 
 __all__ = ["ACF_LAGS_S", "CalibrationResult", "ERA_STATISTICS", "FIGURES", "FITTED",
            "RealRecord", "Statistic", "SurrogateRecord", "WARM_UP_S", "WITHIN", "calibrate",
@@ -149,7 +145,7 @@ def regd_statistics(regd: Sequence[np.ndarray], dt_s: float) -> dict[str, float]
     return out
 
 
-def rega_statistics(rega: Sequence[np.ndarray], dt_s: float = 2.0) -> dict[str, float]:
+def rega_statistics(rega: Sequence[np.ndarray], dt_s: float = STEP_S) -> dict[str, float]:
     """The RegA statistics (hourly mileage, distribution) from normalized segments."""
     dist = distribution(rega)
     mileage = hourly_mileage(rega, int(round(SECONDS_PER_HOUR / dt_s)))
@@ -175,7 +171,7 @@ class RealRecord:
     era: Era = ERAS[DEFAULT_ERA]
 
 
-def real_record(data_dir: str | Path | None = None, dt_s: float = 2.0,
+def real_record(data_dir: str | Path | None = None, dt_s: float = STEP_S,
                 era: Era = ERAS[DEFAULT_ERA]) -> RealRecord:
     """Read the real files of an era and compute the target statistics.
 
@@ -361,7 +357,7 @@ FIGURES = ("psd.png", "histogram.png", "autocorrelation.png")
 
 
 def save_figures(real: RealRecord, surrogate: SurrogateRecord, out_dir: str | Path,
-                 dt_s: float = 2.0) -> list[Path]:
+                 dt_s: float = STEP_S) -> list[Path]:
     """Save ``psd.png``, ``histogram.png`` and ``autocorrelation.png`` (real vs surrogate).
 
     The three are written as one set (:func:`agcctl.atomic.output_set`): after a failure

@@ -8,9 +8,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from agcctl.data.readers import STEP_S, RepairOptions, SignalData, read_signals
+from agcctl.data.readers import RepairOptions, SignalData, read_signals
 from agcctl.data.signal_stats import AT_LIMIT, hourly_mileage
 from agcctl.errors import DataError
+from agcctl.timebase import SECONDS_PER_HOUR, STEP_S
 
 __all__ = ["describe", "import_signals"]
 
@@ -81,7 +82,7 @@ def describe(data: SignalData) -> list[str]:
              f"days      {len(data.days())}: " + ", ".join(str(d) for d in data.days()[:10])
              + (" ..." if len(data.days()) > 10 else ""),
              f"segments  {len(segments)} contiguous"]
-    ticks_per_hour = 3600 // STEP_S
+    ticks_per_hour = int(SECONDS_PER_HOUR) // STEP_S
     for name in frame.columns:
         x = frame[name].to_numpy()
         text = (f"{name:9s} min {x.min():.4g}  max {x.max():.4g}  mean {x.mean():.4g}  "

@@ -30,21 +30,15 @@ import pandas as pd
 
 from agcctl.atomic import atomic_path
 from agcctl.errors import DataError
+from agcctl.series import ACE_LIMIT_MW
+from agcctl.timebase import SECONDS_PER_DAY, SECONDS_PER_HOUR, STEP_S
 
-__all__ = ["ACE_LIMIT_MW", "FIRST_TIME", "LAST_TIME", "SIGNALS", "STEP_S", "RepairOptions",
+__all__ = ["FIRST_TIME", "LAST_TIME", "SIGNALS", "RepairOptions",
            "SignalData", "canonical_format", "read_signals", "segment_starts",
            "write_canonical"]
 
 SIGNALS = ("rega", "regd", "ace_mw")
 """Canonical signal columns, in canonical order."""
-
-STEP_S = 2
-"""Sample period of PJM regulation signals, in seconds."""
-
-ACE_LIMIT_MW = 1e6
-"""Physical range of uncorrected ACE: |ace_mw| at most this (MW). A million MW is several
-times the load of the largest interconnection, so any real ACE lies far inside it, and the
-squares and sums the controllers and metrics take of it stay finite (docs/data-formats.md)."""
 
 FIRST_TIME = pd.Timestamp.min.ceil("D").as_unit("s")
 """Earliest accepted time, 1677-09-22 00:00:00: the first midnight datetime64[ns] holds (the
@@ -58,8 +52,8 @@ UNDATED_DAY = dt.date(1970, 1, 1)
 
 _NS = 1_000_000_000
 _STEP = STEP_S * _NS
-_HOUR = 3600 * _NS
-_DAY = 86400 * _NS
+_HOUR = int(SECONDS_PER_HOUR) * _NS
+_DAY = int(SECONDS_PER_DAY) * _NS
 _DST_BEFORE = 3 * _HOUR  # DST changes happen on the local clock before 03:00
 _MAX_SPAN = np.iinfo(np.int64).max  # ns, about 292 years: longest exact int64 difference
 _CLIP_TOLERANCE = 1.05

@@ -39,9 +39,9 @@ from agcctl.config import Range, config_field, field_value
 from agcctl.data.cache import cache_key, cached_frame
 from agcctl.data.eras import DEFAULT_ERA, ERAS
 from agcctl.errors import ConfigError
-from agcctl.timebase import SECONDS_PER_DAY, day_ticks
+from agcctl.timebase import SECONDS_PER_DAY, SECONDS_PER_HOUR, day_ticks
 
-__all__ = ["DEFAULT_SEED", "DEFAULT_START", "DEFAULT_TOML", "Events", "SECONDS_PER_HOUR",
+__all__ = ["DEFAULT_SEED", "DEFAULT_START", "DEFAULT_TOML", "Events",
            "SyntheticAceParams", "default_dataset", "draw_events", "elementwise", "event_shape",
            "generate_ace", "load_synthetic_params", "nominal_std_mw", "render_events",
            "train_test_split"]
@@ -54,8 +54,6 @@ DEFAULT_SEED = 20260101
 
 DEFAULT_START = pd.Timestamp("2026-01-01 00:00:00")
 """Timestamp of the first tick of :func:`default_dataset` (t = 0, midnight)."""
-
-SECONDS_PER_HOUR = 3600.0
 
 _POSITIVE = Range(0.0, math.inf, low_open=True, text="a positive number")
 _NON_NEGATIVE = Range(0.0, math.inf, text="a number >= 0")

@@ -13,6 +13,7 @@ from typing import NamedTuple
 import numba
 
 from agcctl.config import BesConfig, GeneratorConfig
+from agcctl.timebase import SECONDS_PER_HOUR
 
 __all__ = ["BesParams", "GeneratorParams", "JIT", "bes_params", "bes_step", "clip",
            "generator_params", "generator_step", "lag_factor", "lagged"]
@@ -102,8 +103,8 @@ def bes_params(cfg: BesConfig, dt_s: float) -> BesParams:
         soc_max_mwh=cfg.soc_max_fraction * energy,
         eta_c=cfg.charge_efficiency,
         eta_d=cfg.discharge_efficiency,
-        tick_h=dt_s / 3600.0,
-        ticks_per_h=3600.0 / dt_s,
+        tick_h=dt_s / SECONDS_PER_HOUR,
+        ticks_per_h=SECONDS_PER_HOUR / dt_s,
         inv_eta_d=1.0 / cfg.discharge_efficiency,
         inv_eta_c=1.0 / cfg.charge_efficiency,
         response_alpha=lag_factor(dt_s, cfg.response_time_constant_s),

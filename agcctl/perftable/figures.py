@@ -19,19 +19,19 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from agcctl.atomic import atomic_path  # noqa: E402
-from agcctl.config import DATA_STEP_S, Config  # noqa: E402
+from agcctl.config import Config  # noqa: E402
 from agcctl.controllers import build_controller  # noqa: E402
 from agcctl.errors import AgcctlError  # noqa: E402
 from agcctl.model.loop import Plant, PlantState  # noqa: E402
 from agcctl.perftable.run import BUILTIN_COLUMNS, SizeResult  # noqa: E402
 from agcctl.sim.simulate import simulate_fast  # noqa: E402
-from agcctl.timebase import day_ticks  # noqa: E402
+from agcctl.timebase import SECONDS_PER_HOUR, STEP_S, day_ticks  # noqa: E402
 from agcctl.training.tuning import TuningResult  # noqa: E402
 
 __all__ = ["LABELS", "RMS_TICKS", "TICKS_PER_DAY", "check_trace_day", "moving_rms", "plot_fsoc",
            "plot_pareto", "plot_regret", "plot_trace"]
 
-TICKS_PER_DAY = day_ticks(1, DATA_STEP_S)
+TICKS_PER_DAY = day_ticks(1, STEP_S)
 """Ticks of one day at Δ = 2 s."""
 
 LABELS = {"proposed": "Proposed", "lqr": "LQR", "pjm": "PJM", "lqr_designed": "LQR (designed)",
@@ -102,7 +102,7 @@ def plot_trace(cfg: Config, f_soc: np.ndarray, w_test: np.ndarray, day: int,
     """
     check_trace_day(w_test.size, day)
     start, stop = day * TICKS_PER_DAY, min((day + 1) * TICKS_PER_DAY, w_test.size)
-    hours = np.arange(stop - start) * cfg.simulation.dt_s / 3600.0
+    hours = np.arange(stop - start) * cfg.simulation.dt_s / SECONDS_PER_HOUR
     fig, (ax_ace, ax_soc) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     ax_ace.plot(hours, moving_rms(w_test[start:stop], RMS_TICKS), color="0.6", lw=0.8,
                 label="uncorrected ACE")
