@@ -30,7 +30,7 @@ import cvxpy as cp
 import numpy as np
 
 from agcctl.config import load_config
-from agcctl.inputs import load_ace
+from agcctl.data.ace import load_ace
 from agcctl.model.loop import Plant, PlantState
 from agcctl.mpc import HindsightForecast, MpcController
 from agcctl.mpc.controller import osqp_settings

@@ -37,7 +37,7 @@ import qdldl
 import scipy.sparse as sp
 
 from agcctl.config import load_config
-from agcctl.inputs import load_ace
+from agcctl.data.ace import load_ace
 from agcctl.model.loop import Plant, PlantState
 from agcctl.mpc import HindsightForecast, MpcController
 from agcctl.sim.simulate import simulate_reference

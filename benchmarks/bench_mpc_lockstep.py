@@ -25,7 +25,7 @@ import numpy as np
 from bench_mpc import replay  # this script's folder is on the path
 
 from agcctl.config import load_config
-from agcctl.inputs import load_ace
+from agcctl.data.ace import load_ace
 from agcctl.mpc import HindsightForecast, MpcController
 
 DAY = 43_200

@@ -29,7 +29,7 @@ import scipy.sparse as sp
 from bench_mpc import Recorder, replay  # this script's folder is on the path
 
 from agcctl.config import load_config
-from agcctl.inputs import load_ace
+from agcctl.data.ace import load_ace
 from agcctl.mpc import HindsightForecast, MpcController
 from agcctl.mpc.controller import osqp_settings
 from agcctl.mpc.qp import CompiledQp

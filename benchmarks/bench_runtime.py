@@ -80,7 +80,7 @@ def round_trips(link, messages: BesMessages, n: int, warmup: int = 50) -> list[f
 
 
 def load_ace(ticks: int) -> np.ndarray:
-    from agcctl.inputs import load_ace as load
+    from agcctl.data.ace import load_ace as load
 
     w = load(None, "test").values
     assert w.size >= ticks, f"the test split has {w.size} ticks, fewer than {ticks}"

@@ -33,7 +33,8 @@ from typing import Any
 import numpy as np
 
 from agcctl.config import SIZE_NAMES, config_from_dict, config_to_dict, load_config
-from agcctl.perftable.profiles import PROFILES, SplitData, load_split
+from agcctl.data.ace import SplitData
+from agcctl.perftable.profiles import PROFILES
 from agcctl.perftable.regress import DEFAULT_RTOL, baseline_document, compare
 from agcctl.perftable.report import run_document, to_json
 from agcctl.perftable.run import run_table
@@ -130,7 +131,7 @@ def main() -> None:
     args = parser.parse_args()
 
     configs = [load_config(name) for name in SIZE_NAMES]
-    data = load_split(PROFILES["quick"])
+    data = PROFILES["quick"].split()
     started = time.perf_counter()
     base = table_document(configs, data)
     print(f"base run: {time.perf_counter() - started:.0f} s")

@@ -48,7 +48,7 @@ import agcctl.training.train as training
 from agcctl.config import SIZE_NAMES, load_config
 from agcctl.parallel import LocalExecutor
 from agcctl.perftable.mpc_column import MpcColumn
-from agcctl.perftable.profiles import PROFILES, load_split
+from agcctl.perftable.profiles import PROFILES
 from agcctl.timebase import day_ticks
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -104,7 +104,7 @@ def time_table(profile_name: str, workers: int | None) -> tuple[float, dict, dic
     """The table's work, timed: ``(wall_s, phase seconds, search totals, sizes, data)``."""
     profile = PROFILES[profile_name]
     configs = [load_config(name) for name in SIZE_NAMES]
-    data = load_split(profile)
+    data = profile.split()
     executor = LocalExecutor(workers)
     size_of = {"name": ""}
     run = table_run.TableRun(profile, data)

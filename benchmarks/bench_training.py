@@ -32,7 +32,7 @@ from agcctl.controllers import build_controller
 from agcctl.controllers.lookup import lookup_params
 from agcctl.model.loop import PLANT_STATE, Plant, PlantState
 from agcctl.parallel import LocalExecutor
-from agcctl.perftable.profiles import PROFILES, load_split
+from agcctl.perftable.profiles import PROFILES
 from agcctl.sim.simulate import simulate_reference
 from agcctl.training.initial import initial_states, window_starts
 from agcctl.training.search import dense_grid_minimum
@@ -85,7 +85,7 @@ def main() -> None:
     law = lookup_params(cfg)
     search = search_params(cfg)
     T = cfg.training.window_ticks
-    w = load_split(PROFILES["full"]).train.values
+    w = PROFILES["full"].split().train.values
     executor = LocalExecutor(args.workers)
     print(f"{SIZE}: {w.size:,} training ticks, T = {T}, w_e = {search.soc_weight:g}, "
           f"{evaluations_per_window(search):g} window simulations per window, "

@@ -29,7 +29,7 @@ from agcctl.atomic import write_text_atomic
 from agcctl.config import Config, load_config
 from agcctl.controllers import build_controller
 from agcctl.model.loop import Plant
-from agcctl.perftable.profiles import Profile, load_split
+from agcctl.perftable.profiles import Profile
 from agcctl.perftable.run import run_table
 
 SETTINGS: dict[str, dict[str, dict[str, float]]] = {
@@ -72,7 +72,7 @@ def main() -> None:
     parser.add_argument("--json", type=Path, help="write every number here")
     args = parser.parse_args()
     profile = Profile("study", 45.0, 30.0, args.stride, None, "fidelity study")
-    data = load_split(profile)
+    data = profile.split()
     rows = []
     print("| setting | size | ρ_fast PJM | ρ_fast LQR | ρ_fast proposed | ACE² PJM | ACE² LQR "
           "| ACE² proposed "

@@ -23,14 +23,13 @@ from pathlib import Path
 from agcctl.cli.options import add_ace_input, add_config, add_no_progress, command_line_era
 from agcctl.config import DAYS_MAX, Config, Range, load_config, option_type
 from agcctl.controllers.registry import LAWS
-from agcctl.errors import AgcctlError, DataError, run_command
-from agcctl.series import ace_series
+from agcctl.errors import AgcctlError, run_command
 from agcctl.timebase import SECONDS_PER_DAY, STEP_S, day_ticks
 
 __all__ = ["EMULATOR_DURATION", "REPLAY_TICKS", "RUNTIME_CONFIG", "STATUS_LINE_INTERVAL_S",
            "add_bus_options", "add_commands", "add_vcan_commands", "build_emulator_parser",
            "build_replay_parser", "bus_settings", "cmd_emulator", "cmd_replay", "cmd_vcan_up",
-           "load_ace_input", "main"]
+           "main"]
 
 STATUS_LINE_INTERVAL_S = 0.5
 """Refresh interval of the live status line (s)."""
@@ -147,43 +146,6 @@ def build_replay_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     return parser
 
 
-def load_ace_input(data: str | None, split: str | None, era: str | None = None
-                   ) -> tuple[list[float], str]:
-    """The replay's ACE series and a description of where it comes from.
-
-    Args:
-        data: A canonical data file, a ``.npy`` array (MW per tick, read with numpy only),
-            or None for the embedded synthetic dataset.
-        split: Part of the data (see :func:`agcctl.inputs.load_ace`); not for ``.npy``.
-        era: Whose embedded dataset (:mod:`agcctl.data.eras`); None: the default era.
-
-    Returns:
-        ``(values, source)``.
-
-    Raises:
-        DataError: If the file is unreadable or not a finite one-dimensional series within
-            the data readers' ±1e6 MW (:func:`agcctl.series.ace_series`).
-
-    """
-    import numpy as np
-
-    if data is not None and data.endswith(".npy"):
-        if split not in (None, "all"):
-            raise DataError(f"{data}: --split needs a dated data file, not a .npy array")
-        try:
-            values = np.load(data, allow_pickle=False)
-        except (OSError, ValueError) as exc:
-            raise DataError(f"{data}: cannot read: {exc}") from None
-        if values.dtype.kind not in "fiu":
-            raise DataError(f"{data}: expected a numeric array of ACE in MW, got dtype "
-                            f"{values.dtype}")
-        return ace_series(values, f"{data}: ACE", allow_empty=False), Path(data).name
-    from agcctl.inputs import load_ace
-
-    ace = load_ace(data, split) if era is None else load_ace(data, split, era=era)
-    return ace.values, f"{ace.source} [{ace.split}] from {ace.start}"
-
-
 class _StatusLine:
     """Live one-line status on stderr (tqdm), refreshed every STATUS_LINE_INTERVAL_S."""
 
@@ -221,7 +183,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
                  if v is not None}
     settings = dataclasses.replace(cfg.runtime, **overrides)
     interface, channel, dbc = bus_settings(cfg, args)
-    w, source = load_ace_input(args.data, args.split, era.name)
+    from agcctl.data.ace import load_ace_values
+
+    w, source = load_ace_values(args.data, args.split, era.name)
     if args.ticks is not None:
         if args.ticks > len(w):
             raise AgcctlError(f"--ticks {args.ticks}: expected 1 … {len(w)} (the series length)")

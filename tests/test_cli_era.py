@@ -11,7 +11,7 @@ from hostile_support import assert_one_line, run_cli
 from agcctl.cli.options import command_line_era
 from agcctl.config import load_config
 from agcctl.data import eras
-from agcctl.inputs import load_ace
+from agcctl.data.ace import load_ace
 from agcctl.perftable.regress import BASELINE_DIR, baseline_path
 
 

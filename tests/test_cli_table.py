@@ -148,7 +148,7 @@ def test_train_on_a_whole_user_file(ace_file, tmp_path, capsys):
 
 
 def test_an_extra_column_joins_the_table(ace_file):
-    from agcctl.perftable.profiles import PROFILES, load_split
+    from agcctl.perftable.profiles import PROFILES
     from agcctl.perftable.report import columns, table_rows, to_markdown
     from agcctl.perftable.run import run_table
 
@@ -161,7 +161,7 @@ def test_an_extra_column_joins_the_table(ace_file):
         assert rivals["pjm"] == (cfg, "pjm", None)
         return {"ace2_mean": 1000.0, "e2_mean": 2.0}
 
-    data = load_split(PROFILES["quick"], ace_file, 1.0)
+    data = PROFILES["quick"].split(ace_file, 1.0)
     run = run_table([load_config("size-200mw-15min")], data, PROFILES["quick"], tune=False,
                     extra_columns={"mpc": bound})
     cfg = load_config("size-200mw-15min")

@@ -89,7 +89,7 @@ def test_every_command_on_ace_data_stops_on_a_mismatched_tick(inputs, command):
 
 
 def test_a_synthetic_default_at_another_step_is_refused(monkeypatch):
-    import agcctl.inputs as inputs
+    import agcctl.data.ace as inputs
 
     index = pd.date_range("2026-03-01", periods=100, freq=pd.Timedelta(seconds=1),
                           name="timestamp")

@@ -55,7 +55,7 @@ def test_a_table_with_its_mpc_column_on_a_cluster_is_the_local_table_bit_for_bit
     import pandas as pd
 
     from agcctl.perftable.mpc_column import MpcColumn
-    from agcctl.perftable.profiles import PROFILES, load_split
+    from agcctl.perftable.profiles import PROFILES
     from agcctl.perftable.run import run_table
 
     n = 64_800  # one training day, half a test day
@@ -64,7 +64,7 @@ def test_a_table_with_its_mpc_column_on_a_cluster_is_the_local_table_bit_for_bit
     pd.DataFrame({"timestamp": t.strftime("%Y-%m-%d %H:%M:%S"),
                   "ace_mw": synthetic_w(n, seed=12)}).to_csv(path, index=False)
     profile = PROFILES["quick"]
-    data = load_split(profile, path, 1.0)
+    data = profile.split(path, 1.0)
     configs = [load_config("size-200mw-15min"), load_config("size-300mw-15min")]
     columns = {"mpc": MpcColumn(days=0.002)}  # 86 ticks
     runs = {"one thread": run_table(configs, data, profile, executor=LocalExecutor(1),

@@ -6,6 +6,7 @@ import pandas as pd
 import pytest
 import scipy.stats
 
+from agcctl.data.ace import train_test_split
 from agcctl.data.eras import ERA_2016
 from agcctl.data.synthetic import (
     DEFAULT_START,
@@ -18,7 +19,6 @@ from agcctl.data.synthetic import (
     load_synthetic_params,
     nominal_std_mw,
     render_events,
-    train_test_split,
 )
 from agcctl.errors import ConfigError
 

@@ -11,11 +11,11 @@ from tests_support import real_pjm_dir
 from agcctl.cli import main
 from agcctl.config import load_config
 from agcctl.controllers import build_controller
+from agcctl.data.ace import AceSeries
 from agcctl.errors import DataError
-from agcctl.inputs import AceSeries
 from agcctl.metrics import compute_metrics
 from agcctl.model.loop import Plant, PlantState
-from agcctl.perftable.profiles import PROFILES, load_split
+from agcctl.perftable.profiles import PROFILES
 from agcctl.perftable.run import test_metrics as split_metrics
 from agcctl.sim.simulate import simulate
 
@@ -56,7 +56,7 @@ def test_each_piece_runs_from_the_initial_state_and_counts_by_its_length():
 
 def test_a_gap_in_the_test_split_makes_pieces(tmp_path):
     path, cut = gapped_file(tmp_path, gap_after_day=1.5)
-    data = load_split(PROFILES["quick"], path, 1.0)
+    data = PROFILES["quick"].split(path, 1.0)
     assert data.train.breaks == () and data.train.values.size == 43_200
     assert data.test.breaks == (cut - 43_200,)
     assert [p.size for p in data.test.pieces()] == [cut - 43_200, 3 * 43_200 - cut]
@@ -65,7 +65,7 @@ def test_a_gap_in_the_test_split_makes_pieces(tmp_path):
 def test_a_gap_in_the_training_split_is_an_error(tmp_path):
     path, _ = gapped_file(tmp_path, gap_after_day=0.5)
     with pytest.raises(DataError, match="gap in time before 2026-03-05 12:00:00"):
-        load_split(PROFILES["quick"], path, 5.0)
+        PROFILES["quick"].split(path, 5.0)
 
 
 @pytest.mark.real_data

@@ -31,8 +31,8 @@ from agcctl.cli.options import (
 )
 from agcctl.config import describe_fields, load_config
 from agcctl.controllers.registry import LAWS
+from agcctl.data.ace import load_ace
 from agcctl.errors import EXIT_USAGE, exit_now_if_interrupted, run_command
-from agcctl.inputs import load_ace
 from agcctl.json_text import json_text
 from agcctl.lqr_design import STATE_NAMES, controller_gain, design_gain
 from agcctl.metrics import NULL_REASONS, config_metrics

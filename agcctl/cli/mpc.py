@@ -19,8 +19,8 @@ from agcctl.cli.options import (
 )
 from agcctl.config import load_config, option_type
 from agcctl.controllers.registry import LAWS
+from agcctl.data.ace import load_ace
 from agcctl.errors import AgcctlError
-from agcctl.inputs import load_ace
 from agcctl.json_text import json_text
 from agcctl.timebase import SECONDS_PER_DAY, day_ticks
 

@@ -25,6 +25,7 @@ from agcctl.cli.options import (
     command_line_era,
 )
 from agcctl.config import DAYS, DAYS_MAX, SIZE_NAMES, Config, Range, load_config, option_type
+from agcctl.data.ace import SplitData, load_real_splits, load_training
 from agcctl.errors import ConfigError
 from agcctl.fsoc_file import check_table_path, save_table
 from agcctl.lqr_design import refuse_responses
@@ -35,14 +36,7 @@ from agcctl.parallel import (
     progress_enabled,
 )
 from agcctl.perftable.mpc_column import MpcColumn, mpc_ticks
-from agcctl.perftable.profiles import (
-    PROFILES,
-    Profile,
-    SplitData,
-    load_real_splits,
-    load_split,
-    load_training,
-)
+from agcctl.perftable.profiles import PROFILES, Profile
 from agcctl.perftable.regress import (
     DEFAULT_RTOL,
     baseline_document,
@@ -322,7 +316,7 @@ def _table_data(args: argparse.Namespace, profile: Profile, era: str
     if not args.real_data:
         if args.pjm_dir is not None:
             raise ConfigError("--pjm-dir: only with --real-data")
-        return {"": load_split(profile, args.data, args.train_days, era)}
+        return {"": profile.split(args.data, args.train_days, era)}
     if args.data is not None or args.train_days is not None or args.era is not None:
         raise ConfigError("--real-data: its splits are fixed and each day runs its own era's "
                           "law; drop --data, --train-days and --era")
@@ -454,7 +448,7 @@ def cmd_regress(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     grid = parse_weights(args.soc_weights) if args.soc_weights is not None else None
     run = _table_run(args, profile, configs, None, True, grid,
-                     load_split(profile, args.data, args.train_days, era))
+                     profile.split(args.data, args.train_days, era))
     current = baseline_document(run_document(run))
     seconds = time.perf_counter() - started
     if args.out is not None:

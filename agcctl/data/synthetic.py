@@ -43,8 +43,7 @@ from agcctl.timebase import SECONDS_PER_DAY, SECONDS_PER_HOUR, day_ticks
 
 __all__ = ["DEFAULT_SEED", "DEFAULT_START", "DEFAULT_TOML", "Events",
            "SyntheticAceParams", "default_dataset", "draw_events", "elementwise", "event_shape",
-           "generate_ace", "load_synthetic_params", "nominal_std_mw", "render_events",
-           "train_test_split"]
+           "generate_ace", "load_synthetic_params", "nominal_std_mw", "render_events"]
 
 DEFAULT_TOML = ERAS[DEFAULT_ERA].params_path
 """The default era's surrogate, ``data/synthetic-2020.toml`` (:mod:`agcctl.data.eras`)."""
@@ -426,34 +425,3 @@ def default_dataset(
     key = cache_key(dataclasses.asdict(params), float(n_days), int(seed), str(DEFAULT_START),
                     sources=(Path(__file__),))
     return cached_frame("data", key, build)
-
-
-def train_test_split(
-    frame: pd.DataFrame, train_days: float = 30
-) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Split a time-indexed frame into the first ``train_days`` days and the rest.
-
-    Args:
-        frame: Frame with a sorted DatetimeIndex.
-        train_days: Length of the training part (days from the first timestamp).
-
-    Returns:
-        ``(train, test)``: rows before ``first + train_days`` and rows from then on.
-
-    Raises:
-        ValueError: If the index is not a sorted DatetimeIndex, or either part would be
-            empty.
-
-    """
-    if not isinstance(frame.index, pd.DatetimeIndex) or not frame.index.is_monotonic_increasing:
-        raise ValueError("frame must have a sorted DatetimeIndex")
-    if not (math.isfinite(train_days) and train_days > 0):
-        raise ValueError(f"train_days = {train_days!r}: expected a positive number")
-    cut = frame.index[0] + pd.Timedelta(days=train_days)
-    n_train = int(frame.index.searchsorted(cut, side="left"))
-    if n_train >= len(frame):
-        raise ValueError(
-            f"train_days = {train_days!r} covers the whole frame "
-            f"({frame.index[0]} … {frame.index[-1]}): nothing left to test on"
-        )
-    return frame.iloc[:n_train], frame.iloc[n_train:]

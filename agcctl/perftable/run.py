@@ -37,6 +37,7 @@ from agcctl.atomic import write_text_atomic
 from agcctl.config import Config
 from agcctl.controllers import build_controller
 from agcctl.controllers.lookup import with_lookup_gains
+from agcctl.data.ace import SplitData
 from agcctl.errors import ConfigError
 from agcctl.fsoc_file import (
     TableFile,
@@ -48,7 +49,7 @@ from agcctl.fsoc_file import (
 from agcctl.metrics import config_metrics
 from agcctl.model.loop import Plant, PlantState
 from agcctl.parallel import Executor, LocalExecutor
-from agcctl.perftable.profiles import Profile, SplitData
+from agcctl.perftable.profiles import Profile
 from agcctl.sim.simulate import simulate_fast
 from agcctl.training.gains import GainTuning, tune_gains
 from agcctl.training.train import (
