@@ -20,9 +20,15 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from agcctl.cli.options import add_ace_input, add_config, add_no_progress, command_line_era
+from agcctl.cli.options import (
+    add_ace_input,
+    add_config,
+    add_controller,
+    add_no_progress,
+    command_line_controller,
+    command_line_era,
+)
 from agcctl.config import DAYS_MAX, Config, Range, load_config, option_type
-from agcctl.controllers.registry import LAWS
 from agcctl.errors import AgcctlError, run_command
 from agcctl.timebase import SECONDS_PER_DAY, STEP_S, day_ticks
 
@@ -121,8 +127,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 def build_replay_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add the replay options to ``parser``; returns it."""
     add_config(parser, RUNTIME_CONFIG)
-    parser.add_argument("--controller", default="lookup", choices=tuple(LAWS),
-                        help="controller (default lookup)")
+    add_controller(parser)
     add_ace_input(parser, npy=True)
     parser.add_argument("--ticks", type=option_type("--ticks", REPLAY_TICKS), default=None,
                         metavar="N",
@@ -179,6 +184,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from runtime.session import EVENTS_FILE, LOG_FILE, SUMMARY_FILE, run_replay
 
     cfg, era, era_said = command_line_era(load_config(args.config), args.era, args.data)
+    choice = command_line_controller(cfg, args.controller, args.fsoc, args.gains)
     overrides = {k: v for k, v in (("speed", args.speed), ("lockstep", args.lockstep))
                  if v is not None}
     settings = dataclasses.replace(cfg.runtime, **overrides)
@@ -202,11 +208,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
         print(f"replay {cfg.name} · {args.controller} · {source} · ticks {first}–{len(w) - 1} "
               f"· {mode} · {interface}:{channel}", flush=True)
         print(f"  {era_said}", flush=True)
+        if choice.said:
+            print(f"  {choice.said}", flush=True)
         if not args.no_progress and sys.stderr.isatty():
             status_line.append(_StatusLine(first, len(w)))
 
     try:
-        summary = run_replay(cfg, args.controller, w, source, out, interface=interface,
+        summary = run_replay(choice.cfg, args.controller, w, source, out, table=choice.table,
+                             fsoc=choice.said, interface=interface,
                              channel=channel, dbc=dbc, settings=settings, resume=args.resume,
                              local_emulator=args.local_emulator, on_start=on_start,
                              on_notice=lambda text: print(text, flush=True),

@@ -53,7 +53,7 @@ EVENTS_FILE = "events.jsonl"
 RUN_FILE = "run.json"
 SUMMARY_FILE = "summary.json"
 
-RUN_IDENTITY = ("config", "controller", "data", "ticks", "ace_sha256", "dt_s", "dbc")
+RUN_IDENTITY = ("config", "controller", "fsoc", "data", "ticks", "ace_sha256", "dt_s", "dbc")
 """Keys of ``run.json`` that a resumed replay must match."""
 
 _NOT_DUE = "not measured: in lock-step no tick is due"
@@ -74,7 +74,8 @@ PAUSE_ENV = "AGCCTL_REPLAY_PAUSE_AT"
 stderr and sleeps until it is killed."""
 
 
-def run_identity(cfg: Config, controller: str, w: np.ndarray, source: str, dbc: Path) -> dict:
+def run_identity(cfg: Config, controller: str, w: np.ndarray, source: str, dbc: Path,
+                 fsoc: str = "") -> dict:
     """What a replay replays: a resumed one must have the same.
 
     Args:
@@ -83,13 +84,15 @@ def run_identity(cfg: Config, controller: str, w: np.ndarray, source: str, dbc: 
         w: ACE series.
         source: Where the ACE comes from.
         dbc: The message-set file.
+        fsoc: Which f_SoC and gains the controller runs, in words (empty: none).
 
     Returns:
         The :data:`RUN_IDENTITY` mapping (the ACE by its SHA-256).
 
     """
     data = np.ascontiguousarray(w, dtype=np.float64)
-    return {"config": cfg.name, "controller": controller, "data": source, "ticks": len(data),
+    return {"config": cfg.name, "controller": controller, "fsoc": fsoc, "data": source,
+            "ticks": len(data),
             "ace_sha256": hashlib.sha256(data.tobytes()).hexdigest(),
             "dt_s": cfg.simulation.dt_s, "dbc": str(dbc)}
 
@@ -268,7 +271,8 @@ def _remove_temporaries(out: Path) -> None:
 
 # ---------------------------------------------------------------------- the session
 def run_replay(cfg: Config, controller_name: str, w: np.ndarray, source: str, out: Path, *,
-               interface: str, channel: str, dbc: Path, settings: RuntimeConfig | None = None,
+               table: np.ndarray | None = None, fsoc: str = "", interface: str,
+               channel: str, dbc: Path, settings: RuntimeConfig | None = None,
                resume: bool = False, local_emulator: bool = False,
                on_tick: Callable[[Replay], None] | None = None,
                on_start: Callable[[Replay, int], None] | None = None,
@@ -279,10 +283,15 @@ def run_replay(cfg: Config, controller_name: str, w: np.ndarray, source: str, ou
 
     Args:
         cfg: Configuration (plant, controller, emulator for ``local_emulator``).
-        controller_name: Built-in controller name.
+        controller_name: A registered law.
         w: Uncorrected ACE per tick (MW).
         source: Where the ACE comes from (recorded in ``run.json``).
         out: Output folder.
+        table: The law's f_SoC; None means the config's own rule
+            (:func:`agcctl.controllers.build_controller`).
+        fsoc: Which f_SoC and gains it runs, in words (``agcctl replay``: the same as
+            ``agcctl simulate``); recorded in ``run.json`` (a resume must match it) and
+            ``summary.json``.
         interface: python-can interface.
         channel: CAN channel.
         dbc: Message-set DBC file.
@@ -313,8 +322,8 @@ def run_replay(cfg: Config, controller_name: str, w: np.ndarray, source: str, ou
     messages = BesMessages(dbc)
     plant = Plant.from_config(cfg)
     messages.check_covers(plant.bes)
-    controller = build_controller(cfg, controller_name)
-    identity = run_identity(cfg, controller_name, w, source, dbc)
+    controller = build_controller(cfg, controller_name, table)
+    identity = run_identity(cfg, controller_name, w, source, dbc, fsoc)
     columns = log_columns(controller)
     lock = FolderLock.acquire(out, create=not resume)
     try:
@@ -326,6 +335,8 @@ def run_replay(cfg: Config, controller_name: str, w: np.ndarray, source: str, ou
                            interface=interface, channel=channel, local_emulator=local_emulator,
                            on_tick=_tick_hooks(on_tick), on_start=on_start, link=link,
                            clock=clock, sleep=sleep)
+        if fsoc:
+            summary["fsoc"] = fsoc
         if summary["ticks"]:  # a session with nothing left to run keeps the last summary
             with atomic_path(out / SUMMARY_FILE) as tmp:
                 tmp.write_text(json_text(summary, SUMMARY_NULL_REASONS), encoding="utf-8")

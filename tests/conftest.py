@@ -149,6 +149,16 @@ def synthetic_w(n: int, seed: int = 0, scale: float = 250.0) -> np.ndarray:
     return w
 
 
+def write_ace_csv(path: Path, n: int, seed: int = 0) -> Path:
+    """``n`` ticks of :func:`synthetic_w` at 2 s from 2026-03-01 00:00 as a canonical CSV."""
+    import pandas as pd
+
+    t = pd.date_range("2026-03-01", periods=n, freq=pd.Timedelta(seconds=2))
+    pd.DataFrame({"timestamp": t.strftime("%Y-%m-%d %H:%M:%S"),
+                  "ace_mw": synthetic_w(n, seed=seed)}).to_csv(path, index=False)
+    return path
+
+
 DYNAMICS = {"none": (0.0, 0.0), "filter+lag": (20.0, 3.0)}
 """Response settings the loop-equality tests run under: (ACE filter T_f, BES lag T_b) in s."""
 

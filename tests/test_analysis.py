@@ -57,9 +57,9 @@ def test_analyze_json_plot_and_bad_input_on_the_command_line(tmp_path):
     assert report["spectral_radius"] < 1.0 and len(report["poles"]) == 6  # + RegD[k−1]
     assert sorted(p.name for p in (tmp_path / "fig").iterdir()) == ["bode.png", "nyquist.png",
                                                                     "poles.png"]
-    for args, message in ((("--controller", "mpc"), "'mpc' has no linear form"),
+    for args, message in ((("--controller", "mpc"), "unknown controller 'mpc'; expected one of"),
                           (("--soc", "1.5"), "--soc 1.5: expected"),
-                          (("--controller", "nope"), "'nope' has no linear form")):
+                          (("--controller", "nope"), "unknown controller 'nope'")):
         done = run_cli("analyze", *args, cwd=tmp_path)
         assert done.returncode == 2
         assert_one_line(done.stderr, message)

@@ -6,7 +6,7 @@ import socket
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import synthetic_w
+from conftest import write_ace_csv
 
 from agcctl.cli import main
 from agcctl.cli import table as cli_table
@@ -21,12 +21,7 @@ SIZES = "size-200mw-15min,size-400mw-15min"
 @pytest.fixture(scope="module")
 def ace_file(tmp_path_factory):
     """1.5 days of ACE-like data at 2 s from midnight: 1 training day, half a test day."""
-    n = 64_800
-    path = tmp_path_factory.mktemp("data") / "ace.csv"
-    t = pd.date_range("2026-03-01", periods=n, freq=pd.Timedelta(seconds=2))
-    pd.DataFrame({"timestamp": t.strftime("%Y-%m-%d %H:%M:%S"),
-                  "ace_mw": synthetic_w(n, seed=11)}).to_csv(path, index=False)
-    return path
+    return write_ace_csv(tmp_path_factory.mktemp("data") / "ace.csv", 64_800, seed=11)
 
 
 def small_run(ace_file, *extra):

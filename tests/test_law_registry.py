@@ -9,54 +9,26 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import numba
+import law_support
 import numpy as np
 import pytest
+from law_support import GAIN, ProportionalController
 from runtime_support import FakeClock, LoopbackBes, ace_signal, offline_replay, read_log, series
 
 from agcctl.config import BesConfig, Config
 from agcctl.controllers import build_controller
-from agcctl.controllers.base import AgcController
 from agcctl.controllers.registry import LAWS, get_law, register_law
 from agcctl.errors import AgcctlError
 from agcctl.model.loop import Plant, PlantState
-from agcctl.model.plant import clip
 from agcctl.sim.simulate import compiled, simulate, simulate_fast, simulate_reference
 from runtime.emulator import BesEmulator
 from runtime.messages import DEFAULT_DBC, BesMessages
 from runtime.session import run_replay
 
-GAIN = 0.8
-
-
-class ProportionalParams(NamedTuple):
-    gain: float
-    regd_cap_mw: float
-
-
-@numba.njit
-def proportional_law(p_ace, integral, soc, rega, p_agc, s0, s1, p, table):
-    return clip(-p.gain * p_ace, p.regd_cap_mw), s0, s1
-
-
-class ProportionalController(AgcController):
-    name = "proportional"
-    law = proportional_law
-    params_type = ProportionalParams
-
-    @classmethod
-    def from_config(cls, cfg, agc, table=None):
-        cls.refuse_table(table)
-        return cls(agc, ProportionalParams(GAIN, cfg.bes.power_mw))
-
 
 @pytest.fixture(scope="module", autouse=True)
 def registered():
-    from agcctl.controllers import registry
-    register_law(ProportionalController)
-    yield
-    del LAWS[ProportionalController.name]
-    del registry._BY_PARAMS[ProportionalParams]
+    yield from law_support.registered(ProportionalController)
 
 
 @pytest.fixture(scope="module")

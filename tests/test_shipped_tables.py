@@ -7,9 +7,10 @@ import pandas as pd
 import pytest
 from hostile_support import run_cli
 
+from agcctl.cli.options import command_line_table
 from agcctl.config import SIZE_NAMES, load_config
 from agcctl.controllers import build_controller
-from agcctl.controllers.lookup import command_line_table, shipped_table_path
+from agcctl.controllers.lookup import shipped_table_path
 from agcctl.data.eras import DEFAULT_ERA
 from agcctl.fsoc_file import check_compatible, read_table_file
 from agcctl.model.loop import Plant, PlantState
@@ -71,7 +72,7 @@ def test_a_config_without_a_shipped_table_runs_the_constant_and_says_why(tmp_pat
 @pytest.mark.parametrize("size", SIZE_NAMES)
 def test_every_size_ships_its_designed_gains_stable_in_the_2s_loop(size):
     from agcctl.analysis import fast_radius, linearize
-    from agcctl.controllers.lookup import designed_gains
+    from agcctl.cli.options import designed_gains
 
     cfg = load_config(size)
     designed, table, said = designed_gains(cfg)
@@ -83,7 +84,7 @@ def test_every_size_ships_its_designed_gains_stable_in_the_2s_loop(size):
 
 
 def test_simulate_and_analyze_run_the_designed_gains_and_say_so(tmp_path):
-    from agcctl.controllers.lookup import designed_gains
+    from agcctl.cli.options import designed_gains
 
     cfg = load_config("size-400mw-15min")
     w = write_ace(tmp_path, 6, 3000)

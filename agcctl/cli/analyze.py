@@ -10,10 +10,8 @@ import numpy as np
 
 from agcctl.analysis import LinearLoop, frequency_response, linearize, loop_report
 from agcctl.atomic import atomic_path, check_outputs, output_set
-from agcctl.cli.options import add_config, add_gains, command_line_controller
+from agcctl.cli.options import add_config, add_controller, command_line_controller
 from agcctl.config import FRACTION_RANGE, load_config, option_type
-from agcctl.controllers.registry import LAWS
-from agcctl.errors import AgcctlError
 from agcctl.json_text import json_text
 from agcctl.model.loop import Plant
 
@@ -32,11 +30,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "radius, damping, the gain and phase margins of the RegD loop broken at the BES "
         "input, and the P_ace response to a step of w. See docs/analysis.md.")
     add_config(an)
-    an.add_argument("--controller", default="lookup",
-                    help="one of: " + ", ".join(LAWS) + " (default lookup)")
-    an.add_argument("--fsoc", metavar="FILE", default=None,
-                    help="f_SoC file of the lookup controller; default: lookup.fsoc_file")
-    add_gains(an)
+    add_controller(an)
     an.add_argument("--soc", type=option_type("--soc", FRACTION_RANGE), default=0.5,
                     help="operating SoC as a fraction of E, where f_SoC is read (default 0.5)")
     an.add_argument("--json", action="store_true", help="print one JSON object instead")
@@ -48,13 +42,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 def cmd_analyze(args: argparse.Namespace) -> int:
     """Run ``agcctl analyze``."""
     cfg = load_config(args.config)
-    if args.controller not in LAWS:
-        raise AgcctlError(f"analyze: {args.controller!r} has no linear form; expected one of "
-                          f"{', '.join(LAWS)} (the MPC re-solves a QP every tick)")
     if args.plot is not None:
         check_outputs(*(args.plot / name for name in FIGURES), inputs=(args.fsoc,))
-    controller, fsoc = command_line_controller(cfg, args.controller, args.fsoc, args.gains)
-    loop = linearize(controller, Plant.from_config(cfg), args.soc)
+    choice = command_line_controller(cfg, args.controller, args.fsoc, args.gains)
+    fsoc = choice.said
+    loop = linearize(choice.build(), Plant.from_config(cfg), args.soc)
     report = {"config": cfg.name, "soc_fraction": args.soc, **({"fsoc": fsoc} if fsoc else {}),
               **loop_report(loop)}
     if args.plot is not None:

@@ -24,13 +24,11 @@ from agcctl.cli import table as cli_table
 from agcctl.cli.options import (
     add_ace_input,
     add_config,
-    add_gains,
-    add_renamed_option,
+    add_controller,
     command_line_controller,
     command_line_era,
 )
 from agcctl.config import describe_fields, load_config
-from agcctl.controllers.registry import LAWS
 from agcctl.data.ace import load_ace
 from agcctl.errors import EXIT_USAGE, exit_now_if_interrupted, run_command
 from agcctl.json_text import json_text
@@ -89,16 +87,10 @@ def build_parser() -> argparse.ArgumentParser:
         "series (parquet) and a metrics summary (JSON), and print the metrics.",
     )
     add_config(sim)
-    sim.add_argument("--controller", default="lookup",
-                     help="one of: " + ", ".join(LAWS) + " (default lookup)")
+    add_controller(sim)
     add_ace_input(sim)
     sim.add_argument("--out", metavar="DIR", type=Path, default=None,
                      help="output folder (default out/simulate-<config>-<controller>)")
-    sim.add_argument("--fsoc", metavar="FILE", default=None,
-                     help="f_SoC file of the lookup controller (.npz from agcctl train, or "
-                     ".csv); default: lookup.fsoc_file of the config")
-    add_renamed_option(sim, "--table", "--fsoc")
-    add_gains(sim)
     sim.add_argument("--reference", action="store_true",
                      help="use the tick-by-tick reference path instead of the compiled one")
     sim.set_defaults(func=cmd_simulate)
@@ -127,13 +119,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from agcctl.data.eras import law_text
 
     cfg, era, era_said = command_line_era(load_config(args.config), args.era, args.data)
-    controller, fsoc = command_line_controller(cfg, args.controller, args.fsoc, args.gains)
+    choice = command_line_controller(cfg, args.controller, args.fsoc, args.gains)
+    fsoc = choice.said
     ace = load_ace(args.data, args.split, era=era.name)
     out = args.out or Path("out") / f"simulate-{cfg.name}-{args.controller}"
     check_outputs(out / "series.parquet", out / "metrics.json",  # fail before the work
                   inputs=(args.data, args.fsoc))
     plant = Plant.from_config(cfg)
-    result = simulate(controller, ace.values, plant, PlantState.from_config(cfg),
+    result = simulate(choice.build(), ace.values, plant, PlantState.from_config(cfg),
                       fast=not args.reference)
     metrics = config_metrics(cfg, result.frame())
     summary = {"config": cfg.name, "controller": args.controller, "data": ace.source,

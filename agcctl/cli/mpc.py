@@ -13,21 +13,20 @@ from agcctl.atomic import atomic_path, check_outputs, output_set, write_text_ato
 from agcctl.cli.options import (
     add_ace_input,
     add_config,
+    add_law_table,
     add_no_progress,
     comma_list,
+    command_line_controller,
     command_line_era,
+    law_name,
 )
 from agcctl.config import load_config, option_type
-from agcctl.controllers.registry import LAWS
 from agcctl.data.ace import load_ace
 from agcctl.errors import AgcctlError
 from agcctl.json_text import json_text
 from agcctl.timebase import SECONDS_PER_DAY, day_ticks
 
-__all__ = ["BASELINES", "add_commands", "cmd_mpc"]
-
-BASELINES = tuple(LAWS)
-"""The causal controllers whose regret is reported by default."""
+__all__ = ["add_commands", "cmd_mpc", "compare_names"]
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -47,9 +46,10 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                      default=None, metavar="W_E",
                      help="w_e of J = mean P_ace^2 + w_e mean e^2 (default: from the config, "
                      "mpc.soc_weight_source)")
-    mpc.add_argument("--compare", default=",".join(BASELINES),
-                     help="causal controllers to report regret for, comma-separated, or "
-                     "'none' (default " + ",".join(BASELINES) + ")")
+    mpc.add_argument("--compare", default=None, metavar="LIST",
+                     help="causal controllers to report regret for, comma-separated "
+                     "registered laws, or 'none' (default: every registered law)")
+    add_law_table(mpc)
     mpc.add_argument("--oracle", action="store_true",
                      help="also solve the full-horizon oracle (one QP over the replayed ticks)")
     mpc.add_argument("--out", metavar="DIR", type=Path, default=None,
@@ -58,17 +58,21 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     mpc.set_defaults(func=cmd_mpc)
 
 
-def _compare_names(text: str) -> tuple[str, ...]:
-    """The controllers of ``--compare``: some of :data:`BASELINES`, or none for ``none``."""
+def compare_names(text: str | None) -> tuple[str, ...]:
+    """The controllers of ``--compare``: registered laws (None: all), or none for ``none``.
+
+    Raises:
+        OptionError: For an unknown law (:func:`agcctl.cli.options.law_name`).
+
+    """
+    from agcctl.controllers.registry import LAWS
+
+    if text is None:
+        return tuple(LAWS)
     if text.strip().lower() == "none":
         return ()
-    expected = f"some of {', '.join(BASELINES)} or none"
-    names = tuple(comma_list(text, "--compare", expected))
-    unknown = [n for n in names if n not in BASELINES]
-    if unknown:
-        raise AgcctlError(f"--compare: unknown controller(s) {', '.join(unknown)}; expected "
-                          f"{expected}")
-    return names
+    names = comma_list(text, "--compare", f"some of {', '.join(LAWS)} or none")
+    return tuple(law_name(name, "--compare") for name in names)
 
 
 def cmd_mpc(args: argparse.Namespace) -> int:
@@ -76,17 +80,23 @@ def cmd_mpc(args: argparse.Namespace) -> int:
     from agcctl.data.eras import law_text
     from agcctl.metrics import NULL_REASONS, config_metrics
     from agcctl.mpc.oracle import solve_oracle
-    from agcctl.mpc.run import REGRET_UNDEFINED, bound_warning, regrets, simulate_mpc
+    from agcctl.mpc.run import REGRET_UNDEFINED, bound_warning, rival_regrets, simulate_mpc
 
     cfg, era, era_said = command_line_era(load_config(args.config), args.era, args.data)
     out = args.out or Path("out") / f"mpc-{cfg.name}"
-    compare = _compare_names(args.compare)
+    compare = compare_names(args.compare)
+    if "lookup" not in compare and (args.fsoc is not None or args.gains != "paper"):
+        raise AgcctlError("--fsoc, --gains: for the lookup controller, which --compare leaves "
+                          "out")
+    choices = {name: command_line_controller(cfg, name, args.fsoc if name == "lookup" else None,
+                                             args.gains if name == "lookup" else "paper")
+               for name in compare}
     n = day_ticks(args.days, cfg.simulation.dt_s)
     if n < 1:
         raise AgcctlError(f"--days {args.days!r}: expected at least one tick of "
                           f"{cfg.simulation.dt_s:g} s ({cfg.simulation.dt_s / SECONDS_PER_DAY:.2g} "
                           "days)")
-    check_outputs(out / "series.parquet", out / "metrics.json", inputs=(args.data,))
+    check_outputs(out / "series.parquet", out / "metrics.json", inputs=(args.data, args.fsoc))
     ace = load_ace(args.data, args.split, era=era.name)
     progress = not args.no_progress and sys.stderr.isatty()
     run = simulate_mpc(cfg, ace.values, n, soc_weight=args.soc_weight, progress=progress)
@@ -95,7 +105,9 @@ def cmd_mpc(args: argparse.Namespace) -> int:
                "ticks": n,
                "horizon_ticks": cfg.mpc.horizon_ticks, "replan_ticks": cfg.mpc.replan_ticks,
                "soc_weight": run.soc_weight, "metrics": metrics, "mpc": run.stats.summary(),
-               "regret": regrets(cfg, ace.values, run, compare)}
+               "regret": rival_regrets(ace.values, run, {name: choice.rival for name, choice
+                                                         in choices.items()}),
+               **_fsoc(choices)}
     if args.oracle:
         oracle = solve_oracle(cfg, ace.values[:n + 1], soc_weight=run.soc_weight,
                               state=run.state)
@@ -110,12 +122,20 @@ def cmd_mpc(args: argparse.Namespace) -> int:
         write_text_atomic(stage / "metrics.json",
                           json_text(summary, {**NULL_REASONS, "regret": REGRET_UNDEFINED}))
     _print_summary(cfg.name, ace.source, ace.split, summary, era_said)
+    if "fsoc" in summary:
+        print(f"  lookup: {summary['fsoc']}")
     print(f"wrote {out / 'series.parquet'} and {out / 'metrics.json'}")
     rivals = {name: row["objective"] for name, row in summary["regret"].items()}
     warning = bound_warning(cfg, run.objective, rivals, summary["mpc"], n)
     if warning:  # said last and on stderr, so that it is not lost among the figures
         print(f"agcctl: warning: {warning}", file=sys.stderr)
     return 0
+
+
+def _fsoc(choices: dict) -> dict[str, str]:
+    """``{"fsoc": …}``: which f_SoC the compared lookup controller runs (none without it)."""
+    lookup = choices.get("lookup")
+    return {"fsoc": lookup.said} if lookup is not None and lookup.said else {}
 
 
 def _print_summary(name: str, source: str, split: str, summary: dict, era_said: str) -> None:

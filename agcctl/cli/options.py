@@ -9,19 +9,24 @@ nothing of the command modules, so the imports run one way.
 from __future__ import annotations
 
 import argparse
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from agcctl.config import DEFAULT_SIZE, SIZE_NAMES, SPLITS, Config, say_deprecated
-from agcctl.errors import ConfigError
+from agcctl.errors import ConfigError, OptionError
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from agcctl.controllers.base import AgcController
     from agcctl.data.eras import Era
 
-__all__ = ["GAINS", "add_ace_input", "add_config", "add_era", "add_gains", "add_no_progress",
+__all__ = ["GAINS", "ControllerChoice", "add_ace_input", "add_config", "add_controller",
+           "add_controller_columns", "add_era", "add_gains", "add_law_table", "add_no_progress",
            "add_pjm_dir", "add_renamed_option", "comma_list", "command_line_controller",
-           "command_line_era"]
+           "command_line_era", "command_line_table", "controller_column", "designed_gains",
+           "designed_text", "law_name"]
 
 
 def comma_list(text: str, option: str, expected: str) -> list[str]:
@@ -163,26 +168,149 @@ def add_renamed_option(parser: argparse.ArgumentParser, old: str, new: str) -> N
     parser.add_argument(old, dest=dest, action=Renamed, help=argparse.SUPPRESS)
 
 
+# ---------------------------------------------------------------------- controllers
 GAINS = ("paper", "designed")
 """Choices of ``--gains``: the config's K^D_p, K^D_I, or those designed for the 2-s loop."""
 
 
-def add_gains(parser: argparse.ArgumentParser) -> None:
-    """Add ``--gains paper|designed`` (the lookup controller's K^D_p, K^D_I and f_SoC)."""
+def _registered() -> str:
+    """The registered laws' names, comma-separated (read from the registry now)."""
+    from agcctl.controllers.registry import LAWS  # the laws: numba, slow to load
+
+    return ", ".join(LAWS)
+
+
+def law_name(text: str, option: str = "--controller") -> str:
+    """Parse a controller name: a law registered when the value is parsed.
+
+    The registry is read now, not when the parser was built, so a law that a plug-in
+    registered before the command line was parsed is accepted.
+
+    Args:
+        text: The option's value.
+        option: The option, for the message.
+
+    Returns:
+        ``text``.
+
+    Raises:
+        OptionError: ``OPTION: unknown controller 'TEXT'; expected one of lookup, lqr, pjm,
+            … (the registered laws)``.
+
+    """
+    from agcctl.controllers.registry import LAWS
+
+    if text not in LAWS:
+        raise OptionError(f"{option}: unknown controller {text!r}; expected one of "
+                          f"{_registered()} (the registered laws)")
+    return text
+
+
+def controller_column(text: str) -> tuple[str, str | None]:
+    """Parse ``NAME[=CONFIG]`` of ``agcctl table --controller``: a law and its config.
+
+    Returns:
+        ``(name, config)``; config None means the row's.
+
+    Raises:
+        OptionError: For an unknown law (:func:`law_name`) or an empty ``CONFIG``.
+
+    """
+    name, sep, config = text.partition("=")
+    law_name(name)
+    if sep and not config.strip():
+        raise OptionError(f"--controller {text!r}: expected NAME or NAME=CONFIG (a config "
+                          "file or size name)")
+    return name, config if sep else None
+
+
+def add_law_table(parser: argparse.ArgumentParser) -> None:
+    """Add ``--fsoc FILE`` and ``--gains paper|designed``: the lookup law's f_SoC and gains."""
+    parser.add_argument("--fsoc", metavar="FILE", default=None,
+                        help="f_SoC file of the lookup controller (.npz from agcctl train, or "
+                        ".csv); default: lookup.fsoc_file of the config, else the trained "
+                        "table that ships for the size")
+    add_renamed_option(parser, "--table", "--fsoc")
+    add_gains(parser, "with their trained f_SoC, ")
+
+
+def add_gains(parser: argparse.ArgumentParser, table: str = "") -> None:
+    """Add ``--gains paper|designed``: the lookup law's K^D_p, K^D_I.
+
+    Args:
+        parser: The command's parser.
+        table: What comes with the designed gains, for the help text.
+
+    """
     parser.add_argument("--gains", choices=GAINS, default="paper",
                         help="lookup controller: paper = the config's K^D_p, K^D_I (default); "
-                        "designed = the gains designed for the 2-s loop with their trained "
-                        "f_SoC, shipped per size (docs/training.md)")
+                        f"designed = the gains designed for the 2-s loop {table}shipped per "
+                        "size (docs/training.md)")
+
+
+def add_controller(parser: argparse.ArgumentParser, default: str = "lookup") -> None:
+    """Add ``--controller NAME``, ``--fsoc`` and ``--gains`` (:func:`add_law_table`).
+
+    ``NAME`` is checked against the registry when it is parsed (:func:`law_name`).
+
+    Args:
+        parser: The command's parser.
+        default: The law without the option.
+
+    """
+    parser.add_argument("--controller", metavar="NAME", type=law_name, default=default,
+                        help=f"a registered law: {_registered()} (default {default}; "
+                        "docs/controllers.md)")
+    add_law_table(parser)
+
+
+def add_controller_columns(parser: argparse.ArgumentParser) -> None:
+    """Add the repeatable ``--controller NAME[=CONFIG]`` of the performance table."""
+    parser.add_argument("--controller", metavar="NAME[=CONFIG]", type=controller_column,
+                        action="append", default=[], dest="controllers",
+                        help="add a column: the registered law NAME (" + _registered()
+                        + ") with the gains of CONFIG (a config file or size name for the "
+                        "row's plant; default the row's config); repeatable")
+
+
+@dataclass(frozen=True)
+class ControllerChoice:
+    """The controller a command line chose: its config, law, f_SoC and what it runs, in words.
+
+    Attributes:
+        cfg: The configuration it is built from (with ``--gains designed``, the designed
+            K^D_p, K^D_I).
+        name: The registered law.
+        table: Its f_SoC; None means the config's own rule (or a law without one).
+        said: Which f_SoC and gains it runs, in words; empty for a law without f_SoC.
+
+    """
+
+    cfg: Config
+    name: str
+    table: np.ndarray | None
+    said: str
+
+    def build(self) -> AgcController:
+        """Build the controller (:func:`agcctl.controllers.build_controller`)."""
+        from agcctl.controllers import build_controller
+
+        return build_controller(self.cfg, self.name, self.table)
+
+    @property
+    def rival(self) -> tuple[Config, str, np.ndarray | None]:
+        """``(cfg, name, table)``, as the MPC's regrets take it."""
+        return self.cfg, self.name, self.table
 
 
 def command_line_controller(cfg: Config, name: str, fsoc: str | None, gains: str = "paper"
-                            ) -> tuple[AgcController, str]:
-    """The controller of ``--controller NAME [--fsoc FILE] [--gains G]``, and its f_SoC in words.
+                            ) -> ControllerChoice:
+    """The controller of ``--controller NAME [--fsoc FILE] [--gains G]``.
 
-    The lookup law's f_SoC follows :func:`agcctl.controllers.lookup.command_line_table`, or
-    with ``gains = "designed"`` :func:`agcctl.controllers.lookup.designed_gains`; a file
-    given to another law is read (so a bad file is named) and then refused by
-    :func:`agcctl.controllers.build_controller`, which says the law has no table.
+    The lookup law's f_SoC follows :func:`command_line_table`, or with ``gains =
+    "designed"`` :func:`designed_gains`; a file given to another law is read (so a bad file
+    is named) and then refused by :func:`agcctl.controllers.build_controller`, which says
+    the law has no table.
 
     Args:
         cfg: Configuration.
@@ -191,24 +319,112 @@ def command_line_controller(cfg: Config, name: str, fsoc: str | None, gains: str
         gains: ``"paper"`` or ``"designed"`` (lookup only).
 
     Returns:
-        ``(controller, description)``; the description is empty for a law without f_SoC.
+        The choice; it is built here once, so that what cannot be built is refused now.
 
     Raises:
         ConfigError: For designed gains of another law, or with ``--fsoc``, or for a size
             that ships none.
+        AgcctlError: For an unknown law, or a table given to a law without one.
 
     """
-    from agcctl.controllers import build_controller  # imported here: numba, slow to load
-    from agcctl.controllers.lookup import command_line_table, designed_gains, load_table
+    from agcctl.controllers.lookup import load_table  # numba, slow to load
 
     if gains == "designed":
         if name != "lookup" or fsoc is not None:
             raise ConfigError("--gains designed: only for --controller lookup, without --fsoc "
                               "(the designed gains come with their own f_SoC)")
         designed, table, said = designed_gains(cfg)
-        return build_controller(designed, name, table), said
-    if name == "lookup":
-        table, said = command_line_table(cfg, fsoc)
-        return build_controller(cfg, name, table), said
-    table = None if fsoc is None else load_table(fsoc, cfg.lookup.bins, cfg)
-    return build_controller(cfg, name, table), ""
+        choice = ControllerChoice(designed, name, table, said)
+    elif name == "lookup":
+        choice = ControllerChoice(cfg, name, *command_line_table(cfg, fsoc))
+    else:
+        choice = ControllerChoice(cfg, name, None if fsoc is None
+                                  else load_table(fsoc, cfg.lookup.bins, cfg), "")
+    choice.build()
+    return choice
+
+
+def designed_text(cfg: Config) -> str:
+    """``gains designed for the 2-s loop, K^D_p = …, K^D_I = …/min`` of ``cfg``'s lookup law."""
+    return (f"gains designed for the 2-s loop, K^D_p = {cfg.lookup.kp:g}, K^D_I = "
+            f"{cfg.lookup.ki_per_min:g}/min")
+
+
+def designed_gains(cfg: Config) -> tuple[Config, np.ndarray, str]:
+    """The gains designed for the 2-s loop that ship for ``cfg``'s size, with their f_SoC.
+
+    ``data/fsoc/<size>-designed.npz`` is the table ``agcctl table --profile full`` trained at
+    the K^D_p and K^D_I it designed (docs/training.md); its compatibility record holds them.
+
+    Returns:
+        ``(config with those gains, f_SoC, description)``.
+
+    Raises:
+        ConfigError: If none ships for the size, or it was trained for another plant.
+
+    """
+    from agcctl.controllers.lookup import SHIPPED_FOLDER, with_lookup_gains
+    from agcctl.fsoc_file import check_compatible, read_table_file
+    from agcctl.resources import data_dir
+
+    path = data_dir() / SHIPPED_FOLDER / f"{cfg.name}-designed.npz"
+    if not path.is_file():
+        raise ConfigError(f"--gains designed: no designed gains ship for {cfg.name!r}; "
+                          "agcctl table writes them (tables/<size>-designed.npz): pass that "
+                          "file with --fsoc and its lookup.kp, lookup.ki_per_min in a config")
+    stored = read_table_file(path)
+    trained = stored.metadata.get("compatibility", {})
+    kp, ki = trained.get("lookup.kp"), trained.get("lookup.ki_per_min")
+    if not all(isinstance(v, (int, float)) for v in (kp, ki)):
+        raise ConfigError(f"{path}: no lookup.kp and lookup.ki_per_min in its metadata")
+    designed = with_lookup_gains(cfg, float(kp), float(ki))
+    check_compatible(stored, designed, path)
+    return designed, stored.f_soc, (
+        f"{designed_text(designed)}, with their trained f_SoC shipped with agcctl "
+        f"({path.name}, w_e = {stored.metadata.get('soc_weight', float('nan')):g})")
+
+
+def command_line_table(cfg: Config, fsoc: str | Path | None) -> tuple[np.ndarray | None, str]:
+    """The f_SoC the command line's lookup controller runs, and what it is, in words.
+
+    ``--fsoc FILE`` first, then ``lookup.fsoc_file``; without either, the trained table that
+    ships for the config's size (trained by ``agcctl table --profile full``), if it was
+    trained for this very plant and law; else the constant ``lookup.constant_gain``. The
+    library's :func:`agcctl.controllers.build_controller` keeps the config's own rule
+    (``lookup.fsoc_file`` or the constant).
+
+    Args:
+        cfg: Configuration.
+        fsoc: The ``--fsoc`` file, or None.
+
+    Returns:
+        ``(table, description)``; table None means the config's own rule.
+
+    Raises:
+        ConfigError: If ``fsoc`` cannot be used (see
+            :func:`agcctl.controllers.lookup.load_table`).
+
+    """
+    from agcctl.controllers.lookup import load_table, shipped_table_path
+    from agcctl.fsoc_file import check_compatible, read_table_file
+    from agcctl.timebase import SECONDS_PER_DAY
+
+    if fsoc is not None:
+        return load_table(fsoc, cfg.lookup.bins, cfg), f"f_SoC from {fsoc}"
+    if cfg.lookup.fsoc_file:
+        return None, f"f_SoC from lookup.fsoc_file = {cfg.lookup.fsoc_file}"
+    constant = f"constant f_SoC = lookup.constant_gain = {cfg.lookup.constant_gain:g} MW/MWh"
+    path = shipped_table_path(cfg)
+    if not path.is_file():
+        return None, f"{constant} (no trained table ships for {cfg.name!r})"
+    stored = read_table_file(path)
+    try:
+        check_compatible(stored, cfg, path)
+    except ConfigError:
+        return None, (f"{constant} (the table shipped for {cfg.name!r} was trained for "
+                      "another plant or law)")
+    meta = stored.metadata or {}
+    days = meta.get("data", {}).get("ticks", 0) * cfg.simulation.dt_s / SECONDS_PER_DAY
+    return stored.f_soc, (f"trained f_SoC shipped with agcctl ({path.name}: "
+                          f"{days:g} training days of {meta.get('data', {}).get('source', '?')},"
+                          f" w_e = {meta.get('soc_weight', float('nan')):g})")

@@ -18,11 +18,15 @@ from pathlib import Path
 from agcctl.atomic import check_output, check_outputs, output_set, write_text_atomic
 from agcctl.cli.options import (
     add_config,
+    add_controller_columns,
     add_era,
+    add_gains,
     add_no_progress,
     add_pjm_dir,
     comma_list,
     command_line_era,
+    designed_gains,
+    designed_text,
 )
 from agcctl.config import DAYS, DAYS_MAX, SIZE_NAMES, Config, Range, load_config, option_type
 from agcctl.data.ace import SplitData, load_real_splits, load_training
@@ -139,6 +143,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     help="ticks between window starts (default training.stride)")
     tr.add_argument("--out", metavar="FILE", type=Path, default=None,
                     help="table file, ending in .npz (default out/tables/<config>.npz)")
+    add_gains(tr, "(the f_SoC is trained at them), ")
     _add_execution(tr)
     tr.set_defaults(func=cmd_train)
 
@@ -158,6 +163,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     tb.add_argument("--no-designed", action="store_true",
                     help="leave out the columns of the controllers designed for the 2-s loop "
                     "(lqr_designed, proposed_designed; docs/training.md)")
+    add_controller_columns(tb)
     tb.add_argument("--cache", metavar="DIR", type=Path, default=None,
                     help=f"cache of tuning results and tables (default {default_cache_dir()})")
     tb.add_argument("--no-cache", action="store_true", help="recompute everything")
@@ -199,6 +205,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     help="write the recomputed table as the new baseline instead of comparing")
     rg.add_argument("--out", metavar="FILE", type=Path, default=None,
                     help="also write the recomputed document here (for inspection)")
+    add_controller_columns(rg)
     _add_execution(rg)
     rg.set_defaults(func=cmd_regress)
 
@@ -229,6 +236,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     """Run ``agcctl train``."""
     _check_scheduler(args)
     cfg, era, era_said = command_line_era(load_config(args.config), args.era, args.data)
+    if args.gains == "designed":
+        cfg = designed_gains(cfg)[0]
     grid = parse_weights(args.soc_weights) if args.soc_weights is not None else None
     out = args.out or Path("out") / "tables" / f"{cfg.name}.npz"
     check_table_path(out)
@@ -261,6 +270,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     print(f"{cfg.name} · {series.source} [{series.split}, {w.size:,} ticks] · "
           f"w_e = {meta['soc_weight']:g} · T = {cfg.training.window_ticks} ticks")
     print(f"  {era_said}")
+    if args.gains == "designed":
+        print(f"  {designed_text(cfg)}")
     print(f"  {meta['windows']:,} windows (stride {meta['training']['stride']}), "
           f"{evaluations_per_window(search):g} window simulations each, {seconds:.1f} s "
           f"({meta['windows'] / seconds:,.0f} windows/s on {executor.workers} worker(s))")
@@ -307,7 +318,8 @@ def _table_run(args: argparse.Namespace, profile: Profile, configs: list[Config]
             window_starts(data.train.values.size, cfg.training.window_ticks, 1)
         return run_table(configs, data, profile, cache_dir=cache_dir, executor=executor,
                          tune=tune, grid=grid, extra_columns=extra_columns,
-                         progress=progress_enabled(not args.no_progress), design=design)
+                         progress=progress_enabled(not args.no_progress), design=design,
+                         controllers=args.controllers)
 
 
 def _table_data(args: argparse.Namespace, profile: Profile, era: str
@@ -392,7 +404,8 @@ def _report_table(args: argparse.Namespace, run: TableRun, trace_cfg: Config, ou
         figures = [plot_trace(trace_size.cfg, trace_size.table.f_soc,
                               run.data.test.pieces()[0], args.trace_day, stage / "trace.png"),
                    plot_fsoc(run.sizes, stage / "fsoc.png")]
-        figures += [plot_pareto(s.cfg, s.tuning, stage / f"pareto-{s.cfg.name}.png")
+        figures += [plot_pareto(s.cfg, s.tuning, stage / f"pareto-{s.cfg.name}.png",
+                                s.column_training)
                     for s in run.sizes if s.tuning is not None]
         if "mpc" in run.sizes[0].metrics:
             figures.append(plot_regret(run.sizes, stage / "regret.png"))

@@ -17,10 +17,8 @@ from agcctl.fsoc_file import check_compatible, check_gains, read_table_file
 from agcctl.model.agc import AgcParams, integral_gain
 from agcctl.model.plant import JIT, clip
 from agcctl.resources import data_dir
-from agcctl.timebase import SECONDS_PER_DAY
 
-__all__ = ["LookupController", "LookupParams", "SHIPPED_FOLDER", "command_line_table",
-           "designed_gains", "load_table", "with_lookup_gains",
+__all__ = ["LookupController", "LookupParams", "SHIPPED_FOLDER", "load_table", "with_lookup_gains",
            "lookup_law", "lookup_params", "lookup_regd", "shipped_table_path", "soc_bin"]
 
 
@@ -98,78 +96,6 @@ def with_lookup_gains(cfg: Config, kp: float, ki_per_min: float) -> Config:
 
     return dataclasses.replace(cfg, lookup=dataclasses.replace(cfg.lookup, kp=kp,
                                                                 ki_per_min=ki_per_min))
-
-
-def designed_gains(cfg: Config) -> tuple[Config, np.ndarray, str]:
-    """The gains designed for the 2-s loop that ship for ``cfg``'s size, with their f_SoC.
-
-    ``data/fsoc/<size>-designed.npz`` is the table ``agcctl table --profile full`` trained at
-    the K^D_p and K^D_I it designed (docs/training.md); its compatibility record holds them.
-
-    Returns:
-        ``(config with those gains, f_SoC, description)``.
-
-    Raises:
-        ConfigError: If none ships for the size, or it was trained for another plant.
-
-    """
-    path = data_dir() / SHIPPED_FOLDER / f"{cfg.name}-designed.npz"
-    if not path.is_file():
-        raise ConfigError(f"--gains designed: no designed gains ship for {cfg.name!r}; "
-                          "agcctl table writes them (tables/<size>-designed.npz): pass that "
-                          "file with --fsoc and its lookup.kp, lookup.ki_per_min in a config")
-    stored = read_table_file(path)
-    trained = stored.metadata.get("compatibility", {})
-    kp, ki = trained.get("lookup.kp"), trained.get("lookup.ki_per_min")
-    if not all(isinstance(v, (int, float)) for v in (kp, ki)):
-        raise ConfigError(f"{path}: no lookup.kp and lookup.ki_per_min in its metadata")
-    designed = with_lookup_gains(cfg, float(kp), float(ki))
-    check_compatible(stored, designed, path)
-    return designed, stored.f_soc, (
-        f"gains designed for the 2-s loop, K^D_p = {kp:g}, K^D_I = {ki:g}/min, with their "
-        f"trained f_SoC shipped with agcctl ({path.name}, w_e = "
-        f"{stored.metadata.get('soc_weight', float('nan')):g})")
-
-
-def command_line_table(cfg: Config, fsoc: str | Path | None) -> tuple[np.ndarray | None, str]:
-    """The f_SoC the command line's lookup controller runs, and what it is, in words.
-
-    ``--fsoc FILE`` first, then ``lookup.fsoc_file``; without either, the trained table that
-    ships for the config's size (trained by ``agcctl table --profile full``), if it was
-    trained for this very plant and law; else the constant ``lookup.constant_gain``. The
-    library's :func:`agcctl.controllers.build_controller` keeps the config's own rule
-    (``lookup.fsoc_file`` or the constant).
-
-    Args:
-        cfg: Configuration.
-        fsoc: The ``--fsoc`` file, or None.
-
-    Returns:
-        ``(table, description)``; table None means the config's own rule.
-
-    Raises:
-        ConfigError: If ``fsoc`` cannot be used (see :func:`load_table`).
-
-    """
-    if fsoc is not None:
-        return load_table(fsoc, cfg.lookup.bins, cfg), f"f_SoC from {fsoc}"
-    if cfg.lookup.fsoc_file:
-        return None, f"f_SoC from lookup.fsoc_file = {cfg.lookup.fsoc_file}"
-    constant = f"constant f_SoC = lookup.constant_gain = {cfg.lookup.constant_gain:g} MW/MWh"
-    path = shipped_table_path(cfg)
-    if not path.is_file():
-        return None, f"{constant} (no trained table ships for {cfg.name!r})"
-    stored = read_table_file(path)
-    try:
-        check_compatible(stored, cfg, path)
-    except ConfigError:
-        return None, (f"{constant} (the table shipped for {cfg.name!r} was trained for "
-                      "another plant or law)")
-    meta = stored.metadata or {}
-    days = meta.get("data", {}).get("ticks", 0) * cfg.simulation.dt_s / SECONDS_PER_DAY
-    return stored.f_soc, (f"trained f_SoC shipped with agcctl ({path.name}: "
-                          f"{days:g} training days of {meta.get('data', {}).get('source', '?')},"
-                          f" w_e = {meta.get('soc_weight', float('nan')):g})")
 
 
 @numba.njit(**JIT)

@@ -5,6 +5,9 @@
   three controllers over one test day (paper Fig. 5);
 - the w_e tuning grid in the (mean P_ace², mean e²) plane with its Pareto front, per size;
 - with the MPC column, the regret of each controller per size.
+
+Added columns (``agcctl table --controller``) appear in the Pareto plots and the regret
+bars under their column names.
 """
 
 from __future__ import annotations
@@ -127,8 +130,21 @@ def plot_trace(cfg: Config, f_soc: np.ndarray, w_test: np.ndarray, day: int,
     return _save(fig, path)
 
 
-def plot_pareto(cfg: Config, tuning: TuningResult, path: Path) -> Path:
-    """The tuning grid in the (mean P_ace², mean e²) plane, its Pareto front and the choice."""
+def plot_pareto(cfg: Config, tuning: TuningResult, path: Path,
+                columns: dict[str, tuple[float, float]] | None = None) -> Path:
+    """The tuning grid in the (mean P_ace², mean e²) plane, its Pareto front and the choice.
+
+    Args:
+        cfg: The size's configuration.
+        tuning: The w_e search (its points and the PJM and LQR references).
+        path: The PNG file.
+        columns: Further controllers' (mean P_ace², mean e²) on the same training data,
+            by table column (``agcctl table --controller``).
+
+    Returns:
+        ``path``.
+
+    """
     fig, ax = plt.subplots(figsize=(6, 4.5))
     ace2 = np.array([p.ace2_mean for p in tuning.points]) * 1e-3
     e2 = np.array([p.e2_mean for p in tuning.points])
@@ -142,8 +158,10 @@ def plot_pareto(cfg: Config, tuning: TuningResult, path: Path) -> Path:
     chosen = [p.soc_weight for p in tuning.points].index(tuning.chosen)
     ax.plot(ace2[chosen], e2[chosen], "*", color="C3", ms=12,
             label=f"chosen w_e = {tuning.chosen:g}")
-    for i, (name, (a, e)) in enumerate(tuning.references.items()):
-        ax.plot(a * 1e-3, e, "s", color=f"C{i + 1}", ms=6, label=f"{LABELS[name]} (training)")
+    others = {**tuning.references, **(columns or {})}
+    for i, (name, (a, e)) in enumerate(others.items()):
+        ax.plot(a * 1e-3, e, "s" if name in LABELS else "D", color=f"C{i + 1}", ms=6,
+                label=f"{LABELS.get(name, name)} (training)")
     ax.set_xlabel("mean ACE² (10³ MW²), training data")
     ax.set_ylabel("mean e² (MWh²), training data")
     ax.set_title(f"w_e tuning, {cfg.bes.power_mw:g} MW / {cfg.bes.duration_min:g} min")
@@ -156,11 +174,13 @@ def plot_regret(sizes: list[SizeResult], path: Path) -> Path:
     """Regret (J − J_mpc)/J_mpc of each controller per size, on the MPC's ticks (bars)."""
     fig, ax = plt.subplots(figsize=(8, 4.2))
     x = np.arange(len(sizes))
-    compared = [c for c in LABELS if all(f"regret_{c}" in s.metrics["mpc"] for s in sizes)]
+    compared = [c for c in sizes[0].metrics
+                if all(f"regret_{c}" in s.metrics["mpc"] for s in sizes)]
     width = 0.8 / len(compared)
     for i, column in enumerate(compared):
         values = [100.0 * s.metrics["mpc"][f"regret_{column}"] for s in sizes]
-        ax.bar(x + (i - (len(compared) - 1) / 2) * width, values, width, label=LABELS[column])
+        ax.bar(x + (i - (len(compared) - 1) / 2) * width, values, width,
+               label=LABELS.get(column, column))
     ax.set_xticks(x, [f"{s.cfg.bes.power_mw:g} MW/{s.cfg.bes.duration_min:g} min"
                       for s in sizes], fontsize=8)
     ax.set_ylabel("regret (J − J_mpc)/J_mpc, %")

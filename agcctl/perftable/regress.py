@@ -17,8 +17,9 @@ from agcctl.data.eras import DEFAULT_ERA
 from agcctl.errors import AgcctlError
 from agcctl.resources import data_dir
 
-__all__ = ["ATOL", "BASELINE_DIR", "BASELINE_KEYS", "DEFAULT_RTOL", "Drift", "ROW_KEYS",
-           "SUMMARIZED_LIST", "baseline_document", "baseline_path", "compare", "load_baseline"]
+__all__ = ["ATOL", "BASELINE_DIR", "BASELINE_KEYS", "DEFAULT_RTOL", "Drift", "OPTIONAL_ROW_KEYS",
+           "ROW_KEYS", "SUMMARIZED_LIST", "baseline_document", "baseline_path", "compare",
+           "load_baseline"]
 
 DEFAULT_RTOL = 1e-9
 """Default relative tolerance on every number.
@@ -38,6 +39,11 @@ BASELINE_DIR = data_dir() / "baseline"
 ROW_KEYS = ("size", "label", "soc_weight", "window_ticks", "metrics", "f_soc", "thin_bins",
             "tuning")
 """Row entries the baseline keeps (the paper's values and derived percentages are not)."""
+
+OPTIONAL_ROW_KEYS = ("columns",)
+"""Row entries the baseline keeps where the run has them: the added columns' laws and
+configs (``agcctl table|regress --controller``), so that a baseline with them drifts from a
+run without them."""
 
 BASELINE_KEYS = {"profile": (str, "a string, the profile"),
                  "data": (dict, "an object, the data of each split"),
@@ -65,7 +71,8 @@ def baseline_document(document: dict[str, Any]) -> dict[str, Any]:
         "data": {split: {k: v for k, v in info.items()
                          if k in ("source", "ticks", "fingerprint", "start")}
                  for split, info in document["data"].items()},
-        "rows": [{k: row[k] for k in ROW_KEYS} for row in document["rows"]],
+        "rows": [{k: row[k] for k in ROW_KEYS + OPTIONAL_ROW_KEYS if k in row}
+                 for row in document["rows"]],
     }
 
 

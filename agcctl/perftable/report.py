@@ -69,12 +69,14 @@ def table_rows(run: TableRun) -> list[dict[str, Any]]:
             **({} if size.designed is None else {
                 "designed": size.designed.to_dict(),
                 "designed_f_soc": [float(v) for v in size.designed_table.f_soc]}),
+            **({"columns": {c.column: c.describe(cfg) for c in run.controllers}}
+               if run.controllers else {}),
         })
     return rows
 
 
 def columns(rows: list[dict[str, Any]]) -> list[str]:
-    """Table columns: the built-in ones, then any extra ones, in first-seen order."""
+    """Table columns: the built-in ones, then the designed, added and extra ones, in order."""
     names = list(BUILTIN_COLUMNS)
     for row in rows:
         names += [c for c in row["metrics"] if c not in names]

@@ -12,7 +12,9 @@ simulator's own loop, :mod:`agcctl.lqr_design`) and ``proposed_designed`` (K^D_p
 chosen together under a bound on the tick-rate poles, :mod:`agcctl.training.gains`, with a
 table trained at those gains).
 
-Further columns (e.g. a hindsight MPC bound) plug in as :data:`ColumnFn` callables; they
+Columns of further registered laws, each with a config of its own, come as ``(name,
+config)`` pairs (:mod:`agcctl.perftable.columns`). Further columns (e.g. a hindsight MPC
+bound) plug in as :data:`ColumnFn` callables; they
 run once every size is trained, the sizes side by side (local processes, or the workers of
 a Dask cluster). On a cluster the sizes are also trained side by side, so that the windows
 of all of them keep the workers busy. Each size's numbers are computed the same way in
@@ -49,6 +51,14 @@ from agcctl.fsoc_file import (
 from agcctl.metrics import config_metrics
 from agcctl.model.loop import Plant, PlantState
 from agcctl.parallel import Executor, LocalExecutor
+from agcctl.perftable.columns import (
+    ColumnSpec,
+    ControllerColumn,
+    Rival,
+    check_same_plant,
+    column_rival,
+    controller_columns,
+)
 from agcctl.perftable.profiles import Profile
 from agcctl.sim.simulate import simulate_fast
 from agcctl.training.gains import GainTuning, tune_gains
@@ -59,15 +69,11 @@ from agcctl.training.train import (
     train,
     training_settings,
 )
-from agcctl.training.tuning import TuningResult, check_grid, tune_soc_weight
+from agcctl.training.tuning import TuningResult, check_grid, loop_indices, tune_soc_weight
 
 __all__ = ["BUILTIN_COLUMNS", "ColumnFn", "Rival", "SizeResult", "TableCache", "TableRun",
            "default_cache_dir", "designed_configs", "rivals", "run_column", "run_size",
            "run_table", "test_metrics"]
-
-Rival = tuple[Config, str, "np.ndarray | None"]
-"""A causal controller of a table row: its configuration, controller name and f_SoC table
-(None for a controller without one)."""
 
 ColumnFn = Callable[[Config, np.ndarray, float, np.ndarray, Mapping[str, Rival]],
                     Mapping[str, float]]
@@ -102,6 +108,10 @@ class SizeResult:
         seconds: Wall time spent on this size.
         designed: The search of the designed gains (None without the designed columns).
         designed_table: The f_SoC table trained at the designed gains.
+        columns: The added columns' controllers (:mod:`agcctl.perftable.columns`) by
+            column name.
+        column_training: Their mean P_ace² and mean e² on the training data (for the Pareto
+            figure), where w_e was tuned.
 
     """
 
@@ -114,15 +124,18 @@ class SizeResult:
     seconds: float
     designed: GainTuning | None = None
     designed_table: TableFile | None = None
+    columns: dict[str, Rival] = field(default_factory=dict)
+    column_training: dict[str, tuple[float, float]] = field(default_factory=dict)
 
 
 @dataclass
 class TableRun:
-    """A complete table run: profile, data and one result per size."""
+    """A complete table run: profile, data, one result per size and the added columns."""
 
     profile: Profile
     data: SplitData
     sizes: list[SizeResult] = field(default_factory=list)
+    controllers: list[ControllerColumn] = field(default_factory=list)
 
     def data_summary(self) -> dict:
         """Source, start, ticks and fingerprint of both splits (JSON-ready)."""
@@ -225,7 +238,7 @@ def designed_configs(cfg: Config, gains: GainTuning) -> tuple[Config, Config]:
 def rivals(size: SizeResult) -> dict[str, Rival]:
     """The causal columns of a size by table column name, as :data:`Rival` entries.
 
-    The built-in columns, and the designed ones where the size has them.
+    The built-in columns, the designed ones where the size has them, and the added ones.
     """
     out: dict[str, Rival] = {
         column: (size.cfg, controller, size.table.f_soc if controller == "lookup" else None)
@@ -234,6 +247,7 @@ def rivals(size: SizeResult) -> dict[str, Rival]:
         lqr, designed = designed_configs(size.cfg, size.designed)
         out["lqr_designed"] = (lqr, "lqr", None)
         out["proposed_designed"] = (designed, "lookup", size.designed_table.f_soc)
+    out.update(size.columns)
     return out
 
 
@@ -265,7 +279,8 @@ def _designed(cfg: Config, data: SplitData, profile: Profile, cache: TableCache,
 
 def run_size(cfg: Config, data: SplitData, profile: Profile, cache: TableCache,
              executor: Executor, *, tune: bool = True, grid: Sequence[float] | None = None,
-             progress: bool = False, design: bool = False) -> SizeResult:
+             progress: bool = False, design: bool = False,
+             controllers: Sequence[ControllerColumn] = ()) -> SizeResult:
     """Tune w_e, train the table and evaluate the controllers' columns for one storage size.
 
     Args:
@@ -279,6 +294,7 @@ def run_size(cfg: Config, data: SplitData, profile: Profile, cache: TableCache,
         progress: Show progress bars.
         design: Add the columns of the controllers designed for the 2-s loop
             (``lqr_designed``, ``proposed_designed``).
+        controllers: Added columns (:func:`agcctl.perftable.columns.column_rival`).
 
     Returns:
         The size's row of the table (without the extra columns of :func:`run_table`).
@@ -308,15 +324,22 @@ def run_size(cfg: Config, data: SplitData, profile: Profile, cache: TableCache,
         gains, designed_table, designed_metrics = _designed(cfg, data, profile, cache,
                                                             executor, grid, progress)
         metrics.update(designed_metrics)
+    columns = {c.column: column_rival(c, cfg, table) for c in controllers}
+    for column, (column_cfg, law, column_table) in columns.items():
+        metrics[column] = test_metrics(column_cfg, test_pieces, law, column_table)
+    training = {} if tuning is None else {
+        column: loop_indices(column_cfg, w_train, law, column_table)
+        for column, (column_cfg, law, column_table) in columns.items()}
     return SizeResult(cfg, float(soc_weight), tuning, table, metrics, cached,
-                      time.perf_counter() - started, gains, designed_table)
+                      time.perf_counter() - started, gains, designed_table, columns, training)
 
 
 def run_table(configs: Sequence[Config], data: SplitData, profile: Profile, *,
               cache_dir: str | Path | None = None, executor: Executor | None = None,
               tune: bool = True, grid: Sequence[float] | None = None,
               extra_columns: Mapping[str, ColumnFn] | None = None,
-              progress: bool = False, design: bool = False) -> TableRun:
+              progress: bool = False, design: bool = False,
+              controllers: Sequence[ColumnSpec] = ()) -> TableRun:
     """Run :func:`run_size` for every configuration, then the extra columns of all sizes.
 
     Args:
@@ -331,20 +354,31 @@ def run_table(configs: Sequence[Config], data: SplitData, profile: Profile, *,
         extra_columns: Further columns by name (see :data:`ColumnFn`).
         progress: Show progress bars.
         design: Add the designed columns (``lqr_designed``, ``proposed_designed``).
+        controllers: Further controllers as columns, ``(law name, config)`` pairs
+            (:mod:`agcctl.perftable.columns`): each a causal column with its test metrics,
+            its point in the Pareto figure and, with an MPC column, its regret.
 
     Returns:
         The run with one :class:`SizeResult` per configuration.
 
+    Raises:
+        AgcctlError: Before any work, for an unknown law, a config that cannot be loaded,
+            a column name taken twice, or a column's config for another plant than a row's.
+
     """
+    added = controller_columns(controllers)
+    for cfg in configs:
+        for column in added:
+            check_same_plant(cfg, column)
     executor = executor or LocalExecutor()
     cache = TableCache(cache_dir)
 
     def size(cfg: Config) -> SizeResult:
         return run_size(cfg, data, profile, cache, executor, tune=tune, grid=grid,
-                        progress=progress, design=design)
+                        progress=progress, design=design, controllers=added)
 
     run = TableRun(profile, data, _side_by_side(size, configs) if executor.remote
-                   else [size(cfg) for cfg in configs])
+                   else [size(cfg) for cfg in configs], added)
     for column, fn in (extra_columns or {}).items():
         results = run_column(fn, run.sizes, data.test.pieces()[0], executor, progress, column)
         for size_result, metrics in zip(run.sizes, results, strict=True):
