@@ -195,6 +195,18 @@ def test_the_mpc_regret_of_lookup_runs_the_shipped_fsoc_and_says_so(tmp_path, ca
     assert "which --compare leaves out" in one_error_line(capsys)
 
 
+def test_train_takes_the_designed_gains(ace_file, tmp_path, capsys):
+    out = tmp_path / "designed.npz"
+    assert main(["train", "--config", SIZE, "--gains", "designed", "--data", str(ace_file),
+                 "--train-days", "1", "--stride", "60", "--soc-weight", "100", "--out",
+                 str(out), "--no-progress"]) == 0
+    designed, _, _ = designed_gains(load_config(SIZE))
+    assert "  gains designed for the 2-s loop, K^D_p = " in capsys.readouterr().out
+    trained = read_table_file(out).metadata["compatibility"]
+    assert (trained["lookup.kp"], trained["lookup.ki_per_min"]) == (designed.lookup.kp,
+                                                                    designed.lookup.ki_per_min)
+
+
 # ---------------------------------------------------------------------- columns of your own
 def small_table(ace_file, *extra):
     return ["--profile", "quick", "--data", str(ace_file), "--train-days", "1",
@@ -214,10 +226,10 @@ def test_table_columns_of_registered_laws_with_their_configs(ace_file, gentle, t
     assert row["columns"] == {"pgain": {"controller": "pgain", "config": SIZE},
                               "pgain-gentle": {"controller": "pgain", "config": "gentle"}}
     # each column is its own gain set, run on the row's test split from its initial state
-    from agcctl.perftable.profiles import PROFILES, load_split
+    from agcctl.perftable.profiles import PROFILES
     from agcctl.perftable.run import test_metrics
 
-    pieces = load_split(PROFILES["quick"], ace_file, 1.0).test.pieces()
+    pieces = PROFILES["quick"].split(ace_file, 1.0).test.pieces()
     assert row["metrics"]["pgain"] == test_metrics(load_config(SIZE), pieces, "pgain")
     assert row["metrics"]["pgain-gentle"] == test_metrics(load_config(gentle), pieces, "pgain")
     assert row["metrics"]["pgain"] != row["metrics"]["pgain-gentle"]
@@ -245,7 +257,13 @@ def test_regress_keeps_the_columns_of_a_users_nightly(ace_file, gentle, tmp_path
     assert main([*common, *columns]) == 0
     assert "no drift" in capsys.readouterr().out
     assert main(common) == 1  # the same run without the user's column is a drift
-    assert "pgain-gentle" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "pgain-gentle" in text and "agcctl regress --profile quick --update-baseline" in text
+    changed = tmp_path / "v2" / "gentle.toml"  # the same column, other gains
+    changed.parent.mkdir()
+    changed.write_text(gentle.read_text().replace("kp = 0.25", "kp = 0.3"))
+    assert main([*common, "--controller", f"pgain={changed}"]) == 1
+    assert "metrics.pgain-gentle" in capsys.readouterr().out
 
 
 def test_a_column_config_for_another_plant_is_refused_before_the_work(ace_file, tmp_path,
@@ -265,11 +283,11 @@ def test_a_column_config_for_another_plant_is_refused_before_the_work(ace_file, 
 
 def test_the_python_api_takes_the_same_name_config_pairs(ace_file, gentle):
     from agcctl.perftable.mpc_column import MpcColumn
-    from agcctl.perftable.profiles import PROFILES, load_split
+    from agcctl.perftable.profiles import PROFILES
     from agcctl.perftable.report import columns, regret_columns, table_rows
     from agcctl.perftable.run import run_table
 
-    data = load_split(PROFILES["quick"], ace_file, 1.0)
+    data = PROFILES["quick"].split(ace_file, 1.0)
     run = run_table([load_config(SIZE)], data, PROFILES["quick"], tune=False,
                     controllers=[("pgain", None), ("pgain", load_config(gentle))],
                     extra_columns={"mpc": MpcColumn(days=0.002)})

@@ -479,6 +479,8 @@ def cmd_regress(args: argparse.Namespace) -> int:
           f"(rtol {args.rtol:g}):")
     for drift in drifts:
         print(f"  {drift}")
+    columns = "".join(f" --controller {name}" + ("" if config is None else f"={config}")
+                      for name, config in args.controllers)
     print("if the change is intended, regenerate the baseline with: agcctl regress "
-          f"--profile {profile.name} --update-baseline")
+          f"--profile {profile.name}{columns} --update-baseline")
     return EXIT_DRIFT

@@ -53,9 +53,9 @@ class MpcColumn:
         Returns:
             The metrics of :func:`agcctl.mpc.run.mpc_table_column`, the causal controllers
             named by their table column (``regret_proposed``, ``regret_lqr``,
-            ``regret_pjm``, the designed columns' where the row has them, and
-            ``objective_…``). ``f_soc`` is the Proposed column's table, already in
-            ``rivals``.
+            ``regret_pjm``, the designed columns' where the row has them, those of
+            ``run_table(controllers=…)``, and ``objective_…``). ``f_soc`` is the Proposed
+            column's table, already in ``rivals``.
         """
         from agcctl.mpc.run import mpc_table_column  # cvxpy/OSQP only when asked for
 
