@@ -1,4 +1,9 @@
-"""PJM regulation performance score of the BES following RegD (PJM Manual 12).
+"""PJM regulation performance score of the BES following RegD.
+
+Each rule below, its source (Manual 12's wording as public scoring code quotes it, public
+code, or agcctl's own choice) and how it differs from GMLC's ``perf_score`` and the
+University of Michigan scorer are tabled in docs/metrics.md ("Rules and where the scorers
+differ"), each difference shown by a case in ``tests/test_pjm_score_peers.py``.
 
 The score compares the normalized RegD signal ``s = regd / C_d`` with the normalized
 BES response ``r[k] = pe[k + 1] / C_d`` (``pe[k + 1]`` is the response to ``regd[k]``,
