@@ -1,4 +1,4 @@
-"""The hindsight MPC behind the common controller protocol.
+"""The MPC behind the common controller protocol: a hindsight reference, or deployable.
 
 Driving it::
 
@@ -7,9 +7,12 @@ Driving it::
     result = simulate_reference(mpc, w[:n], plant, state)   # n ≤ len(w) − N
 
 Each ``step(obs)`` is one tick: the controller counts ticks itself (from the ``tick`` of
-:meth:`MpcController.reset`, 0 by default) and checks that the observation matches
-``w[tick]`` (``obs.p_ace − obs.pg − obs.pe``), so a forecast that is not aligned with the
-loop is an error, not a silent wrong answer. The observation must carry ``pg`` and ``pe``.
+:meth:`MpcController.reset`, 0 by default) and hands the measured uncorrected ACE
+(``obs.p_ace − obs.pg − obs.pe``) to the forecast. The hindsight forecast checks that it
+matches ``w[tick]``, so a forecast that is not aligned with the loop is an error, not a
+silent wrong answer; a causal forecast (:class:`~agcctl.mpc.forecast.PersistenceForecast`,
+:class:`~agcctl.mpc.forecast.ArForecast`) learns from it, and the MPC then reads nothing
+of the future. The observation must carry ``pg`` and ``pe``.
 
 RegA is the shared path (it runs a :class:`~agcctl.controllers.PjmController` alongside,
 whose RegD is the fallback). Every ``replan_ticks`` ticks the controller solves the model
@@ -33,7 +36,7 @@ from agcctl.config import Config
 from agcctl.controllers import Observation, PjmController
 from agcctl.errors import AgcctlError
 from agcctl.model.loop import Plant, settle
-from agcctl.mpc.forecast import HindsightForecast
+from agcctl.mpc.forecast import Forecast
 from agcctl.mpc.model import MpcModel, Prediction
 from agcctl.mpc.qp import (
     NON_FINITE_STATUS,
@@ -45,11 +48,8 @@ from agcctl.mpc.qp import (
 )
 from agcctl.mpc.rollout import ClipPattern
 
-__all__ = ["ALIGNMENT_TOL_MW", "CLIP_SETTLED_MW", "COST_SETTLED_RTOL", "MAX_EVENTS",
+__all__ = ["CLIP_SETTLED_MW", "COST_SETTLED_RTOL", "MAX_EVENTS",
            "MpcController", "MpcStats", "osqp_settings", "soc_weight_of"]
-
-ALIGNMENT_TOL_MW = 1e-6
-"""Largest |w[k] − (P_ace − Pg − Pe)| (MW, plus 1e-12 relative) accepted as the same tick."""
 
 CLIP_SETTLED_MW = 0.01
 """A clip pattern that moves by less than this (MW) between passes counts as settled."""
@@ -159,11 +159,14 @@ class MpcStats:
 
 
 class MpcController:
-    """Receding-horizon MPC that knows the future uncorrected ACE exactly (a reference).
+    """Receding-horizon MPC on a forecast of the uncorrected ACE.
+
+    With :class:`~agcctl.mpc.forecast.HindsightForecast` it knows the future exactly (the
+    reference); with a causal forecast it is a controller that can be deployed.
 
     Args:
         cfg: Configuration (plant, ``[mpc]`` settings, PJM fallback).
-        forecast: The uncorrected ACE of the whole run.
+        forecast: The uncorrected ACE of the whole run, or a causal forecast of it.
         soc_weight: w_e; None means :func:`soc_weight_of` ``(cfg)``.
         initial_regd: RegD (MW) over the first horizon to take the first plan's directions
             and clip pattern from; None takes them from the convex relaxation.
@@ -175,7 +178,7 @@ class MpcController:
     name = "mpc"
     state_names = ("tick", "setpoint", "ace_seen", "rega", "regd_fast", "regd_energy")
 
-    def __init__(self, cfg: Config, forecast: HindsightForecast,
+    def __init__(self, cfg: Config, forecast: Forecast,
                  soc_weight: float | None = None, initial_regd: np.ndarray | None = None
                  ) -> None:
         self.cfg = cfg
@@ -224,6 +227,7 @@ class MpcController:
         self._plan_age = 0         # ticks since the plan was made
         self._discharging: np.ndarray | None = None
         self.qp.cold_start()
+        self.forecast.reset()
 
     def state(self) -> dict[str, float]:
         """Return the tick index, the setpoint and the RegA/PJM filter states."""
@@ -279,19 +283,10 @@ class MpcController:
             raise AgcctlError(
                 f"mpc: infeasible state at tick {k}: SoC = {obs.soc!r} MWh is outside "
                 f"[{bes.soc_min_mwh:g}, {bes.soc_max_mwh:g}] MWh")
-        if k >= len(self.forecast):
-            raise AgcctlError(f"mpc: tick {k} is past the forecast's last tick "
-                              f"{len(self.forecast) - 1}")
-        w = self.forecast.at(k)
         gamma, last = self.plant.agc.ace_gamma, self._seen
         self._seen = obs.p_ace
         p_ace = obs.p_ace if gamma == 1.0 else last + (obs.p_ace - last) / gamma  # unfiltered
-        seen = p_ace - obs.pg - obs.pe
-        if abs(seen - w) > ALIGNMENT_TOL_MW + 1e-12 * abs(w):
-            raise AgcctlError(
-                f"mpc: observation does not match the forecast at tick {k}: P_ace − Pg − Pe "
-                f"= {seen!r} MW but w[{k}] = {w!r} MW (is the forecast aligned with the "
-                "loop, and does the observation carry pg and pe?)")
+        self.forecast.observe(k, p_ace - obs.pg - obs.pe)
 
     def _replan(self, k: int, obs: Observation, pg1: float, integral1: float, rega0: float,
                 start: float) -> bool:
