@@ -28,7 +28,7 @@ from collections.abc import Callable, Iterator
 
 __all__ = ["AgcctlError", "ConfigError", "DataError", "EXIT_INTERRUPTED", "EXIT_USAGE",
            "OptionError", "OutputError", "Terminated", "TrainingError", "exit_now_if_interrupted",
-           "os_error_line", "os_reason", "run_command"]
+           "os_error_line", "os_reason", "require_stdout", "run_command"]
 
 EXIT_USAGE = 2
 """Exit code of a command that ended on a user error."""
@@ -81,6 +81,24 @@ def os_error_line(exc: OSError) -> str:
     reason = os_reason(exc)
     names = [str(n) for n in (exc.filename, exc.filename2) if n is not None]
     return f"{' -> '.join(names)}: {reason}" if names else reason
+
+
+def require_stdout(command: str) -> None:
+    """Refuse, before any work, a command whose output is a closed standard output.
+
+    With ``agcctl CMD >&-`` Python has no ``sys.stdout`` and prints nothing, without an
+    error: the output would be lost silently.
+
+    Args:
+        command: The command's name, for the message.
+
+    Raises:
+        OutputError: If ``sys.stdout`` is None or closed.
+
+    """
+    if sys.stdout is None or sys.stdout.closed:
+        raise OutputError(f"{command}: standard output is closed, so its output would be "
+                          "lost; redirect it to a file (or to /dev/null)")
 
 
 def _raise_terminated(signum: int, frame: object) -> None:

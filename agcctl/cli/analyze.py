@@ -12,6 +12,7 @@ from agcctl.analysis import LinearLoop, frequency_response, linearize, loop_repo
 from agcctl.atomic import atomic_path, check_outputs, output_set
 from agcctl.cli.options import add_config, add_controller, command_line_controller
 from agcctl.config import FRACTION_RANGE, load_config, option_type
+from agcctl.errors import require_stdout
 from agcctl.json_text import json_text
 from agcctl.model.loop import Plant
 
@@ -25,10 +26,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     """Add the ``analyze`` command."""
     an = sub.add_parser(
         "analyze", help="poles, margins and step response of the sampled closed loop",
-        description="Linearize the 2-s closed loop of one controller (limits, deadband and "
-        "SoC bounds removed; f_SoC at the operating SoC) and print its poles, spectral "
-        "radius, damping, the gain and phase margins of the RegD loop broken at the BES "
-        "input, and the P_ace response to a step of w. See docs/analysis.md.")
+        description="Linearize the 2-s closed loop of one controller (the plant's limits "
+        "removed; the law differentiated at the operating point, with one line where it is "
+        "not linear there) and print its poles, whether it is stable, marginal or unstable, "
+        "its damping, the gain, phase and stability margins of the RegD loop broken at the "
+        "BES input, and the P_ace response to a step of w. See docs/analysis.md.")
     add_config(an)
     add_controller(an)
     an.add_argument("--soc", type=option_type("--soc", FRACTION_RANGE), default=0.5,
@@ -41,6 +43,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 def cmd_analyze(args: argparse.Namespace) -> int:
     """Run ``agcctl analyze``."""
+    require_stdout("analyze")
     cfg = load_config(args.config)
     if args.plot is not None:
         check_outputs(*(args.plot / name for name in FIGURES), inputs=(args.fsoc,))
@@ -53,16 +56,24 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         with output_set(args.plot) as stage:
             plot_loop(loop, report, stage)
     if args.json:
-        sys.stdout.write(json_text(report, {"damping": "a pole at z = 0 has no damping"}))
-        return 0
-    _print(report)
-    if args.plot is not None:
-        print(f"wrote {', '.join(str(args.plot / n) for n in FIGURES)}")
+        note = report.get("step_note", "")
+        sys.stdout.write(json_text(report, {"damping": "a pole at z = 0 has no damping",
+                                            **dict.fromkeys(STEP_KEYS, note)}))
+    else:
+        _print(report)
+        if args.plot is not None:
+            print(f"wrote {', '.join(str(args.plot / n) for n in FIGURES)}")
+    if report["nonlinear"]:  # said last and on stderr, so that it is not lost
+        print(f"agcctl: warning: {report['nonlinear']}", file=sys.stderr)
     return 0
 
 
+STEP_KEYS = ("step_peak", "step_final", "step_settling_ticks")
+"""The step-response figures, NaN (JSON null) where the response does not settle."""
+
+
 def _show(value: float | None, unit: str) -> str:
-    return "none (no crossing)" if value is None else f"{value:.3f} {unit}"
+    return "none (no crossing)" if value is None else f"{value:.3f} {unit}".rstrip()
 
 
 def _print(report: dict) -> None:
@@ -75,13 +86,21 @@ def _print(report: dict) -> None:
     for (re, im), zeta in zip(report["poles"], report["damping"]):
         damping = "—" if zeta is None else f"{zeta:.4f}"
         print(f"    {re:+.6f} {im:+.6f}j   |z| {np.hypot(re, im):.6f}   ζ {damping}")
-    print(f"  spectral radius {report['spectral_radius']:.6f}, tick-rate poles within "
-          f"{report['fast_radius']:.6f}")
+    verdict = report["stability"]
+    if report["marginal_poles"]:
+        verdict += (f" ({report['marginal_poles']} marginal pole(s), ||z| − 1| ≤ "
+                    f"{report['marginal_tolerance']:g})")
+    print(f"  {verdict}: spectral radius {report['spectral_radius']:.6f}, tick-rate poles "
+          f"within {report['fast_radius']:.6f}")
     print(f"  RegD loop at the BES input: gain margin {_show(report['gain_margin_db'], 'dB')}"
-          f", phase margin {_show(report['phase_margin_deg'], 'deg')}")
-    print(f"  P_ace after a 1 MW step of w: peak {report['step_peak']:.4f} MW, after "
-          f"{report['step_settling_ticks']} ticks within 2 % of the peak of "
-          f"{report['step_final']:+.4f} MW")
+          f", phase margin {_show(report['phase_margin_deg'], 'deg')}, least |1 + L| "
+          f"{_show(report['stability_margin'], '')}")
+    if report["step_settles"]:
+        print(f"  P_ace after a 1 MW step of w: peak {report['step_peak']:.4f} MW, after "
+              f"{report['step_settling_ticks']} ticks within 2 % of the peak of "
+              f"{report['step_final']:+.4f} MW")
+    else:
+        print(f"  P_ace after a 1 MW step of w: does not settle ({report['step_note']})")
 
 
 def plot_loop(loop: LinearLoop, report: dict, folder: Path) -> None:

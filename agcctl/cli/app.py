@@ -30,7 +30,7 @@ from agcctl.cli.options import (
 )
 from agcctl.config import describe_fields, load_config
 from agcctl.data.ace import load_ace
-from agcctl.errors import EXIT_USAGE, exit_now_if_interrupted, run_command
+from agcctl.errors import EXIT_USAGE, exit_now_if_interrupted, require_stdout, run_command
 from agcctl.json_text import json_text
 from agcctl.lqr_design import STATE_NAMES, controller_gain, design_gain
 from agcctl.metrics import NULL_REASONS, config_metrics
@@ -168,6 +168,7 @@ def cmd_lqr(args: argparse.Namespace) -> int:
 
 def cmd_config_keys(args: argparse.Namespace) -> int:
     """Run ``agcctl config-keys``."""
+    require_stdout("config-keys")
     for key, unit, default, doc, expected in describe_fields():
         print(f"{key:38s} {str(default):28s} {unit:10s} {doc}"
               + (f" ({expected})" if expected else ""))

@@ -15,11 +15,19 @@ import numpy as np
 
 from agcctl.model.loop import PLANT_STATE, Plant, command, respond
 
-__all__ = ["LINEAR_STATE", "differences", "linear_plant", "live_states", "plant_matrices"]
+__all__ = ["LINEAR_STATE", "PLANT_INPUTS", "PLANT_OUTPUTS", "differences", "linear_plant",
+           "live_states", "plant_matrices", "tick_matrices"]
 
 LINEAR_STATE = tuple(n for n in PLANT_STATE if n != "setpoint") + ("rega",)
 """State of the linear plant: ``pg, pe, soc, integral, ace_seen, rega`` (P̃_ace[k−1] and
 RegA[k−1]); without a deadband the generator's setpoint is RegA itself."""
+
+PLANT_INPUTS = ("w", "regd")
+"""Inputs of the linear plant: the uncorrected ACE w[k] and the RegD[k] the BES receives."""
+
+PLANT_OUTPUTS = ("p_ace", "p_ace_seen", "p_agc", "rega", "integral", "soc", "pg", "pe")
+"""Outputs of the linear plant at tick k: P_ace, the filtered P̃_ace a law sees, P_agc,
+RegA[k], I, S, Pg and Pe (deviations from the operating point; MW, MW·min, MWh)."""
 
 
 def linear_plant(plant: Plant) -> Plant:
@@ -65,6 +73,38 @@ def differences(f: Callable[[np.ndarray], np.ndarray], x0: np.ndarray) -> np.nda
     return np.column_stack([f(x0 + unit) - base for unit in np.eye(x0.size)])
 
 
+def tick_matrices(plant: Plant, soc_mwh: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The linear plant's tick: x[k+1] = A x[k] + B v[k], y[k] = C x[k] + D v[k].
+
+    x is :data:`LINEAR_STATE`, v = [w, RegD] (:data:`PLANT_INPUTS`), y
+    :data:`PLANT_OUTPUTS`; RegD reaches the BES and the integrator's RegD term.
+
+    Args:
+        plant: Plant parameters (their limits are removed here).
+        soc_mwh: Operating SoC (the point the differences are taken at).
+
+    Returns:
+        ``(A, B, C, D)``.
+
+    """
+    lin = linear_plant(plant)
+    n = len(LINEAR_STATE)
+    x0 = np.zeros(n + len(PLANT_INPUTS))
+    x0[LINEAR_STATE.index("soc")] = soc_mwh
+
+    def tick(xv: np.ndarray) -> np.ndarray:
+        """[x[k+1], y[k]] from [x[k], w[k], RegD[k]]."""
+        pg, pe, soc, integral, seen, rega, w, regd = xv
+        p_ace, seen, p_agc, rega = command(w, pg, pe, integral, rega, seen, lin)
+        outputs = [p_ace, seen, p_agc, rega, integral, soc, pg, pe]
+        pg, _, pe, soc, integral = respond(pg, rega, pe, soc, integral, seen, rega, regd, lin)
+        return np.array([pg, pe, soc, integral, seen, rega, *outputs])
+
+    m = differences(tick, x0)
+    return m[:n, :n], m[:n, n:], m[n:, :n], m[n:, n:]
+
+
 def plant_matrices(plant: Plant, soc_mwh: float
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The linear plant driven by the BES command u, and what the LQR law observes.
@@ -79,18 +119,8 @@ def plant_matrices(plant: Plant, soc_mwh: float
         gain at tick k with w = 0: [P_ace, RegA[k], K_i·I, e] = F x[k] (e about ``soc_mwh``).
 
     """
-    lin = linear_plant(plant)
-    n = len(LINEAR_STATE)
-    x0 = np.zeros(n)
-    x0[LINEAR_STATE.index("soc")] = soc_mwh
-
-    def tick(xu: np.ndarray) -> np.ndarray:
-        """[x[k+1], features[k]] from [x[k], u[k]]."""
-        pg, pe, soc, integral, seen, rega, u = xu
-        _, seen, _, rega = command(0.0, pg, pe, integral, rega, seen, lin)
-        features = [seen, rega, lin.agc.ki * integral, soc - soc_mwh]
-        pg, _, pe, soc, integral = respond(pg, rega, pe, soc, integral, seen, rega, u, lin)
-        return np.array([pg, pe, soc, integral, seen, rega, *features])
-
-    m = differences(tick, np.append(x0, 0.0))
-    return m[:n, :n], m[:n, n:], m[n:, :n]
+    a, b, c, _ = tick_matrices(plant, soc_mwh)
+    row = {name: c[i] for i, name in enumerate(PLANT_OUTPUTS)}
+    features = np.vstack([row["p_ace_seen"], row["rega"], plant.agc.ki * row["integral"],
+                          row["soc"]])
+    return a, b[:, 1:], features
