@@ -38,7 +38,7 @@ from agcctl.model.statespace import LAW_INPUTS
 
 __all__ = ["LinearLoop", "MARGINAL_TOLERANCE", "PROBES", "STEP", "STEP_TICKS", "fast_radius",
            "frequency_response", "law_jacobian", "linearity", "linearize", "loop_report",
-           "margins", "stability"]
+           "margins", "stability", "step_response"]
 
 STEP_TICKS = 1800
 """Ticks of the w-step response the report summarizes (one hour at 2 s)."""
