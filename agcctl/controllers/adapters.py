@@ -22,7 +22,7 @@ every adapted controller; each gets a parameter type of its own, as the registry
 
 from __future__ import annotations
 
-import inspect
+import sys
 from collections.abc import Mapping
 from typing import NamedTuple
 
@@ -40,7 +40,10 @@ from agcctl.model.statespace import LAW_INPUTS
 __all__ = ["COEFFICIENTS", "register_gains", "register_statespace", "statespace_law"]
 
 _N = len(LAW_INPUTS)
-COEFFICIENTS = LAW_SLOTS * LAW_SLOTS + LAW_SLOTS * _N + LAW_SLOTS + _N
+_B = LAW_SLOTS * LAW_SLOTS  # where B, C and D start in the table
+_C = _B + LAW_SLOTS * _N
+_D = _C + LAW_SLOTS
+COEFFICIENTS = _D + _N
 """Length of the coefficient table: A (2×2), B (2×5), C (1×2), D (1×5), row by row."""
 
 
@@ -67,15 +70,13 @@ def statespace_law(p_ace: float, integral: float, soc: float, rega: float, p_agc
     """
     y = (p_ace, integral, soc - p[0], rega, p_agc)
     c = table
-    n = 5
-    b0, cc, dd = 4, 4 + 2 * n, 6 + 2 * n
-    regd = c[cc] * s0 + c[cc + 1] * s1
+    regd = c[_C] * s0 + c[_C + 1] * s1
     next0 = c[0] * s0 + c[1] * s1
     next1 = c[2] * s0 + c[3] * s1
-    for i in range(n):
-        regd += c[dd + i] * y[i]
-        next0 += c[b0 + i] * y[i]
-        next1 += c[b0 + n + i] * y[i]
+    for i in range(_N):
+        regd += c[_D + i] * y[i]
+        next0 += c[_B + i] * y[i]
+        next1 += c[_B + _N + i] * y[i]
     return clip(regd, p[1]), next0, next1
 
 
@@ -157,7 +158,7 @@ def register_statespace(name: str, system, soc_fraction: float = 0.5,
 
 def _caller_module() -> str:
     """The module that called the public function that called this one."""
-    return inspect.stack()[2].frame.f_globals.get("__name__", "__main__")
+    return sys._getframe(2).f_globals.get("__name__", "__main__")
 
 
 def _register(name: str, a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray,
