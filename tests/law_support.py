@@ -7,6 +7,7 @@ under another name, with a parameter type of its own, may take it from elsewhere
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Iterator
 from typing import NamedTuple
 
@@ -50,7 +51,19 @@ def registered(cls: type[AgcController]) -> Iterator[type[AgcController]]:
     """Register ``cls`` for the time of a fixture; unregister it after."""
     from agcctl.controllers import registry
 
-    registry.register_law(cls)
-    yield cls
-    del registry.LAWS[cls.name]
-    del registry._BY_PARAMS[cls.params_type]
+    with registered_meanwhile():
+        registry.register_law(cls)
+        yield cls
+
+
+@contextlib.contextmanager
+def registered_meanwhile() -> Iterator[None]:
+    """Unregister, on leaving, every law registered inside (other tests list the laws)."""
+    from agcctl.controllers import registry
+
+    before = set(registry.LAWS)
+    try:
+        yield
+    finally:
+        for name in [n for n in registry.LAWS if n not in before]:
+            del registry._BY_PARAMS[registry.LAWS.pop(name).params_type]

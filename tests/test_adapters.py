@@ -1,6 +1,7 @@
 """The plant as a named python-control StateSpace, and laws adapted from python-control."""
 
 import control
+import law_support
 import numpy as np
 import pytest
 
@@ -19,6 +20,12 @@ FAR_LIMITS = {
     "generator": {"capacity_mw": 1e5, "deadband_fraction": 0.0},
 }
 """A plant whose limits a ±20 MW signal never reaches, and whose SoC update is linear."""
+
+
+@pytest.fixture(autouse=True)
+def unregister_adapted_laws():
+    with law_support.registered_meanwhile():
+        yield
 
 
 def _same_poles(got, expected, tol=1e-8):

@@ -6,6 +6,7 @@ import subprocess
 import sys
 from typing import NamedTuple
 
+import law_support
 import numba
 import numpy as np
 import pytest
@@ -16,7 +17,6 @@ from agcctl.analysis import frequency_response, linearize, loop_report, margins,
 from agcctl.config import config_from_dict, load_config
 from agcctl.controllers import build_controller
 from agcctl.controllers.base import AgcController
-from agcctl.controllers.registry import register_law
 from agcctl.model.loop import Plant, PlantState
 from agcctl.model.plant import clip
 from agcctl.sim.simulate import simulate_fast
@@ -91,7 +91,6 @@ def deadband_law(p_ace, integral, soc, rega, p_agc, s0, s1, p, table):
     return clip(-p.gain * seen, p.regd_cap_mw), s0, s1
 
 
-@register_law
 class DeadbandController(AgcController):
     """A law nothing in agcctl knows: proportional RegD with a deadband on P_ace."""
 
@@ -102,6 +101,11 @@ class DeadbandController(AgcController):
     @classmethod
     def from_config(cls, cfg, agc, table=None):
         return cls(agc, DeadbandParams(0.5, 5.0, cfg.bes.power_mw))
+
+
+@pytest.fixture(scope="module", autouse=True)
+def registered():
+    yield from law_support.registered(DeadbandController)
 
 
 def _law(band_mw, cap_mw):
