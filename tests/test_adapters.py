@@ -161,3 +161,20 @@ def test_an_adapted_law_replays_lock_step_bit_for_bit_as_it_simulates(tmp_path):
     assert np.abs(regd).max() == cfg.bes.power_mw  # the clip was reached
     assert float(rows[-1]["ctl_test_replayed_s0"]) == expected.controller_state[
         "test_replayed_s0"]
+
+
+def test_an_adapted_law_is_named_on_the_command_line(tmp_path, capsys, monkeypatch):
+    import json
+
+    from agcctl.analysis import loop_report
+    from agcctl.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    law = register_gains("test_cli_gains", {"p_ace_seen": 0.5, "soc": -8.0})
+    assert main(["analyze", "--controller", law.name, "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    cfg = load_config("size-200mw-15min")
+    expected = loop_report(linearize(build_controller(cfg, law.name), Plant.from_config(cfg)))
+    assert report["controller"] == law.name and report["stability"] == expected["stability"]
+    assert report["gain_margin_db"] == pytest.approx(expected["gain_margin_db"], abs=1e-9)
+    assert report["nonlinear"] is None

@@ -34,7 +34,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     add_config(an)
     add_controller(an)
     an.add_argument("--soc", type=option_type("--soc", FRACTION_RANGE), default=0.5,
-                    help="operating SoC as a fraction of E, where f_SoC is read (default 0.5)")
+                    help="operating SoC as a fraction of E (default 0.5)")
     an.add_argument("--json", action="store_true", help="print one JSON object instead")
     an.add_argument("--plot", metavar="DIR", type=Path, default=None,
                     help="write the pole map and the loop's Bode and Nyquist plots here")
