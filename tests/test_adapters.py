@@ -4,6 +4,7 @@ import control
 import law_support
 import numpy as np
 import pytest
+from conftest import DYNAMICS, with_dynamics
 
 from agcctl.analysis import linearize
 from agcctl.config import config_from_dict, load_config
@@ -35,22 +36,23 @@ def _same_poles(got, expected, tol=1e-8):
     assert all(np.min(np.abs(expected - z)) < tol for z in got)
 
 
-def test_the_plant_has_named_signals_and_is_the_simulators_tick():
-    cfg = config_from_dict(FAR_LIMITS)
+@pytest.mark.parametrize("dynamics", list(DYNAMICS))
+def test_the_plant_has_named_signals_and_is_the_simulators_tick(dynamics):
+    cfg = with_dynamics(config_from_dict(FAR_LIMITS), *DYNAMICS[dynamics])
     plant = Plant.from_config(cfg)
     sys = plant_statespace(plant)
     assert sys.dt == 2.0 and sys.input_labels == ["w", "regd"]
     assert {"p_ace", "soc", "pe", "pg", "rega", *LAW_INPUTS} <= set(sys.output_labels)
-    assert sys.state_labels == ["pg", "pe", "soc", "integral", "rega"]
-    # open loop, RegD = 0 (the pjm law with RegD clipped to 0 sends nothing)
-    cfg0 = config_from_dict({**FAR_LIMITS, "bes": {**FAR_LIMITS["bes"], "power_mw": 1e4}})
+    seen = ["ace_seen"] if cfg.agc.ace_filter_time_constant_s else []
+    assert sys.state_labels == ["pg", "pe", "soc", "integral", *seen, "rega"]
+    # open loop: RegD = 0 (a law with no gain), and a RegD the plant is driven with
     w = 10.0 * np.sin(np.arange(500) / 9.0)
+    zero = build_controller(cfg, register_gains("test_no_regd", {}).name)
+    sim = simulate(zero, w, plant, PlantState.from_config(cfg)).frame()
     lin = control.forced_response(sys, U=np.vstack([w, np.zeros_like(w)]))
-    zero = register_gains("test_no_regd", {})
-    sim = simulate(build_controller(cfg0, zero.name), w, plant,
-                   PlantState.from_config(cfg0)).frame()
-    np.testing.assert_allclose(lin.outputs[sys.output_labels.index("p_ace")],
-                               sim["p_ace"].to_numpy(), atol=1e-9)
+    for name in ("p_ace", "pg", "rega"):
+        np.testing.assert_allclose(lin.outputs[sys.output_labels.index(name)],
+                                   sim[name].to_numpy(), atol=1e-9)
 
 
 def _dlqr_controller(sys):
