@@ -25,16 +25,17 @@ from agcctl.resources import configs_dir
 from agcctl.timebase import STEP_S
 
 __all__ = ["AgcConfig", "BesConfig", "CONFIG_DIR", "COUNT_MAX", "CanConfig", "Config",
-           "DAYS", "DAYS_MAX", "DEFAULT_SIZE", "EFFICIENCY_RANGE", "EmulatorConfig",
-           "FRACTION_RANGE", "GAIN", "GAIN_MAX", "GAIN_SOURCES", "GeneratorConfig",
-           "INITIAL_SOC_MODES", "LQR_WEIGHT", "LookupConfig", "LqrConfig", "MpcConfig", "POWER",
-           "POWER_MAX_MW", "PRESET_GAIN_ENTRY", "PjmConfig", "RENAMED_KEYS", "REQUIRED_KEYS",
-           "Range", "RuntimeConfig", "SECTIONS", "SIZE_NAMES", "SOC_WEIGHT", "SOC_WEIGHT_MAX",
-           "SOC_WEIGHT_SOURCES", "SOLVER_PASSES", "SPEED", "SPLITS", "STEP_MAX", "STRIDE",
-           "SimulationConfig", "TICK", "TICKS", "TICKS_MAX", "TIMEOUT", "TIME_CONSTANT",
-           "TrainingConfig", "check_value", "config_field", "config_from_dict", "config_to_dict",
-           "describe_fields", "field_range", "field_value", "load_config", "option_type",
-           "resolve_config_path", "say_deprecated"]
+           "DAYS", "DAYS_MAX", "DEFAULT_SIZE", "EFFICIENCY_RANGE",
+           "EmulatorConfig", "FRACTION_RANGE", "GAIN", "GAIN_MAX", "GAIN_SOURCES",
+           "GeneratorConfig", "INITIAL_SOC_MODES", "LAW_SECTIONS", "LQR_WEIGHT", "LookupConfig",
+           "LqrConfig", "MpcConfig", "POWER", "POWER_MAX_MW", "PRESET_GAIN_ENTRY", "PjmConfig",
+           "RENAMED_KEYS", "REQUIRED_KEYS", "Range", "RuntimeConfig", "SECTIONS", "SIZE_NAMES",
+           "SOC_WEIGHT", "SOC_WEIGHT_MAX", "SOC_WEIGHT_SOURCES", "SOLVER_PASSES", "SPEED",
+           "SPLITS", "STEP_MAX", "STRIDE", "SimulationConfig", "TICK", "TICKS", "TICKS_MAX",
+           "TIMEOUT", "TIME_CONSTANT", "TrainingConfig", "check_value", "config_field",
+           "config_from_dict", "config_to_dict", "declare_law_section", "describe_fields",
+           "field_range", "field_value", "load_config", "option_type", "resolve_config_path",
+           "say_deprecated"]
 
 CONFIG_DIR = configs_dir()
 """The shipped ``configs/`` folder (:mod:`agcctl.resources`)."""
@@ -578,13 +579,89 @@ class Config:
     can: CanConfig = field(default_factory=CanConfig)
     runtime: RuntimeConfig = field(default_factory=RuntimeConfig)
     emulator: EmulatorConfig = field(default_factory=EmulatorConfig)
+    law_sections: dict[str, Any] = field(default_factory=dict, hash=False)
+    """The sections of registered laws (:data:`LAW_SECTIONS`) that the file sets, by name."""
+
+    def law_section(self, name: str) -> Any:
+        """The parameters of the law ``name`` that this configuration gives.
+
+        A built-in law's section is the field of that name (``cfg.law_section("pjm")`` is
+        ``cfg.pjm``); a registered law's is its ``[name]`` section of the file, or its
+        declared defaults where the file has none.
+
+        Args:
+            name: A section of :data:`SECTIONS` or :data:`LAW_SECTIONS`.
+
+        Returns:
+            The section, an instance of its declared dataclass.
+
+        Raises:
+            ConfigError: If no section of that name is declared.
+
+        """
+        if name in SECTIONS:
+            return getattr(self, name)
+        if name not in LAW_SECTIONS:
+            raise ConfigError(f"no config section [{name}]: no registered law declares one")
+        if name in self.law_sections:
+            return self.law_sections[name]
+        return LAW_SECTIONS[name]()
 
 
 SECTIONS: dict[str, type] = {
     f.name: f.default_factory  # type: ignore[misc]
     for f in dataclasses.fields(Config)
-    if f.name != "name"
+    if f.name not in ("name", "law_sections")
 }
+"""The built-in sections of a config file, by name, with their dataclasses."""
+
+LAW_SECTIONS: dict[str, type] = {}
+"""The sections of the registered laws that are not built in (``[pisoc]``), by law name:
+each the law's ``config_type`` (:func:`declare_law_section`)."""
+
+_FIELD_TYPES = (bool, int, float, str, tuple)
+
+
+def declare_law_section(name: str, cls: type) -> None:
+    """Make ``[name]`` a section of the config files, read into ``cls``.
+
+    Called by :func:`agcctl.controllers.registry.register_law` for a law with a
+    ``config_type``. The section is declared like the built-in ones: a frozen dataclass
+    whose every field is a :func:`config_field` (a default of type bool, int, float, str
+    or tuple, a unit, a doc and the accepted values), so its values are validated and
+    listed (``agcctl config-keys``) the same way.
+
+    Args:
+        name: The law's name, which is the section's.
+        cls: The section's dataclass.
+
+    Raises:
+        ValueError: If ``cls`` is not such a dataclass, or ``name`` is a built-in section of
+            another type or the section of another registered law.
+
+    """
+    if name in SECTIONS:
+        if SECTIONS[name] is not cls:
+            raise ValueError(f"law {name!r}: [{name}] is a built-in section of another type")
+        return
+    if name in LAW_SECTIONS or name in ("name", "law_sections"):
+        raise ValueError(f"law {name!r}: the config section [{name}] is already declared")
+    if not (dataclasses.is_dataclass(cls) and isinstance(cls, type)
+            and cls.__dataclass_params__.frozen):  # type: ignore[attr-defined]
+        raise ValueError(f"law {name!r}: config_type must be a frozen dataclass, got {cls!r}")
+    for f in dataclasses.fields(cls):
+        if not {"unit", "doc", "check", "expected"} <= set(f.metadata):
+            raise ValueError(f"law {name!r}: {cls.__name__}.{f.name} is not declared with "
+                             "agcctl.config.config_field")
+        if type(f.default) not in _FIELD_TYPES:
+            raise ValueError(f"law {name!r}: {cls.__name__}.{f.name}: the default "
+                             f"{f.default!r} is not a bool, int, float, str or tuple")
+    LAW_SECTIONS[name] = cls
+
+
+def _section_type(name: str) -> type | None:
+    """The dataclass of section ``name``: built-in or a registered law's; None if neither."""
+    return SECTIONS.get(name) or LAW_SECTIONS.get(name)
 
 
 def _type_ok(value: Any, default: Any) -> bool:
@@ -708,21 +785,26 @@ def config_from_dict(data: dict, source: str = "<config>", name: str = "default"
         ConfigError: On an unknown section or key, a wrong type, a value out of range, or
             a missing required key (:data:`REQUIRED_KEYS`).
     """
-    sections = {}
+    sections: dict[str, Any] = {}
+    law_sections: dict[str, Any] = {}
     for section, values in data.items():
-        if section not in SECTIONS:
+        cls = _section_type(section)
+        if cls is None:
             raise ConfigError(
                 f"{source}: unknown section [{section}]; expected one of "
-                + ", ".join(SECTIONS)
+                + ", ".join([*SECTIONS, *LAW_SECTIONS])
+                + " (a law's own section needs its plug-in: -p MODULE, AGCCTL_PLUGINS or an "
+                "agcctl.laws entry point; agcctl laws lists the registered ones)"
             )
-        sections[section] = _build_section(source, section, SECTIONS[section], values)
+        into = sections if section in SECTIONS else law_sections
+        into[section] = _build_section(source, section, cls, values)
     for key in REQUIRED_KEYS:
         section, field_name = key.split(".")
         if field_name not in data.get(section, {}):
             raise ConfigError(
                 f"{source}: {key}: missing required key (the storage size must be given)"
             )
-    config = Config(name=name, **sections)
+    config = Config(name=name, **sections, law_sections=law_sections)
     _check_consistency(config, source)
     return config
 
@@ -813,16 +895,19 @@ def load_config(name_or_path: str | Path | None = None) -> Config:
 def config_to_dict(config: Config) -> dict[str, dict[str, Any]]:
     """Return the configuration as a TOML-ready nested mapping (sections only)."""
     out: dict[str, dict[str, Any]] = {}
-    for section in SECTIONS:
-        values = dataclasses.asdict(getattr(config, section))
+    for section in [*SECTIONS, *config.law_sections]:
+        values = dataclasses.asdict(config.law_section(section))
         out[section] = {k: list(v) if isinstance(v, tuple) else v for k, v in values.items()}
     return out
 
 
 def describe_fields() -> list[tuple[str, str, Any, str, str]]:
-    """List every config key as (key, unit, default, meaning, allowed range)."""
+    """List every config key as (key, unit, default, meaning, allowed range).
+
+    The built-in sections first, then those of the registered laws (:data:`LAW_SECTIONS`).
+    """
     rows = []
-    for section, cls in SECTIONS.items():
+    for section, cls in [*SECTIONS.items(), *LAW_SECTIONS.items()]:
         for f in dataclasses.fields(cls):
             rows.append((f"{section}.{f.name}", f.metadata["unit"], f.default,
                          f.metadata["doc"], f.metadata["expected"]))
@@ -836,7 +921,10 @@ def field_range(key: str) -> Range:
         KeyError: If the key is unknown or not a plain number.
     """
     section, name = key.split(".")
-    for f in dataclasses.fields(SECTIONS[section]):
+    cls = _section_type(section)
+    if cls is None:
+        raise KeyError(f"{key}: no such config section")
+    for f in dataclasses.fields(cls):
         if f.name == name and f.metadata.get("range") is not None:
             return f.metadata["range"]
     raise KeyError(f"{key}: no numeric config key with a range")

@@ -1,23 +1,34 @@
 """A toy RegD law from outside the package, for the tests that register one.
 
-``RegD = clip(−k·P_ace, ±C_d)``: the proportional law of docs/controllers.md, with the gain
-``k`` taken from the config by :meth:`ProportionalController.gain` (a subclass registered
-under another name, with a parameter type of its own, may take it from elsewhere).
+``RegD = clip(−k·P_ace, ±C_d)``: the proportional law of docs/controllers.md. Its gain ``k``
+is its config section ``[proportional]`` (``gain``), read by
+:meth:`ProportionalController.gain`; a subclass registered under another name reads its own
+section (``[NAME]``), or overrides :meth:`~ProportionalController.gain` to take it from
+elsewhere.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterator
 from typing import NamedTuple
 
 import numba
 
-from agcctl.config import Config
+from agcctl.config import GAIN as GAIN_RANGE
+from agcctl.config import Config, config_field
 from agcctl.controllers.base import AgcController
 from agcctl.model.plant import clip
 
 GAIN = 0.8
-"""The gain of :class:`ProportionalController`."""
+"""The default gain of :class:`ProportionalController` (its section's ``gain``)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ProportionalConfig:
+    """The toy law's config section: its one gain."""
+
+    gain: float = config_field(GAIN, "1", "RegD per MW of P_ace", GAIN_RANGE)
 
 
 class ProportionalParams(NamedTuple):
@@ -34,11 +45,12 @@ class ProportionalController(AgcController):
     name = "proportional"
     law = proportional_law
     params_type = ProportionalParams
+    config_type = ProportionalConfig
 
     @classmethod
     def gain(cls, cfg: Config) -> float:
-        """The law's gain k (MW/MW): :data:`GAIN`."""
-        return GAIN
+        """The law's gain k (MW/MW): ``gain`` of the config's section of this law."""
+        return cfg.law_section(cls.name).gain
 
     @classmethod
     def from_config(cls, cfg, agc, table=None):
@@ -47,10 +59,9 @@ class ProportionalController(AgcController):
 
 
 def registered(cls: type[AgcController]) -> Iterator[type[AgcController]]:
-    """Register ``cls`` for the time of a fixture; unregister it after."""
+    """Register ``cls`` for the time of a fixture; unregister it (and its section) after."""
     from agcctl.controllers import registry
 
     registry.register_law(cls)
     yield cls
-    del registry.LAWS[cls.name]
-    del registry._BY_PARAMS[cls.params_type]
+    registry.unregister_law(cls.name)

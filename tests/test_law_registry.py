@@ -1,24 +1,27 @@
 """A RegD law added from outside the package: one class, one registration, every loop runs it.
 
-The toy law is a pure proportional RegD, ``RegD = clip(−k·P_ace, ±C_d)``. Registered here,
-it runs in the compiled loop, the reference loop and the real-time replay, and those agree
-as they do for the built-in laws.
+The toy law is a pure proportional RegD, ``RegD = clip(−k·P_ace, ±C_d)``, with k from its
+config section ``[proportional]``. Registered here, it runs in the compiled loop, the
+reference loop and the real-time replay, and those agree as they do for the built-in laws.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import law_support
+import numba
 import numpy as np
 import pytest
-from law_support import GAIN, ProportionalController
+from law_support import GAIN, ProportionalConfig, ProportionalController, ProportionalParams
 from runtime_support import FakeClock, LoopbackBes, ace_signal, offline_replay, read_log, series
 
-from agcctl.config import BesConfig, Config
+from agcctl.config import GAIN as GAIN_RANGE
+from agcctl.config import LAW_SECTIONS, BesConfig, Config, config_field, config_from_dict
 from agcctl.controllers import build_controller
-from agcctl.controllers.registry import LAWS, get_law, register_law
-from agcctl.errors import AgcctlError
+from agcctl.controllers.registry import LAWS, get_law, register_law, unregister_law
+from agcctl.errors import AgcctlError, ConfigError
 from agcctl.model.loop import Plant, PlantState
 from agcctl.sim.simulate import compiled, simulate, simulate_fast, simulate_reference
 from runtime.emulator import BesEmulator
@@ -29,6 +32,7 @@ from runtime.session import run_replay
 @pytest.fixture(scope="module", autouse=True)
 def registered():
     yield from law_support.registered(ProportionalController)
+    assert "proportional" not in LAWS and "proportional" not in LAW_SECTIONS
 
 
 @pytest.fixture(scope="module")
@@ -112,3 +116,89 @@ def test_a_bad_law_is_refused_at_registration(bad, message):
     with pytest.raises(ValueError, match=message):
         register_law(Bad)
     assert "bad_law" not in LAWS
+
+
+def test_the_gain_comes_from_the_law_section_of_the_config(loop):
+    _, plant, w = loop
+    size = {"bes": {"power_mw": 100.0, "duration_min": 5.0}}
+    cfg = config_from_dict({**size, "proportional": {"gain": 0.3}}, "gain.toml")
+    controller = build_controller(cfg, "proportional")
+    assert type(controller.params) is ProportionalParams and controller.params.gain == 0.3
+    assert build_controller(config_from_dict(size), "proportional").params.gain == GAIN
+    sim = simulate(controller, w, plant, PlantState.from_config(cfg))
+    np.testing.assert_array_equal(sim["regd"], np.clip(-0.3 * sim["p_ace"], -100.0, 100.0))
+
+
+@pytest.mark.parametrize("section, message", [
+    ({"gain": -1.0}, r"gain\.toml: proportional\.gain = -1\.0: expected a number >= 0"),
+    ({"gain": "big"}, r"gain\.toml: proportional\.gain = 'big': expected a number"),
+    ({"gian": 1.0}, r"gain\.toml: proportional\.gian: unknown key; expected one of gain"),
+])
+def test_a_bad_value_of_the_law_section_names_file_key_and_value(section, message):
+    with pytest.raises(ConfigError, match=message):
+        config_from_dict({"bes": {"power_mw": 1.0, "duration_min": 1.0},
+                          "proportional": section}, "gain.toml")
+
+
+def test_a_subclass_under_another_name_shares_the_law_and_its_parameter_type():
+    class Twin(ProportionalController):
+        name = "proportional_twin"
+
+    register_law(Twin)
+    try:
+        cfg = config_from_dict({"bes": {"power_mw": 1.0, "duration_min": 1.0},
+                                "proportional_twin": {"gain": 0.5}})
+        assert build_controller(cfg, "proportional_twin").params.gain == 0.5
+        assert build_controller(cfg, "proportional").params.gain == GAIN
+    finally:
+        unregister_law("proportional_twin")
+    assert get_law("proportional") is ProportionalController
+
+
+def test_a_parameter_type_of_another_law_function_is_refused():
+    class Other(ProportionalController):
+        name = "other_law"
+        law = numba.njit(lambda p_ace, integral, soc, rega, p_agc, s0, s1, p, table:
+                         (0.0, s0, s1))
+
+    with pytest.raises(ValueError, match="ProportionalParams is the parameter type of law "
+                       "'proportional', which runs another law function"):
+        register_law(Other)
+    assert "other_law" not in LAWS
+
+
+@dataclasses.dataclass
+class NotFrozen:
+    gain: float = config_field(1.0, "1", "a gain", GAIN_RANGE)
+
+
+@dataclasses.dataclass(frozen=True)
+class PlainField:
+    gain: float = 1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class ListDefault:
+    gains: list = config_field(None, "1", "gains")
+
+
+@pytest.mark.parametrize("name, config_type, message", [
+    ("bad_law", dict, "config_type must be a frozen dataclass"),
+    ("bad_law", NotFrozen, "config_type must be a frozen dataclass"),
+    ("bad_law", PlainField, r"PlainField\.gain is not declared with agcctl\.config\.config_field"),
+    ("bad_law", ListDefault, r"ListDefault\.gains: the default None is not a bool"),
+    ("training", ProportionalConfig, r"\[training\] is a built-in section of another type"),
+])
+def test_a_bad_config_section_is_refused_at_registration(name, config_type, message):
+    class Bad(ProportionalController):
+        pass
+    Bad.name, Bad.config_type = name, config_type
+    with pytest.raises(ValueError, match=message):
+        register_law(Bad)
+    assert name not in LAWS and name not in LAW_SECTIONS
+
+
+def test_a_built_in_law_is_not_unregistered():
+    with pytest.raises(ValueError, match="'pjm' is built in"):
+        unregister_law("pjm")
+    assert "pjm" in LAWS

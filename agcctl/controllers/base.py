@@ -62,6 +62,12 @@ class AgcController:
     :func:`agcctl.controllers.registry.register_law` is run by every loop; the compiled
     one calls the same function, chosen by the parameters' type.
 
+    ``config_type`` declares the law's parameters as a config section ``[name]``: a frozen
+    dataclass of :func:`agcctl.config.config_field` fields, validated and listed like the
+    built-in sections. ``from_config`` reads the values with ``cfg.law_section(cls.name)``
+    (:meth:`agcctl.config.Config.law_section`), so each config file is one gain set of the
+    same class. None: the law has no parameters in the config.
+
     Args:
         agc: Shared RegA-path parameters.
         params: The law's parameter tuple.
@@ -73,6 +79,7 @@ class AgcController:
     law: ClassVar[Any] = None
     params_type: ClassVar[type] = tuple
     state_names: ClassVar[tuple[str, ...]] = ()
+    config_type: ClassVar[type | None] = None
 
     def __init__(self, agc: AgcParams, params: NamedTuple, table: np.ndarray = NO_TABLE) -> None:
         self.agc = agc

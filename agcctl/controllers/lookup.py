@@ -9,7 +9,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from agcctl.config import Config
+from agcctl.config import Config, LookupConfig
 from agcctl.controllers.base import AgcController
 from agcctl.controllers.registry import register_law
 from agcctl.errors import ConfigError
@@ -144,6 +144,7 @@ class LookupController(AgcController):
     name = "lookup"
     law = lookup_law
     params_type = LookupParams
+    config_type = LookupConfig
 
     def __init__(self, agc: AgcParams, params: LookupParams, table: np.ndarray) -> None:
         if np.shape(table) != (params.bins,):

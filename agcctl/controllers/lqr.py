@@ -7,7 +7,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from agcctl.config import Config
+from agcctl.config import Config, LqrConfig
 from agcctl.controllers.base import AgcController
 from agcctl.controllers.registry import register_law
 from agcctl.lqr_design import controller_gain
@@ -69,6 +69,7 @@ class LqrController(AgcController):
     name = "lqr"
     law = lqr_law
     params_type = LqrParams
+    config_type = LqrConfig
     state_names = ("regd_prev",)
 
     @classmethod

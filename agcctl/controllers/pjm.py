@@ -92,6 +92,7 @@ class PjmController(AgcController):
     name = "pjm"
     law = pjm_law
     params_type = PjmParams
+    config_type = PjmConfig
     state_names = ("regd_fast", "regd_energy")
 
     @classmethod
