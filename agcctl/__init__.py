@@ -4,6 +4,9 @@ The short way in (each name is imported on first use, so ``import agcctl`` stays
 
     from agcctl import load_config, Plant, PlantState, build_controller, simulate
 
+and ``agcctl.load_plugins()`` loads the RegD laws of the plug-ins the command line loads
+(``agcctl.laws`` entry points, ``AGCCTL_PLUGINS``; docs/controllers.md).
+
 Module map (the equation each holds is in docs/model.md unless said otherwise):
 
 - ``agcctl.model.plant``: generator fleet (deadband, lag, ramp) and BES (power, SoC, efficiency)
@@ -22,6 +25,7 @@ Module map (the equation each holds is in docs/model.md unless said otherwise):
 - ``agcctl.data``: readers, importers, reconstruction of ACE, the calibrated surrogate;
 - ``agcctl.perftable``: the performance table and its regression (docs/regression.md);
 - ``agcctl.config``, ``agcctl.errors``, ``agcctl.atomic``: configuration, errors, output sets;
+- ``agcctl.plugins``: the laws of other packages and modules (entry points, ``-p``);
 - ``agcctl.cli``: the command line; the ``runtime`` package adds its commands through the
   ``agcctl.commands`` entry-point group.
 """
@@ -31,13 +35,14 @@ from agcctl._jit_cache import configure_jit_cache
 
 __version__ = "0.1.0"
 
-__all__ = ["Plant", "PlantState", "build_controller", "load_config", "simulate"]
+__all__ = ["Plant", "PlantState", "build_controller", "load_config", "load_plugins", "simulate"]
 
 _FACADE = {
     "Plant": "agcctl.model.loop",
     "PlantState": "agcctl.model.loop",
     "build_controller": "agcctl.controllers",
     "load_config": "agcctl.config",
+    "load_plugins": "agcctl.plugins",
     "simulate": "agcctl.sim.simulate",
 }
 

@@ -27,8 +27,8 @@ import threading
 from collections.abc import Callable, Iterator
 
 __all__ = ["AgcctlError", "ConfigError", "DataError", "EXIT_INTERRUPTED", "EXIT_USAGE",
-           "OptionError", "OutputError", "Terminated", "TrainingError", "exit_now_if_interrupted",
-           "os_error_line", "os_reason", "run_command"]
+           "OptionError", "OutputError", "PluginError", "Terminated", "TrainingError",
+           "exit_now_if_interrupted", "os_error_line", "os_reason", "run_command"]
 
 EXIT_USAGE = 2
 """Exit code of a command that ended on a user error."""
@@ -54,6 +54,10 @@ class ConfigError(AgcctlError):
 
 class DataError(AgcctlError):
     """A data file is unreadable or fails validation; the message names file, row and problem."""
+
+
+class PluginError(AgcctlError):
+    """A plug-in (``-p``, ``AGCCTL_PLUGINS``, an ``agcctl.laws`` entry point) cannot be loaded."""
 
 
 class TrainingError(AgcctlError):

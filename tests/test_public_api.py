@@ -44,6 +44,7 @@ def test_the_facade_gives_the_functions_not_the_modules():
     assert {load_config.__name__, build_controller.__name__} == {"load_config",
                                                                 "build_controller"}
     assert set(agcctl.__all__) == {"Plant", "PlantState", "build_controller", "load_config",
-                                   "simulate"}
+                                   "load_plugins", "simulate"}
+    assert agcctl.load_plugins.__module__ == "agcctl.plugins"
     with pytest.raises(AttributeError, match="no attribute 'nothing'"):
         agcctl.nothing  # noqa: B018

@@ -28,17 +28,26 @@ from agcctl.cli.options import (
     command_line_controller,
     command_line_era,
 )
-from agcctl.config import describe_fields, load_config
+from agcctl.config import LAW_SECTIONS, describe_fields, load_config
+from agcctl.controllers.registry import LAWS
 from agcctl.data.ace import load_ace
 from agcctl.errors import EXIT_USAGE, exit_now_if_interrupted, run_command
 from agcctl.json_text import json_text
 from agcctl.lqr_design import STATE_NAMES, controller_gain, design_gain
 from agcctl.metrics import NULL_REASONS, config_metrics
 from agcctl.model.loop import Plant, PlantState
+from agcctl.plugins import (
+    ENTRY_POINT_GROUP,
+    ENVIRONMENT_VARIABLE,
+    SKIP_PREFIX,
+    command_line_plugins,
+    law_origin,
+    load_plugins,
+)
 from agcctl.sim.simulate import simulate
 
-__all__ = ["COMMAND_GROUP", "COMMAND_MODULES", "build_parser", "cmd_config_keys", "cmd_lqr",
-           "cmd_simulate", "main", "plugin_commands"]
+__all__ = ["COMMAND_GROUP", "COMMAND_MODULES", "build_parser", "cmd_config_keys", "cmd_laws",
+           "cmd_lqr", "cmd_simulate", "main", "plugin_commands"]
 
 _startup.done()  # Ctrl-C from here on: run_command (one line, exit 130)
 
@@ -71,14 +80,34 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"agcctl: error: {message} (see {self.prog} --help)\n")
 
 
+def _laws_line() -> str:
+    """The registered laws and where each came from, for ``agcctl --help``."""
+    by_origin: dict[str, list[str]] = {}
+    for name in LAWS:
+        by_origin.setdefault(law_origin(name), []).append(name)
+    return "; ".join(f"{', '.join(names)} ({origin})" for origin, names in by_origin.items())
+
+
 def build_parser() -> argparse.ArgumentParser:
-    """Return the argument parser of the ``agcctl`` command."""
+    """Return the argument parser of the ``agcctl`` command.
+
+    The laws of the plug-ins (:mod:`agcctl.plugins`) are those registered when it is built:
+    :func:`main` loads the plug-ins first.
+    """
     parser = _Parser(
         prog="agcctl",
         description="Battery-storage AGC controllers: simulate PJM, LQR and the data-driven "
         "lookup controller on uncorrected-ACE data.",
+        epilog=f"RegD laws: {_laws_line()}. agcctl laws lists them with their config keys; "
+        f"a law of your own loads with -p MODULE, {ENVIRONMENT_VARIABLE}=mod1,mod2 or an "
+        f"{ENTRY_POINT_GROUP} entry point (docs/controllers.md).",
     )
     parser.add_argument("--version", action="version", version=f"agcctl {__version__}")
+    parser.add_argument(
+        "-p", dest="plugins", action="append", default=[], metavar="MODULE",
+        help="import MODULE first, for the RegD laws it registers (repeatable, before the "
+        f"command; like {ENVIRONMENT_VARIABLE}=mod1,mod2); -p {SKIP_PREFIX}NAME skips the "
+        f"{ENTRY_POINT_GROUP} entry point NAME")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     sim = sub.add_parser(
@@ -107,6 +136,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     keys = sub.add_parser("config-keys", help="list every config key, unit and default")
     keys.set_defaults(func=cmd_config_keys)
+
+    laws = sub.add_parser(
+        "laws", help="list the registered RegD laws, their config keys and where each came from",
+        description="List every registered RegD law (the names --controller takes): where it "
+        f"came from (built-in, an {ENTRY_POINT_GROUP} entry point, -p MODULE or "
+        f"{ENVIRONMENT_VARIABLE}), its internal states and the keys of its config section.")
+    laws.set_defaults(func=cmd_laws)
 
     # commands defined in their own modules: each adds its subparsers
     for add_commands in COMMAND_MODULES + tuple(plugin_commands()):
@@ -166,19 +202,48 @@ def cmd_lqr(args: argparse.Namespace) -> int:
     return 0
 
 
+def _key_line(key: str, unit: str, default: object, doc: str, expected: str) -> str:
+    """One config key as ``config-keys`` and ``laws`` print it."""
+    return (f"{key:38s} {str(default):28s} {unit:10s} {doc}"
+            + (f" ({expected})" if expected else ""))
+
+
 def cmd_config_keys(args: argparse.Namespace) -> int:
-    """Run ``agcctl config-keys``."""
-    for key, unit, default, doc, expected in describe_fields():
-        print(f"{key:38s} {str(default):28s} {unit:10s} {doc}"
-              + (f" ({expected})" if expected else ""))
+    """Run ``agcctl config-keys``: the built-in sections, then those of the registered laws."""
+    for row in describe_fields():
+        law = row[0].split(".")[0]
+        print(_key_line(*row)
+              + (f" [law {law}: {law_origin(law)}]" if law in LAW_SECTIONS else ""))
+    return 0
+
+
+def cmd_laws(args: argparse.Namespace) -> int:
+    """Run ``agcctl laws``: every registered law, where it came from, its states and keys."""
+    rows = describe_fields()
+    for name, cls in LAWS.items():
+        doc = (cls.__doc__ or "").strip().splitlines()
+        print(f"{name}: {law_origin(name)}" + (f" - {doc[0]}" if doc else ""))
+        print(f"  states: {', '.join(cls.state_names) or 'none'}")
+        keys = [row for row in rows if row[0].split(".")[0] == name]
+        if not keys:
+            print("  no config section (its parameters are not configuration)")
+        for row in keys:
+            print("  " + _key_line(*row))
     return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``agcctl`` command; returns the exit code."""
-    parser = build_parser()
+    """Entry point of the ``agcctl`` command; returns the exit code.
+
+    The plug-ins (:func:`agcctl.plugins.load_plugins`: the ``agcctl.laws`` entry points,
+    ``AGCCTL_PLUGINS``, the ``-p`` options) are loaded before the parser is built, so that
+    every command's ``--controller`` knows their laws; one that cannot be imported ends the
+    command in one line and exit code 2.
+    """
 
     def parse_and_run(_: argparse.Namespace) -> int:
+        load_plugins(command_line_plugins(sys.argv[1:] if argv is None else argv))
+        parser = build_parser()
         # a numeric option's validator (agcctl.config.option_type) raises OptionError while
         # parsing, so a bad value ends in the same one line as any other user error
         args = parser.parse_args(argv)
