@@ -26,6 +26,7 @@ import numpy as np
 from tqdm import tqdm
 
 from agcctl.errors import AgcctlError
+from agcctl.plugins import load_module, loaded_modules
 
 __all__ = ["DaskExecutor", "Executor", "LocalExecutor", "SCHEDULER_SCHEMES", "SCHEDULER_TIMEOUT_S",
            "available_cores", "check_scheduler_address", "make_executor", "progress_enabled"]
@@ -229,16 +230,21 @@ def _bar(sizes: Sequence[int], desc: str, progress: bool, unit: str = "win") -> 
                 disable=not progress, leave=False, file=sys.stderr)
 
 
-def _run_in_child(conn: Connection, fn: Callable[..., Any], args: tuple) -> None:
+def _run_in_child(conn: Connection, fn: Callable[..., Any], args: tuple,
+                  plugins: Sequence[tuple[str, str]] = ()) -> None:
     """Run ``fn(*args)`` in a worker process and send back ``(True, result)`` or ``(False, exc)``.
 
-    Ctrl-C is left to the parent, which terminates the worker. Progress bars here take a
+    The worker first loads the parent's plug-in modules (``plugins``, from
+    :func:`agcctl.plugins.loaded_modules`), so the laws they register are registered here
+    too. Ctrl-C is left to the parent, which terminates the worker. Progress bars here take a
     thread lock: tqdm's default one is a named semaphore under ``spawn``, which a terminated
     worker could not release (the resource tracker would warn when the command ends).
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     tqdm.set_lock(threading.RLock())
     try:
+        for module, origin in plugins:
+            load_module(module, origin)
         outcome = (True, fn(*args))
     except Exception as exc:  # noqa: BLE001 - raised again in the parent
         outcome = (False, exc)
@@ -253,11 +259,13 @@ def _process_map(fn: Callable[..., Any], shared: Sequence[Any], chunks: Sequence
                  workers: int, bar: tqdm, sizes: Sequence[int]) -> list[Any]:
     """Return ``[fn(*shared, *chunk) for chunk in chunks]``, ``workers`` processes at once.
 
-    Each chunk runs in a spawned process of its own and sends its result back over a pipe:
+    Each chunk runs in a spawned process of its own, with the plug-ins of this one, and
+    sends its result back over a pipe:
     no semaphores, so nothing for a resource tracker to find when an interrupted command
     ends at once (:func:`agcctl.errors.exit_now_if_interrupted`).
     """
     context = multiprocessing.get_context("spawn")
+    plugins = loaded_modules()
     results: list[Any] = [None] * len(chunks)
     running: dict[Connection, tuple[int, Any]] = {}
     waiting = iter(range(len(chunks)))
@@ -265,7 +273,7 @@ def _process_map(fn: Callable[..., Any], shared: Sequence[Any], chunks: Sequence
     def start(index: int) -> None:
         reader, writer = context.Pipe(duplex=False)
         process = context.Process(target=_run_in_child, daemon=True,
-                                  args=(writer, fn, (*shared, *chunks[index])))
+                                  args=(writer, fn, (*shared, *chunks[index]), plugins))
         process.start()
         writer.close()
         running[reader] = (index, process)

@@ -27,11 +27,10 @@ from collections.abc import Callable, Iterable, Sequence
 from importlib.metadata import EntryPoint, entry_points
 from pathlib import Path
 
-from agcctl.controllers.registry import LAWS, built_in
 from agcctl.errors import PluginError
 
 __all__ = ["ENTRY_POINT_GROUP", "ENVIRONMENT_VARIABLE", "SKIP_PREFIX", "command_line_plugins",
-           "law_origin", "load_entry_points", "load_module", "load_plugins"]
+           "law_origin", "load_entry_points", "load_module", "load_plugins", "loaded_modules"]
 
 ENTRY_POINT_GROUP = "agcctl.laws"
 """Entry-point group of the installed packages' laws: ``name = "module"`` or
@@ -45,6 +44,9 @@ SKIP_PREFIX = "no:"
 
 _ORIGINS: dict[str, tuple[type, str]] = {}
 """Each law loaded by this module, by name: its class and where it came from."""
+
+_MODULES: dict[str, str] = {}
+"""Each module this module imported, with where it was named, in order (:func:`loaded_modules`)."""
 
 _IMPORT_MACHINERY = (str(Path(importlib.__file__).parent), __file__)
 
@@ -64,6 +66,8 @@ def law_origin(name: str) -> str:
         KeyError: If no law of that name is registered.
 
     """
+    from agcctl.controllers.registry import LAWS, built_in  # numba: loaded where laws are
+
     cls = LAWS[name]
     loaded, origin = _ORIGINS.get(name, (None, ""))
     if loaded is cls:
@@ -86,10 +90,27 @@ def _reason(exc: Exception, module: str, missing: str) -> str:
     return f"{type(exc).__name__}{': ' + text if text else ''}{_where(exc)}"
 
 
-def _registering(origin: str, load: Callable[[], object]) -> list[str]:
-    """Run ``load`` and record ``origin`` for the laws it registered; return their names."""
+def loaded_modules() -> list[tuple[str, str]]:
+    """The plug-in modules loaded so far, each with where it was named, in loading order.
+
+    A worker process that runs a law (:mod:`agcctl.parallel` spawns fresh interpreters)
+    loads the same modules with :func:`load_module`, so it knows the same laws.
+    """
+    return list(_MODULES.items())
+
+
+def _registering(module: str, origin: str, load: Callable[[], object]) -> list[str]:
+    """Run ``load``, which imports ``module``; record ``origin`` for the laws it registered.
+
+    Returns:
+        The names of those laws.
+
+    """
+    from agcctl.controllers.registry import LAWS
+
     before = set(LAWS)
     load()
+    _MODULES.setdefault(module, origin)
     new = [name for name in LAWS if name not in before]
     for name in new:
         _ORIGINS[name] = (LAWS[name], origin)
@@ -117,7 +138,7 @@ def load_module(module: str, origin: str | None = None) -> list[str]:
         raise PluginError(f"{origin}: {module!r} is not a module name; expected a dotted "
                           "module name such as my_laws (its folder on PYTHONPATH)")
     try:
-        return _registering(origin, lambda: importlib.import_module(module))
+        return _registering(module, origin, lambda: importlib.import_module(module))
     except Exception as exc:  # any failure of a plug-in's import is the plug-in's: one line
         raise PluginError(f"{origin}: cannot import {module}: "
                           f"{_reason(exc, module, _NOT_FOUND)}") from exc
@@ -150,7 +171,8 @@ def load_entry_points(skip: Iterable[str] = ()) -> list[str]:
             continue
         dist = _distribution(entry)
         try:
-            laws += _registering(f"entry point {entry.name} from {dist}", entry.load)
+            laws += _registering(entry.module, f"entry point {entry.name} from {dist}",
+                                 entry.load)
         except Exception as exc:  # any failure of a plug-in's import is the plug-in's
             reason = _reason(exc, entry.module, "its distribution is broken: reinstall it")
             raise PluginError(

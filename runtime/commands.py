@@ -25,8 +25,10 @@ from agcctl.cli.options import (
     add_config,
     add_controller,
     add_no_progress,
+    add_plugins,
     command_line_controller,
     command_line_era,
+    load_command_line_plugins,
 )
 from agcctl.config import DAYS_MAX, Config, Range, load_config, option_type
 from agcctl.errors import AgcctlError, run_command
@@ -102,6 +104,10 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``python -m runtime replay|emulator|vcan`` (the same as ``agcctl …``).
 
+    It loads the plug-ins as ``agcctl`` does (``-p MODULE`` before the command,
+    ``AGCCTL_PLUGINS``, the ``agcctl.laws`` entry points) before it builds the parser, so
+    ``replay --controller`` takes their laws.
+
     Args:
         argv: Arguments (None: ``sys.argv[1:]``).
 
@@ -109,12 +115,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         The exit code (2 with a one-line message on a user error).
 
     """
-    parser = argparse.ArgumentParser(
-        prog="python -m runtime", description="The real-time runtime's commands without the "
-        "rest of agcctl's command line (the same as agcctl replay|emulator|vcan).")
-    add_commands(parser.add_subparsers(dest="command", required=True, metavar="COMMAND"))
-
     def parse_and_run(_: argparse.Namespace) -> int:
+        load_command_line_plugins(argv)
+        parser = argparse.ArgumentParser(
+            prog="python -m runtime", description="The real-time runtime's commands without "
+            "the rest of agcctl's command line (the same as agcctl replay|emulator|vcan).")
+        add_plugins(parser)
+        add_commands(parser.add_subparsers(dest="command", required=True, metavar="COMMAND"))
         # a numeric option's validator (agcctl.config.option_type) raises OptionError while
         # parsing: the same one line and exit code as any other user error
         args = parser.parse_args(argv)

@@ -25,8 +25,10 @@ from agcctl.cli.options import (
     add_ace_input,
     add_config,
     add_controller,
+    add_plugins,
     command_line_controller,
     command_line_era,
+    load_command_line_plugins,
 )
 from agcctl.config import LAW_SECTIONS, describe_fields, load_config
 from agcctl.controllers.registry import LAWS
@@ -36,14 +38,7 @@ from agcctl.json_text import json_text
 from agcctl.lqr_design import STATE_NAMES, controller_gain, design_gain
 from agcctl.metrics import NULL_REASONS, config_metrics
 from agcctl.model.loop import Plant, PlantState
-from agcctl.plugins import (
-    ENTRY_POINT_GROUP,
-    ENVIRONMENT_VARIABLE,
-    SKIP_PREFIX,
-    command_line_plugins,
-    law_origin,
-    load_plugins,
-)
+from agcctl.plugins import ENTRY_POINT_GROUP, ENVIRONMENT_VARIABLE, law_origin
 from agcctl.sim.simulate import simulate
 
 __all__ = ["COMMAND_GROUP", "COMMAND_MODULES", "build_parser", "cmd_config_keys", "cmd_laws",
@@ -103,11 +98,7 @@ def build_parser() -> argparse.ArgumentParser:
         f"{ENTRY_POINT_GROUP} entry point (docs/controllers.md).",
     )
     parser.add_argument("--version", action="version", version=f"agcctl {__version__}")
-    parser.add_argument(
-        "-p", dest="plugins", action="append", default=[], metavar="MODULE",
-        help="import MODULE first, for the RegD laws it registers (repeatable, before the "
-        f"command; like {ENVIRONMENT_VARIABLE}=mod1,mod2); -p {SKIP_PREFIX}NAME skips the "
-        f"{ENTRY_POINT_GROUP} entry point NAME")
+    add_plugins(parser)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     sim = sub.add_parser(
@@ -242,7 +233,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
 
     def parse_and_run(_: argparse.Namespace) -> int:
-        load_plugins(command_line_plugins(sys.argv[1:] if argv is None else argv))
+        load_command_line_plugins(argv)
         parser = build_parser()
         # a numeric option's validator (agcctl.config.option_type) raises OptionError while
         # parsing, so a bad value ends in the same one line as any other user error

@@ -9,6 +9,8 @@ nothing of the command modules, so the imports run one way.
 from __future__ import annotations
 
 import argparse
+import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -24,9 +26,10 @@ if TYPE_CHECKING:
 
 __all__ = ["GAINS", "ControllerChoice", "add_ace_input", "add_config", "add_controller",
            "add_controller_columns", "add_era", "add_gains", "add_law_table", "add_no_progress",
-           "add_pjm_dir", "add_renamed_option", "comma_list", "command_line_controller",
-           "command_line_era", "command_line_table", "controller_column", "designed_gains",
-           "designed_text", "law_name"]
+           "add_pjm_dir", "add_plugins", "add_renamed_option", "comma_list",
+           "command_line_controller", "command_line_era", "command_line_table",
+           "controller_column", "designed_gains", "designed_text", "law_name",
+           "load_command_line_plugins"]
 
 
 def comma_list(text: str, option: str, expected: str) -> list[str]:
@@ -166,6 +169,48 @@ def add_renamed_option(parser: argparse.ArgumentParser, old: str, new: str) -> N
             setattr(namespace, dest, values)
 
     parser.add_argument(old, dest=dest, action=Renamed, help=argparse.SUPPRESS)
+
+
+# ---------------------------------------------------------------------- plug-ins
+def add_plugins(parser: argparse.ArgumentParser) -> None:
+    """Add the global ``-p MODULE``: a module imported first for the laws it registers.
+
+    The option is read before the parser is built (:func:`load_command_line_plugins`), so
+    that ``--controller`` and its help know the laws; the parser only lists and checks it.
+
+    Args:
+        parser: The program's parser (not a subcommand's: only ``-p`` before the command
+            counts).
+
+    """
+    from agcctl.plugins import ENTRY_POINT_GROUP, ENVIRONMENT_VARIABLE, SKIP_PREFIX
+
+    parser.add_argument(
+        "-p", dest="plugins", action="append", default=[], metavar="MODULE",
+        help="import MODULE first, for the RegD laws it registers (repeatable, before the "
+        f"command; like {ENVIRONMENT_VARIABLE}=mod1,mod2); -p {SKIP_PREFIX}NAME skips the "
+        f"{ENTRY_POINT_GROUP} entry point NAME")
+
+
+def load_command_line_plugins(argv: Sequence[str] | None) -> list[str]:
+    """Load the plug-ins of a command line: entry points, ``AGCCTL_PLUGINS`` and its ``-p``.
+
+    Called by every program that takes a controller (``agcctl``, ``python -m runtime``)
+    before it builds its parser (:func:`agcctl.plugins.load_plugins`).
+
+    Args:
+        argv: The arguments without the program name (None: ``sys.argv[1:]``).
+
+    Returns:
+        The names of the laws the plug-ins registered.
+
+    Raises:
+        PluginError: One line naming a module or entry point that cannot be imported.
+
+    """
+    from agcctl.plugins import command_line_plugins, load_plugins
+
+    return load_plugins(command_line_plugins(sys.argv[1:] if argv is None else argv))
 
 
 # ---------------------------------------------------------------------- controllers
