@@ -8,6 +8,7 @@ plug-in, and run by the real command line in subprocesses: as a plain module (``
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import subprocess
@@ -17,16 +18,21 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import write_ace_csv
 from hostile_support import assert_one_line
-from runtime_support import ace_signal
+from runtime_support import ace_signal, offline_replay, read_log, series
 
+from agcctl.analysis import linearize, loop_report
 from agcctl.cli import main
 from agcctl.config import config_from_dict, load_config
 from agcctl.controllers import build_controller
 from agcctl.controllers.registry import LAWS, unregister_law
+from agcctl.data.ace import load_ace
 from agcctl.errors import PluginError
+from agcctl.json_text import json_text
 from agcctl.model.agc import integral_gain
 from agcctl.model.loop import Plant, PlantState
+from agcctl.perftable.profiles import PROFILES
 from agcctl.plugins import (
     ENTRY_POINT_GROUP,
     command_line_plugins,
@@ -34,7 +40,8 @@ from agcctl.plugins import (
     load_module,
     load_plugins,
 )
-from agcctl.sim.simulate import compiled, simulate_fast, simulate_reference
+from agcctl.sim.simulate import compiled, simulate, simulate_fast, simulate_reference
+from runtime.messages import BesMessages
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "docs" / "examples"
@@ -42,6 +49,10 @@ EXAMPLE = EXAMPLES / "pisoc_law.py"
 SIZE = "[bes]\npower_mw = 50.0\nduration_min = 10.0\n"  # small: the SoC term matters
 GAINS = {"gentle": "[pisoc]\nkp = 0.2\nki_per_min = 0.1\nsoc_gain = 2.0\n",
          "firm": "[pisoc]\nkp = 0.6\nki_per_min = 0.5\nsoc_gain = 12.0\n"}
+TRAIN_DAYS = 0.25
+"""Training days of the table's run, on an ACE file of 0.375 days."""
+REPLAY_TICKS = 600
+VIRTUAL = ["--interface", "virtual", "--local-emulator", "--no-progress", "--lockstep"]
 
 
 @pytest.fixture(scope="module")
@@ -60,23 +71,20 @@ def pisoc():
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
-    """An ACE file and the two gain sets of the law, each a config file."""
+    """An ACE file (0.375 days at 2 s) and the two gain sets of the law, each a config file."""
     folder = tmp_path_factory.mktemp("pisoc")
-    w = ace_signal(1200, seed=7) * 0.6
-    t = pd.Timestamp("2026-05-01") + pd.to_timedelta(2 * np.arange(w.size), unit="s")
-    pd.DataFrame({"timestamp": t.strftime("%Y-%m-%d %H:%M:%S"), "ace_mw": w}).to_csv(
-        folder / "ace.csv", index=False)
+    write_ace_csv(folder / "ace.csv", 16_200, seed=11)
     for name, text in GAINS.items():
         (folder / f"{name}.toml").write_text(SIZE + text)
     return folder
 
 
-def cli(*args, pythonpath=(), env=None, cwd=None):
-    """The real ``agcctl`` command (``python -m agcctl``) with ``pythonpath`` in front."""
+def cli(*args, pythonpath=(), env=None, cwd=None, program="agcctl"):
+    """The real command (``python -m agcctl``, or ``runtime``) with ``pythonpath`` in front."""
     paths = [*map(str, pythonpath), str(ROOT), os.environ.get("PYTHONPATH", "")]
     environment = {k: v for k, v in os.environ.items() if k != "AGCCTL_PLUGINS"}
     environment.update(PYTHONPATH=os.pathsep.join(p for p in paths if p), **(env or {}))
-    return subprocess.run([sys.executable, "-m", "agcctl", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", program, *args], capture_output=True,
                           text=True, timeout=600, env=environment, cwd=cwd)
 
 
@@ -216,42 +224,117 @@ def test_a_module_that_cannot_be_imported_is_one_line_and_exit_2(tmp_path, capsy
         load_module("x.y", "-p x")
 
 
-def simulated(result, files, name):
-    """The series ``agcctl simulate`` wrote, checked against this process's run of ``name``."""
+def ok(result: subprocess.CompletedProcess) -> str:
+    """The standard output of a command that succeeded."""
     assert result.returncode == 0, result.stderr
-    cfg = load_config(files / f"{name}.toml")
-    frame = pd.read_parquet(files / name / "series.parquet")
+    return result.stdout
+
+
+ORIGINS = {  # how each command line loads the law: a plain module or a distribution
+    "module": {"simulate": ["-p", "pisoc_law"], "analyze": "AGCCTL_PLUGINS",
+               "table": ["-p", "pisoc_law"], "replay": ["-p", "pisoc_law"]},
+    "distribution": {},  # its agcctl.laws entry point: nothing to name
+}
+
+
+@pytest.fixture(params=list(ORIGINS))
+def origin(request, tmp_path):
+    """A command line runner that finds the law in a plain module or in a distribution."""
+    if request.param == "module":
+        path = EXAMPLES
+    else:
+        path = installed(tmp_path / "site", "agcctl-pisoc", "agcctl_pisoc", EXAMPLE.read_text())
+    loading = ORIGINS[request.param]
+
+    def command(name, *args, program="agcctl"):
+        how = loading.get(name, [])
+        env = {"AGCCTL_PLUGINS": "pisoc_law"} if how == "AGCCTL_PLUGINS" else {}
+        prefix = [] if how == "AGCCTL_PLUGINS" else how
+        return ok(cli(*prefix, name, *args, pythonpath=[path], env=env, program=program))
+
+    command.origin = request.param
+    return command
+
+
+def test_a_plug_in_law_is_simulated_analyzed_tabled_and_replayed_with_its_gains(
+        pisoc, files, origin, tmp_path):
+    from agcctl.mpc.run import objective  # cvxpy/OSQP
+    from agcctl.perftable.run import test_metrics
+
+    firm, gentle = files / "firm.toml", files / "gentle.toml"
+    data = ["--data", str(files / "ace.csv"), "--split", "all"]
+    cfg = load_config(firm)
+    w = load_ace(str(files / "ace.csv"), "all").values
+
+    # simulate: the law with the gains of the config file, as this process runs it
+    out = tmp_path / "sim"
+    said = origin("simulate", "--controller", "pisoc", "--config", str(firm), *data,
+                  "--out", str(out))
+    assert "pisoc" in said
+    frame = pd.read_parquet(out / "series.parquet")
+    np.testing.assert_array_equal(frame["w"], w)
     np.testing.assert_array_equal(frame["regd"], expected_regd(frame, cfg))
-    np.testing.assert_array_equal(frame.to_numpy().T, run(cfg, frame["w"].to_numpy()).data)
-    return frame
+    np.testing.assert_array_equal(frame.to_numpy().T, run(cfg, w).data)
+
+    # analyze: the linear loop of the same law and gains
+    report = json.loads(origin("analyze", "--controller", "pisoc", "--config", str(firm),
+                               "--json"))
+    expected = json.loads(json_text(loop_report(linearize(
+        build_controller(cfg, "pisoc"), Plant.from_config(cfg), report["soc_fraction"]))))
+    assert report["controller"] == "pisoc" and len(report["poles"]) >= 4
+    assert {key: report[key] for key in expected} == expected
+
+    # table: columns of the law's two gain sets, with their regrets against the MPC
+    out = tmp_path / "table"
+    text = origin("table", "--profile", "quick", "--data", str(files / "ace.csv"),
+                  "--train-days", str(TRAIN_DAYS), "--sizes", str(firm), "--soc-weights", "100",
+                  "--no-progress", "--no-designed", "--no-cache", "--controller", "pisoc",
+                  "--controller", f"pisoc={gentle}", "--with-mpc", "--mpc-days", "0.002",
+                  "--out", str(out))
+    assert "regret pisoc-gentle" in text
+    row = json.loads((out / "table.json").read_text())["rows"][0]
+    assert row["columns"] == {"pisoc": {"controller": "pisoc", "config": "firm"},
+                              "pisoc-gentle": {"controller": "pisoc", "config": "gentle"}}
+    split = PROFILES["quick"].split(files / "ace.csv", TRAIN_DAYS)
+    mpc = row["metrics"]["mpc"]
+    ticks = int(mpc["ticks"])
+    for column, config in (("pisoc", firm), ("pisoc-gentle", gentle)):
+        column_cfg = load_config(config)
+        assert row["metrics"][column] == test_metrics(column_cfg, split.test.pieces(), "pisoc")
+        result = simulate(build_controller(column_cfg, "pisoc"), split.test.pieces()[0][:ticks],
+                          Plant.from_config(column_cfg), PlantState.from_config(column_cfg))
+        j = objective(result, row["soc_weight"], column_cfg.bes.energy_mwh)
+        assert mpc[f"objective_{column}"] == j
+        assert mpc[f"regret_{column}"] == pytest.approx((j - mpc["objective"]) / mpc["objective"])
+    assert row["metrics"]["pisoc"] != row["metrics"]["pisoc-gentle"]
+
+    # replay lock-step over the message set (the runtime's own entry point for the module):
+    # bit for bit the quantized simulation
+    out = tmp_path / "replay"
+    program = "runtime" if origin.origin == "module" else "agcctl"
+    text = origin("replay", "--controller", "pisoc", "--config", str(firm), *data, "--ticks",
+                  str(REPLAY_TICKS), "--channel", f"pisoc-{origin.origin}", "--out", str(out),
+                  *VIRTUAL, program=program)
+    assert "pisoc" in text
+    rows = read_log(out / "ticks.csv")
+    assert len(rows) == REPLAY_TICKS
+    np.testing.assert_array_equal(series(rows), offline_replay(
+        cfg, "pisoc", w[:REPLAY_TICKS], BesMessages()).data)
+    assert json.loads((out / "summary.json").read_text())["faults"] == 0
 
 
-def simulate_args(files, name):
-    return ["simulate", "--controller", "pisoc", "--config", str(files / f"{name}.toml"),
-            "--data", str(files / "ace.csv"), "--out", str(files / name)]
-
-
-def test_a_law_of_a_plain_module_runs_with_p_and_is_listed_with_agcctl_plugins(pisoc, files):
-    frame = simulated(cli("-p", "pisoc_law", *simulate_args(files, "gentle"),
-                          pythonpath=[EXAMPLES]), files, "gentle")
-    assert np.abs(frame["regd"]).max() > 0
+def test_the_laws_listing_says_where_a_plug_in_law_came_from(pisoc, tmp_path):
     r = cli("laws", pythonpath=[EXAMPLES], env={"AGCCTL_PLUGINS": "pisoc_law"})
-    assert r.returncode == 0, r.stderr
-    assert "pisoc: AGCCTL_PLUGINS=pisoc_law (pisoc_law) - PI on the ACE" in r.stdout
+    assert "pisoc: AGCCTL_PLUGINS=pisoc_law (pisoc_law) - PI on the ACE" in ok(r)
     assert "pisoc.soc_gain" in r.stdout
-
-
-def test_a_law_of_an_installed_distribution_runs_with_its_gains_from_a_config(
-        pisoc, files, tmp_path):
+    r = cli("-p", "pisoc_law", "laws", pythonpath=[EXAMPLES], program="runtime")
+    assert r.returncode == 2 and "invalid choice: 'laws'" in r.stderr  # replay, emulator only
     site = installed(tmp_path / "site", "agcctl-pisoc", "agcctl_pisoc", EXAMPLE.read_text())
-    r = cli("laws", pythonpath=[site])
-    assert r.returncode == 0, r.stderr
-    assert "pisoc: entry point pisoc from agcctl-pisoc 0.1 - PI on the ACE" in r.stdout
-    r = cli("simulate", "--help", pythonpath=[site])
-    assert r.returncode == 0 and "pisoc" in r.stdout.split("--controller", 1)[1]
-    firm = simulated(cli(*simulate_args(files, "firm"), pythonpath=[site]), files, "firm")
-    gentle = run(load_config(files / "gentle.toml"), firm["w"].to_numpy())
-    assert not np.array_equal(gentle["regd"], firm["regd"])
+    assert "pisoc: entry point pisoc from agcctl-pisoc 0.1 - PI on the ACE" in ok(
+        cli("laws", pythonpath=[site]))
+    for program, command in (("agcctl", "simulate"), ("runtime", "replay")):
+        text = " ".join(ok(cli(command, "--help", pythonpath=[site], program=program)).split())
+        assert "a registered law: lookup, lqr, pjm, pisoc (default lookup;" in text
 
 
 def test_a_broken_entry_point_is_one_line_naming_it_and_can_be_skipped(tmp_path):
