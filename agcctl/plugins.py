@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import sys
 import traceback
 from collections.abc import Callable, Iterable, Sequence
 from importlib.metadata import EntryPoint, entry_points
@@ -94,9 +95,10 @@ def loaded_modules() -> list[tuple[str, str]]:
     """The plug-in modules loaded so far, each with where it was named, in loading order.
 
     A worker process that runs a law (:mod:`agcctl.parallel` spawns fresh interpreters)
-    loads the same modules with :func:`load_module`, so it knows the same laws.
+    loads the same modules with :func:`load_module`, so it knows the same laws. A module
+    since removed from ``sys.modules`` is left out.
     """
-    return list(_MODULES.items())
+    return [(module, origin) for module, origin in _MODULES.items() if module in sys.modules]
 
 
 def _registering(module: str, origin: str, load: Callable[[], object]) -> list[str]:

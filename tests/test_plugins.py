@@ -347,3 +347,15 @@ def test_a_broken_entry_point_is_one_line_naming_it_and_can_be_skipped(tmp_path)
                     "licence file", "(skip it with -p no:broken)")
     r = cli("-p", "no:broken", "laws", pythonpath=[site])
     assert r.returncode == 0 and "pjm: built-in" in r.stdout
+
+
+def test_worker_processes_load_the_plug_ins_of_the_command(pisoc):
+    from agcctl.controllers.registry import get_law
+    from agcctl.parallel import LocalExecutor
+    from agcctl.plugins import loaded_modules
+
+    assert ("pisoc_law", "-p pisoc_law") in loaded_modules()
+    # get_law in two spawned interpreters: each knows the law only by loading the plug-in
+    found = LocalExecutor(2).map(get_law, [], [("pisoc",), ("pisoc",)], [1, 1], "laws",
+                                 False, processes=True)
+    assert found == [pisoc.PisocController, pisoc.PisocController]
