@@ -1,6 +1,7 @@
 """Causal forecasts of the ACE and the deployable MPC that uses them."""
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -100,3 +101,35 @@ def test_the_hindsight_forecast_still_refuses_a_loop_it_is_not_aligned_with():
     w = synthetic_w(TICKS + N + 1, seed=7)
     with pytest.raises(AgcctlError, match="does not match the forecast at tick 0"):
         run_mpc(HindsightForecast(w + 1.0), w[:TICKS])
+
+
+# ------------------------------------------------------------------- agcctl mpc --forecast
+def small_config(tmp_path):
+    cfg = tmp_path / "small.toml"
+    cfg.write_text(f"[bes]\npower_mw = 200.0\nduration_min = 15.0\n[mpc]\nhorizon_ticks = {N}\n")
+    return cfg
+
+
+def test_agcctl_mpc_runs_on_a_causal_forecast_and_says_so(tmp_path, capsys):
+    from agcctl.cli import main
+
+    out = tmp_path / "out"
+    days = 60 * 2.0 / 86400
+    assert main(["mpc", "--config", str(small_config(tmp_path)), "--days", str(days),
+                 "--forecast", "ar", "--compare", "pjm", "--out", str(out),
+                 "--no-progress"]) == 0
+    summary = json.loads((out / "metrics.json").read_text())
+    assert summary["forecast"] == "ar" and summary["ticks"] == 60
+    assert "mpc on ar (N = 30" in capsys.readouterr().out
+
+
+def test_the_ar_forecast_is_refused_where_it_would_be_fitted_on_the_days_it_forecasts(
+        tmp_path, capsys):
+    from agcctl.cli import main
+
+    assert main(["mpc", "--config", str(small_config(tmp_path)), "--split", "train",
+                 "--days", "0.001", "--forecast", "ar", "--no-progress",
+                 "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--forecast ar: fitted on the training split" in err[0]
+    assert not (tmp_path / "out").exists()

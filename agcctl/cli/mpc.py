@@ -1,4 +1,4 @@
-"""``agcctl mpc``: replay the hindsight MPC reference and write its series and metrics.
+"""``agcctl mpc``: replay the MPC (the hindsight reference, or on a causal forecast).
 
 cvxpy and OSQP are imported when the command runs, not when the CLI starts.
 """
@@ -26,7 +26,10 @@ from agcctl.errors import AgcctlError
 from agcctl.json_text import json_text
 from agcctl.timebase import SECONDS_PER_DAY, day_ticks
 
-__all__ = ["add_commands", "cmd_mpc", "compare_names"]
+__all__ = ["FORECASTS", "add_commands", "cmd_mpc", "compare_names", "command_line_forecast"]
+
+FORECASTS = ("hindsight", "persistence", "ar")
+"""What ``agcctl mpc --forecast`` can give the MPC of the future ACE."""
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -50,6 +53,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                      help="causal controllers to report regret for, comma-separated "
                      "registered laws, or 'none' (default: every registered law)")
     add_law_table(mpc)
+    mpc.add_argument("--forecast", choices=FORECASTS, default="hindsight",
+                     help="what the MPC knows of the ACE ahead: hindsight (the reference, "
+                     "default), persistence (the last measured value) or ar (an AR model "
+                     "fitted on the training split): the last two make it a causal controller "
+                     "(docs/mpc.md, 'A deployable MPC')")
     mpc.add_argument("--oracle", action="store_true",
                      help="also solve the full-horizon oracle (one QP over the replayed ticks)")
     mpc.add_argument("--out", metavar="DIR", type=Path, default=None,
@@ -98,11 +106,13 @@ def cmd_mpc(args: argparse.Namespace) -> int:
                           "days)")
     check_outputs(out / "series.parquet", out / "metrics.json", inputs=(args.data, args.fsoc))
     ace = load_ace(args.data, args.split, era=era.name)
+    forecast = command_line_forecast(args.forecast, args.data, ace.split, era.name)
     progress = not args.no_progress and sys.stderr.isatty()
-    run = simulate_mpc(cfg, ace.values, n, soc_weight=args.soc_weight, progress=progress)
+    run = simulate_mpc(cfg, ace.values, n, soc_weight=args.soc_weight, progress=progress,
+                       forecast=forecast)
     metrics = {**config_metrics(cfg, run.result.frame()), "objective": run.objective}
     summary = {"config": cfg.name, "data": ace.source, "split": ace.split, "law": law_text(cfg.pjm),
-               "ticks": n,
+               "ticks": n, "forecast": args.forecast,
                "horizon_ticks": cfg.mpc.horizon_ticks, "replan_ticks": cfg.mpc.replan_ticks,
                "soc_weight": run.soc_weight, "metrics": metrics, "mpc": run.stats.summary(),
                "regret": rival_regrets(ace.values, run, {name: choice.rival for name, choice
@@ -126,10 +136,34 @@ def cmd_mpc(args: argparse.Namespace) -> int:
         print(f"  lookup: {summary['fsoc']}")
     print(f"wrote {out / 'series.parquet'} and {out / 'metrics.json'}")
     rivals = {name: row["objective"] for name, row in summary["regret"].items()}
-    warning = bound_warning(cfg, run.objective, rivals, summary["mpc"], n)
-    if warning:  # said last and on stderr, so that it is not lost among the figures
+    # said last and on stderr, so that it is not lost among the figures; a causal MPC is no
+    # bound to warn about (its fallbacks are in the summary line)
+    warning = forecast is None and bound_warning(cfg, run.objective, rivals, summary["mpc"], n)
+    if warning:
         print(f"agcctl: warning: {warning}", file=sys.stderr)
     return 0
+
+
+def command_line_forecast(name: str, data: str | None, split: str, era: str):
+    """The causal forecast of ``--forecast NAME``; None for ``hindsight``.
+
+    The AR model is fitted on the training split of the data the run reads, which must then
+    be the test split (so that it is not fitted on the days it forecasts).
+
+    Raises:
+        AgcctlError: For ``ar`` on a split other than ``test``.
+
+    """
+    from agcctl.mpc.forecast import ArForecast, PersistenceForecast
+
+    if name == "hindsight":
+        return None
+    if name == "persistence":
+        return PersistenceForecast()
+    if split != "test":
+        raise AgcctlError(f"--forecast ar: fitted on the training split, so it runs on the "
+                          f"test split (--split test), not {split}")
+    return ArForecast.fit(load_ace(data, "train", era=era).values)
 
 
 def _fsoc(choices: dict) -> dict[str, str]:
@@ -140,7 +174,8 @@ def _fsoc(choices: dict) -> dict[str, str]:
 
 def _print_summary(name: str, source: str, split: str, summary: dict, era_said: str) -> None:
     m, s = summary["metrics"], summary["mpc"]
-    print(f"{name} · mpc (N = {summary['horizon_ticks']}, w_e = {summary['soc_weight']:g}) · "
+    print(f"{name} · mpc on {summary['forecast']} (N = {summary['horizon_ticks']}, "
+          f"w_e = {summary['soc_weight']:g}) · "
           f"{source} [{split}] · {summary['ticks']:,} ticks")
     print(f"  {era_said}")
     print(f"  J = {m['objective']:.6g} MW²   ace2_mean = {m['ace2_mean']:.6g} MW²   "

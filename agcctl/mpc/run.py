@@ -16,7 +16,7 @@ from agcctl.errors import AgcctlError
 from agcctl.metrics import ace2_mean, e2_mean
 from agcctl.model.loop import Plant, PlantState
 from agcctl.mpc.controller import MpcController, MpcStats
-from agcctl.mpc.forecast import HindsightForecast
+from agcctl.mpc.forecast import Forecast, HindsightForecast
 from agcctl.sim.simulate import SimResult, simulate, simulate_reference
 
 __all__ = ["BASELINES", "REGRET_UNDEFINED", "MpcRun", "bound_warning", "mpc_table_column",
@@ -97,20 +97,22 @@ def replay_ticks(cfg: Config, n_data: int, n_ticks: int | None = None) -> int:
 
 def simulate_mpc(cfg: Config, w: np.ndarray, n_ticks: int | None = None, *,
                  soc_weight: float | None = None, state: PlantState | None = None,
-                 progress: bool = False) -> MpcRun:
+                 progress: bool = False, forecast: Forecast | None = None) -> MpcRun:
     """Replay the MPC in closed loop on the true nonlinear plant.
 
     The loop is :func:`agcctl.sim.simulate.simulate_reference` (the plant's own step
-    functions); the MPC reads ``w`` ahead as its forecast.
+    functions); the MPC reads ``w`` ahead as its forecast, or plans on ``forecast``.
 
     Args:
         cfg: Configuration.
-        w: Uncorrected ACE (MW); the replay covers ticks 0 … n_ticks − 1 and reads up to
-            tick n_ticks − 1 + N.
-        n_ticks: Ticks to replay; None means ``len(w) − N``.
+        w: Uncorrected ACE (MW); the replay covers ticks 0 … n_ticks − 1 and, with the
+            hindsight forecast, reads up to tick n_ticks − 1 + N.
+        n_ticks: Ticks to replay; None means ``len(w) − N`` (``len(w)`` with a causal
+            forecast).
         soc_weight: w_e; None means :func:`~agcctl.mpc.controller.soc_weight_of` ``(cfg)``.
         state: Initial loop state; None means :meth:`PlantState.from_config`.
         progress: Show a progress bar on stderr.
+        forecast: A causal forecast (:mod:`agcctl.mpc.forecast`); None: hindsight (``w``).
 
     Returns:
         The run.
@@ -119,14 +121,21 @@ def simulate_mpc(cfg: Config, w: np.ndarray, n_ticks: int | None = None, *,
         AgcctlError: On bad input: data too short for the horizon, NaN in ``w``, w_e < 0,
             an initial SoC outside its bounds.
     """
-    forecast = HindsightForecast(w)
-    n = replay_ticks(cfg, len(forecast), n_ticks)
+    hindsight = HindsightForecast(w)
+    if forecast is None:
+        forecast = hindsight
+        n = replay_ticks(cfg, len(hindsight), n_ticks)
+    else:
+        n = len(hindsight) if n_ticks is None else n_ticks
+        if not 1 <= n <= len(hindsight):
+            raise AgcctlError(f"MPC replay of {n} ticks needs {n} ticks of ACE, but the data "
+                              f"have {len(hindsight)}")
     state = state or PlantState.from_config(cfg)
     controller = MpcController(cfg, forecast, soc_weight)
     controller.reset({"setpoint": state.setpoint})
     plant = Plant.from_config(cfg)
     with tqdm(total=n, desc="mpc", unit="tick", disable=not progress, smoothing=0.05) as bar:
-        result = simulate_reference(_Progress(controller, bar), forecast.w[:n], plant, state)
+        result = simulate_reference(_Progress(controller, bar), hindsight.w[:n], plant, state)
     return MpcRun(result, controller.stats, controller.model.soc_weight, cfg.bes.energy_mwh,
                   state)
 
