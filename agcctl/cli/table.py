@@ -1,14 +1,17 @@
-"""Training, the performance table and its regression: ``agcctl train``, ``table``, ``regress``.
+"""Training, gain design, the performance table and its regression.
 
-See docs/training.md and docs/regression.md.
+The commands ``agcctl train``, ``tune``, ``table`` and ``regress``; see docs/training.md
+and docs/regression.md.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import glob
 import json
+import math
 import sys
 import tempfile
 import time
@@ -27,6 +30,7 @@ from agcctl.cli.options import (
     command_line_era,
     designed_gains,
     designed_text,
+    law_name,
 )
 from agcctl.config import DAYS, DAYS_MAX, SIZE_NAMES, Config, Range, load_config, option_type
 from agcctl.data.ace import SplitData, load_real_splits, load_training
@@ -50,12 +54,13 @@ from agcctl.perftable.regress import (
 )
 from agcctl.perftable.report import format_text, run_document, to_json, write_reports
 from agcctl.perftable.run import ColumnFn, TableRun, default_cache_dir, run_table
+from agcctl.training.design import Candidate
 from agcctl.training.initial import window_starts
 from agcctl.training.train import evaluations_per_window, search_params, train
 from agcctl.training.tuning import check_grid, tune_soc_weight
 
 __all__ = ["EXIT_DRIFT", "RTOL", "TABLE_FILES", "TABLE_SET", "TRACE_DAY", "WORKERS", "add_commands",
-           "cmd_regress", "cmd_table", "cmd_train", "parse_weights"]
+           "cmd_regress", "cmd_table", "cmd_train", "cmd_tune", "parse_weights", "tune_files"]
 
 EXIT_DRIFT = 1
 """Exit code of ``agcctl regress`` when the run drifted from the baseline."""
@@ -146,6 +151,32 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     add_gains(tr, "(the f_SoC is trained at them), ")
     _add_execution(tr)
     tr.set_defaults(func=cmd_train)
+
+    tn = sub.add_parser(
+        "tune", help="design a law's gains on the training split and write them as a config",
+        description="Search parameters of a registered law's config section (a grid, then "
+        "scipy.optimize if the space asks) on the training split only: J = mean P_ace² + "
+        "w_e·mean e², under the stability rules of the designed columns. Write the chosen "
+        "values as a config file (the size's config with the law's section), the Pareto "
+        "figure and the candidates beside it, and for the lookup law the f_SoC trained at "
+        "the chosen gains (docs/training.md, 'Gain design for any law').",
+    )
+    add_config(tn, "the storage size and the unsearched values")
+    tn.add_argument("--controller", metavar="NAME", type=law_name, default="lookup",
+                    help="the registered law to tune (default lookup)")
+    tn.add_argument("--space", metavar="FILE", type=Path, default=None,
+                    help="search space (TOML: parameters, grids, bounds, rule, optimizer); "
+                    "default for lookup: the designed gains' grids of the config's training "
+                    "section; needed for the other laws")
+    _add_data(tn, "default: 30 for the default data, the whole file for --data")
+    tn.add_argument("--stride", type=option_type("--stride", "training.stride"), default=None,
+                    help="lookup: ticks between window starts of the final f_SoC (default "
+                    "training.stride)")
+    tn.add_argument("--out", metavar="FILE", type=Path, default=None,
+                    help="config file to write, ending in .toml (default "
+                    "out/tune/<config>-<law>.toml)")
+    _add_execution(tn)
+    tn.set_defaults(func=cmd_tune)
 
     tb = sub.add_parser(
         "table", help="the performance table of paper Table I for the six sizes",
@@ -288,6 +319,97 @@ def cmd_train(args: argparse.Namespace) -> int:
                   f"{p.score:8.3f}{mark}")
         print(f"  wrote {pareto}")
     print(f"wrote {out}")
+    return 0
+
+
+def tune_files(out: Path) -> dict[str, Path]:
+    """The files ``agcctl tune --out OUT.toml`` writes, by role, all beside ``OUT``.
+
+    ``config`` (``OUT``), ``pareto`` (``OUT-pareto.png``), ``candidates``
+    (``OUT-candidates.json``) and, for the lookup law, ``fsoc`` (``OUT-fsoc.npz``).
+    """
+    return {"config": out, "pareto": out.with_name(f"{out.stem}-pareto.png"),
+            "candidates": out.with_name(f"{out.stem}-candidates.json"),
+            "fsoc": out.with_name(f"{out.stem}-fsoc.npz")}
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    """Run ``agcctl tune``."""
+    from agcctl.training.design import config_text, design, load_space
+    from agcctl.training.gains import designed_space
+
+    _check_scheduler(args)
+    law = args.controller
+    cfg, era, era_said = command_line_era(load_config(args.config), args.era, args.data)
+    if args.space is not None:
+        space = load_space(args.space, cfg, law)
+    elif law == "lookup":
+        space = designed_space(cfg)
+    else:
+        raise ConfigError(f"agcctl tune --controller {law}: --space FILE is needed (which keys "
+                          f"of [{law}] to search, their grids or bounds; docs/training.md)")
+    out = args.out or Path("out") / "tune" / f"{cfg.name}-{law}.toml"
+    if out.suffix != ".toml":
+        raise ConfigError(f"--out {out}: expected a file ending in .toml (a config file)")
+    files = tune_files(out)
+    if space.fsoc is None:
+        del files["fsoc"]
+    check_outputs(*files.values(), inputs=(args.data, args.space, args.config))
+    progress = progress_enabled(not args.no_progress)
+    total = math.prod(len(p.grid) or 1 for p in space.parameters) * (
+        1 if space.fsoc is None else len(space.fsoc.soc_weights))
+    seen = []
+
+    def report(candidate: Candidate) -> None:
+        seen.append(candidate)
+        if args.no_progress:
+            return
+        values = ", ".join(f"{n} = {v:.6g}" for n, v in zip(space.names, candidate.values))
+        state = (f"J = {candidate.cost:.6g}" if candidate.evaluated else "not run")
+        if not candidate.stable:
+            state += f", refused: |z| {candidate.spectral_radius:.4f}, tick-rate |z| " \
+                     f"{candidate.fast_radius:.4f}"
+        count = f"{len(seen)}/{total}" if candidate.stage == "grid" else f"{len(seen)}"
+        print(f"tune {count} ({candidate.stage}): {values}"
+              + (f", w_e {candidate.soc_weight:g}" if math.isfinite(candidate.soc_weight)
+                 else "") + f": {state}", file=sys.stderr, flush=True)
+
+    with _executing(args) as executor:
+        series = load_training(args.data, args.train_days, era.name)
+        w = series.values
+        if space.fsoc is not None:
+            window_starts(w.size, cfg.training.window_ticks, 1)  # fail early on too short data
+        result = design(cfg, w, space, executor=executor, progress=progress, report=report)
+        best, chosen = result.best, result.config
+        trained = None
+        if space.fsoc is not None:  # the f_SoC of the chosen gains, at the final stride
+            trained = train(chosen, w, soc_weight=best.soc_weight, stride=args.stride,
+                            executor=executor, progress=progress, data_source=series.source)
+            chosen = dataclasses.replace(chosen, lookup=dataclasses.replace(
+                chosen.lookup, fsoc_file=str(files["fsoc"].resolve())))
+    header = [f"{law} gains chosen by agcctl tune ({space.rule} rule) on the training split "
+              f"of {series.source} ({w.size:,} ticks), from config {cfg.name}",
+              ", ".join(f"{law}.{k} = {v:.6g}" for k, v in result.values.items())
+              + f"; J = mean P_ace² + {space.soc_weight:g}·mean e² = {best.cost:.6g}"]
+    with output_set(out.parent) as stage:
+        from agcctl.perftable.figures import plot_design  # matplotlib: only when plotting
+
+        if trained is not None:
+            save_table(stage / files["fsoc"].name, trained.table_file())
+        write_text_atomic(stage / out.name, config_text(chosen, header))
+        write_text_atomic(stage / files["candidates"].name,
+                          json.dumps(result.to_dict(), indent=1, allow_nan=False) + "\n")
+        plot_design(result, stage / files["pareto"].name)
+    usable = sum(c.usable for c in result.candidates)
+    print(f"{cfg.name} · {law} · {series.source} [{series.split}, {w.size:,} ticks]")
+    print(f"  {era_said}")
+    print(f"  {len(result.candidates)} candidates, {usable} stable within tick-rate |z| <= "
+          f"{space.max_fast_radius:g}; {space.rule} rule")
+    print("  chosen: " + ", ".join(f"{law}.{k} = {v:.6g}" for k, v in result.values.items())
+          + (f", f_SoC trained at w_e = {best.soc_weight:g}" if trained is not None else "")
+          + f"; mean ACE² {best.ace2_mean:.1f} MW², mean e² {best.e2_mean:.2f} MWh², "
+          f"J {best.cost:.6g}")
+    print("wrote " + ", ".join(str(p) for p in files.values()))
     return 0
 
 

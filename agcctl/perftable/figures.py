@@ -4,6 +4,7 @@
 - ACE (as a 5-minute moving RMS, which keeps the three controllers apart) and SoC of the
   three controllers over one test day (paper Fig. 5);
 - the w_e tuning grid in the (mean P_ace², mean e²) plane with its Pareto front, per size;
+- the candidates of a gain design (``agcctl tune``) in the same plane;
 - with the MPC column, the regret of each controller per size.
 
 Added columns (``agcctl table --controller``) appear in the Pareto plots and the regret
@@ -29,10 +30,11 @@ from agcctl.model.loop import Plant, PlantState  # noqa: E402
 from agcctl.perftable.run import BUILTIN_COLUMNS, SizeResult  # noqa: E402
 from agcctl.sim.simulate import simulate_fast  # noqa: E402
 from agcctl.timebase import SECONDS_PER_HOUR, STEP_S, day_ticks  # noqa: E402
+from agcctl.training.design import Candidate, Design  # noqa: E402
 from agcctl.training.tuning import TuningResult  # noqa: E402
 
 __all__ = ["LABELS", "RMS_TICKS", "TICKS_PER_DAY", "check_trace_day", "moving_rms", "plot_fsoc",
-           "plot_pareto", "plot_regret", "plot_trace"]
+           "plot_design", "plot_pareto", "plot_regret", "plot_trace"]
 
 TICKS_PER_DAY = day_ticks(1, STEP_S)
 """Ticks of one day at Δ = 2 s."""
@@ -130,6 +132,21 @@ def plot_trace(cfg: Config, f_soc: np.ndarray, w_test: np.ndarray, day: int,
     return _save(fig, path)
 
 
+def _pareto_axes(ax: plt.Axes, ace2: np.ndarray, e2: np.ndarray, front: np.ndarray,
+                 labels: list[str], chosen: int, chosen_label: str, points_label: str) -> None:
+    """Points in the (mean P_ace², mean e²) plane, their Pareto front and the chosen one."""
+    ace2 = ace2 * 1e-3
+    order = np.argsort(ace2[front])
+    ax.plot(ace2[front][order], e2[front][order], "-", color="C0", lw=1, label="Pareto front")
+    ax.plot(ace2, e2, "o", color="C0", ms=4, label=points_label)
+    for text, x, y in zip(labels, ace2, e2):
+        ax.annotate(text, (x, y), textcoords="offset points", xytext=(4, 3), fontsize=7)
+    ax.plot(ace2[chosen], e2[chosen], "*", color="C3", ms=12, label=chosen_label)
+    ax.set_xlabel("mean ACE² (10³ MW²), training data")
+    ax.set_ylabel("mean e² (MWh²), training data")
+    ax.grid(alpha=0.3)
+
+
 def plot_pareto(cfg: Config, tuning: TuningResult, path: Path,
                 columns: dict[str, tuple[float, float]] | None = None) -> Path:
     """The tuning grid in the (mean P_ace², mean e²) plane, its Pareto front and the choice.
@@ -146,26 +163,56 @@ def plot_pareto(cfg: Config, tuning: TuningResult, path: Path,
 
     """
     fig, ax = plt.subplots(figsize=(6, 4.5))
-    ace2 = np.array([p.ace2_mean for p in tuning.points]) * 1e-3
-    e2 = np.array([p.e2_mean for p in tuning.points])
-    front = np.array([p.pareto for p in tuning.points])
-    order = np.argsort(ace2[front])
-    ax.plot(ace2[front][order], e2[front][order], "-", color="C0", lw=1, label="Pareto front")
-    ax.plot(ace2, e2, "o", color="C0", ms=4, label="w_e grid")
-    for p, x, y in zip(tuning.points, ace2, e2):
-        ax.annotate(f"{p.soc_weight:g}", (x, y), textcoords="offset points", xytext=(4, 3),
-                    fontsize=7)
-    chosen = [p.soc_weight for p in tuning.points].index(tuning.chosen)
-    ax.plot(ace2[chosen], e2[chosen], "*", color="C3", ms=12,
-            label=f"chosen w_e = {tuning.chosen:g}")
+    weights = [p.soc_weight for p in tuning.points]
+    _pareto_axes(ax, np.array([p.ace2_mean for p in tuning.points]),
+                 np.array([p.e2_mean for p in tuning.points]),
+                 np.array([p.pareto for p in tuning.points]), [f"{v:g}" for v in weights],
+                 weights.index(tuning.chosen), f"chosen w_e = {tuning.chosen:g}", "w_e grid")
     others = {**tuning.references, **(columns or {})}
     for i, (name, (a, e)) in enumerate(others.items()):
         ax.plot(a * 1e-3, e, "s" if name in LABELS else "D", color=f"C{i + 1}", ms=6,
                 label=f"{LABELS.get(name, name)} (training)")
-    ax.set_xlabel("mean ACE² (10³ MW²), training data")
-    ax.set_ylabel("mean e² (MWh²), training data")
     ax.set_title(f"w_e tuning, {cfg.bes.power_mw:g} MW / {cfg.bes.duration_min:g} min")
-    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    return _save(fig, path)
+
+
+def plot_design(design: Design, path: Path) -> Path:
+    """The candidates of a gain design that ran and are stable, their front and the choice.
+
+    Each point is labelled with its values (and the w_e of its f_SoC); the title counts the
+    candidates the stability rules refused.
+
+    Args:
+        design: The search (:func:`agcctl.training.design.design`).
+        path: The PNG file.
+
+    Returns:
+        ``path``.
+
+    """
+    space = design.space
+    shown = [i for i, c in enumerate(design.candidates) if c.usable]
+    points = [design.candidates[i] for i in shown]
+
+    def label(c: Candidate) -> str:
+        text = ", ".join(f"{v:.3g}" for v in c.values)
+        return text + (f"; w_e {c.soc_weight:g}" if np.isfinite(c.soc_weight) else "")
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.8))
+    best = design.best
+    chosen = ", ".join(f"{k} = {v:.4g}" for k, v in design.values.items())
+    _pareto_axes(ax, np.array([c.ace2_mean for c in points]),
+                 np.array([c.e2_mean for c in points]),
+                 np.array([np.isfinite(c.score) for c in points]), [label(c) for c in points],
+                 shown.index(design.chosen), f"chosen: {chosen}"
+                 + (f", w_e {best.soc_weight:g}" if np.isfinite(best.soc_weight) else ""),
+                 f"stable candidates ({', '.join(space.names)})")
+    refused = len(design.candidates) - len(points)
+    cfg = design.config
+    ax.set_title(f"{space.law} gain design ({space.rule} rule), {cfg.bes.power_mw:g} MW / "
+                 f"{cfg.bes.duration_min:g} min; {refused} of {len(design.candidates)} "
+                 "refused", fontsize=9)
     ax.legend(fontsize=7)
     return _save(fig, path)
 

@@ -1,7 +1,8 @@
 """Gains of the proposed law designed for the 2-s loop: K^D_p, K^D_I and w_e (docs/training.md).
 
 The paper tunes K^D_p and K^D_I in continuous time; in the sampled loop the BES answers one
-tick later, so K^D_p = 1 puts a closed-loop pole near z = −1 (docs/analysis.md). Here every
+tick later, so K^D_p = 1 puts a closed-loop pole near z = −1 (docs/analysis.md). The design is
+one use of the gain design for any law (:mod:`agcctl.training.design`): every
 candidate (K^D_p, K^D_I) of a grid is combined with every w_e of the w_e grid; each
 combination trains f_SoC on the training data (at the tuning stride) and runs the lookup
 controller over it, as the w_e tuning does (:mod:`agcctl.training.tuning`). A candidate counts
@@ -14,21 +15,17 @@ the stable candidates (the w_e rule); the test data is never looked at.
 
 from __future__ import annotations
 
-import dataclasses
-import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from agcctl.config import Config
-from agcctl.controllers.lookup import with_lookup_gains
-from agcctl.errors import TrainingError
-from agcctl.parallel import Executor, LocalExecutor
-from agcctl.training.train import train_weights
-from agcctl.training.tuning import check_grid, knee_distance, loop_indices, pareto_mask
+from agcctl.parallel import Executor
+from agcctl.training.design import FsocTraining, Parameter, SearchSpace, design
+from agcctl.training.tuning import check_grid
 
-__all__ = ["GainPoint", "GainTuning", "loop_radii", "tune_gains"]
+__all__ = ["GainPoint", "GainTuning", "designed_space", "tune_gains"]
 
 
 @dataclass(frozen=True)
@@ -98,15 +95,29 @@ class GainTuning:
                    int(data["stride"]))
 
 
-def loop_radii(cfg: Config, table: np.ndarray) -> tuple[float, float]:
-    """Spectral radius and tick-rate radius of the lookup loop with ``table`` (half SoC)."""
-    from agcctl.analysis import fast_radius, linearize
-    from agcctl.controllers import build_controller
-    from agcctl.model.loop import Plant
+def designed_space(cfg: Config, *, kp_grid: Sequence[float] | None = None,
+                   ki_grid: Sequence[float] | None = None,
+                   soc_weights: Sequence[float] | None = None, stride: int | None = None,
+                   max_fast_radius: float | None = None) -> SearchSpace:
+    """The search space of the designed gains (:mod:`agcctl.training.design`).
 
-    loop = linearize(build_controller(cfg, "lookup", table), Plant.from_config(cfg))
-    poles = np.linalg.eigvals(loop.a)
-    return float(np.max(np.abs(poles))), fast_radius(poles)
+    K^D_p × K^D_I of ``[lookup]`` on their grids, an f_SoC trained per candidate and w_e,
+    the knee rule; None takes each setting from ``cfg.training`` (``gain_kp_grid``,
+    ``gain_ki_grid``, ``soc_weight_grid``, ``tune_stride``, ``max_fast_radius``).
+
+    Raises:
+        ConfigError: If the w_e grid is empty or holds a bad value.
+
+    """
+    tr = cfg.training
+    weights = check_grid(tr.soc_weight_grid if soc_weights is None else soc_weights)
+    return SearchSpace(
+        "lookup", (Parameter.of("lookup", "kp", tr.gain_kp_grid if kp_grid is None else kp_grid),
+                   Parameter.of("lookup", "ki_per_min",
+                                tr.gain_ki_grid if ki_grid is None else ki_grid)),
+        "knee", tr.soc_weight,
+        float(tr.max_fast_radius if max_fast_radius is None else max_fast_radius),
+        fsoc=FsocTraining(tuple(weights), int(tr.tune_stride if stride is None else stride)))
 
 
 def tune_gains(cfg: Config, w: np.ndarray, *, kp_grid: Sequence[float],
@@ -114,6 +125,8 @@ def tune_gains(cfg: Config, w: np.ndarray, *, kp_grid: Sequence[float],
                max_fast_radius: float, executor: Executor | None = None,
                progress: bool = False) -> GainTuning:
     """Choose K^D_p, K^D_I and w_e for a storage size on the training data.
+
+    :func:`agcctl.training.design.design` over :func:`designed_space`.
 
     Args:
         cfg: Configuration of the storage size.
@@ -133,37 +146,12 @@ def tune_gains(cfg: Config, w: np.ndarray, *, kp_grid: Sequence[float],
         TrainingError: If no candidate is stable within the bound (naming the grids).
 
     """
-    weights = check_grid(soc_weights)
-    executor = executor or LocalExecutor()
-    points = []
-    for kp, ki in itertools.product(kp_grid, ki_grid):
-        gains = with_lookup_gains(cfg, float(kp), float(ki))
-        pre = loop_radii(gains, np.full(cfg.lookup.bins, cfg.training.reference_gain))
-        tables = []
-        if pre[0] < 1.0 and pre[1] <= max_fast_radius:
-            tables = [t.f_soc for t in train_weights(gains, w, soc_weights=weights,
-                                                     stride=stride, executor=executor,
-                                                     progress=progress)]
-        for i, soc_weight in enumerate(weights):
-            radii, trained, indices = pre, False, (float("nan"), float("nan"))
-            if tables:
-                radii, trained = loop_radii(gains, tables[i]), True
-                indices = loop_indices(gains, w, "lookup", tables[i])
-            stable = radii[0] < 1.0 and radii[1] <= max_fast_radius
-            points.append(GainPoint(float(kp), float(ki), soc_weight, *radii, stable, trained,
-                                    *indices, float("nan")))
-    usable = np.array([p.stable and p.trained and np.isfinite(p.ace2_mean) for p in points])
-    if not usable.any():
-        raise TrainingError(
-            f"{cfg.name}: no stable gains: K^D_p in {list(kp_grid)}, K^D_I in {list(ki_grid)} "
-            f"(1/min), w_e in {weights} all leave a tick-rate pole outside |z| = "
-            f"{max_fast_radius:g} or the loop unstable; add smaller gains to the grid")
-    indices = np.array([[p.ace2_mean, p.e2_mean] for p in points])
-    front = usable.copy()
-    front[usable] = pareto_mask(indices[usable, 0], indices[usable, 1])
-    scores = np.full(len(points), np.nan)
-    scores[usable] = knee_distance(indices[usable], front[usable])
-    points = [dataclasses.replace(p, score=float(s)) for p, s in zip(points, scores)]
-    best = points[int(np.nanargmin(scores))]
-    return GainTuning(tuple(points), best.kp, best.ki_per_min, best.soc_weight,
-                      float(max_fast_radius), int(stride))
+    space = designed_space(cfg, kp_grid=kp_grid, ki_grid=ki_grid, soc_weights=soc_weights,
+                           stride=stride, max_fast_radius=max_fast_radius)
+    result = design(cfg, w, space, executor=executor, progress=progress)
+    points = tuple(GainPoint(*c.values, c.soc_weight, c.spectral_radius, c.fast_radius,
+                             c.stable, c.evaluated, c.ace2_mean, c.e2_mean, c.score)
+                   for c in result.candidates)
+    best = result.best
+    return GainTuning(points, *best.values, best.soc_weight, space.max_fast_radius,
+                      int(stride))
