@@ -447,6 +447,7 @@ class _Search:
         self.executor, self.progress, self.report = executor, progress, report
         self.candidates: list[Candidate] = []
         self.tables: list[np.ndarray | None] = []
+        self.points: dict[tuple[float, ...], list[Candidate]] = {}
 
     def ok(self, radii: tuple[float, float]) -> bool:
         """The stability rules of the designed columns."""
@@ -456,8 +457,9 @@ class _Search:
         """Run the candidates of one point (one per trained f_SoC); return them."""
         from agcctl.training.train import train_weights
 
+        key = tuple(float(v) for v in values)
         space = self.space
-        cfg = with_law_values(self.cfg, space.law, dict(zip(space.names, map(float, values))))
+        cfg = with_law_values(self.cfg, space.law, dict(zip(space.names, key)))
         fsoc = space.fsoc
         probe = None if fsoc is None else np.full(cfg.lookup.bins, cfg.training.reference_gain)
         pre = loop_radii(cfg, space.law, probe)
@@ -475,19 +477,26 @@ class _Search:
                 radii = pre if fsoc is None else loop_radii(cfg, space.law, table)
                 indices = loop_indices(cfg, self.w, space.law, table)
             cost = indices[0] + space.soc_weight * indices[1]
-            out.append(Candidate(tuple(float(v) for v in values), float(soc_weight), *radii,
+            out.append(Candidate(key, float(soc_weight), *radii,
                                  self.ok(radii), evaluated, *indices, float(cost), math.nan,
                                  stage))
             self.tables.append(table)
         self.candidates += out
+        self.points[key] = out
         for candidate in out:
             if self.report is not None:
                 self.report(candidate)
         return out
 
     def cost(self, values: np.ndarray) -> float:
-        """J of the best usable candidate of a point; inf where none is usable."""
-        costs = [c.cost for c in self.run(values, "optimizer") if c.usable]
+        """J of the best usable candidate of a point; inf where none is usable.
+
+        A point that already ran (the optimizer starts from the best grid point, and may
+        come back to a point) is not run or recorded again.
+        """
+        key = tuple(float(v) for v in values)
+        ran = self.points.get(key) or self.run(key, "optimizer")
+        costs = [c.cost for c in ran if c.usable]
         return min(costs) if costs else math.inf
 
 
@@ -536,10 +545,12 @@ def _choose(cfg: Config, space: SearchSpace, candidates: list[Candidate],
         grids = ", ".join(f"{space.law}.{p.name} in {list(p.grid) or list(p.bounds)}"
                           for p in space.parameters)
         weights = "" if space.fsoc is None else f", w_e in {list(space.fsoc.soc_weights)}"
+        closest = min(candidates, key=lambda c: (c.spectral_radius, c.fast_radius))
         raise TrainingError(
             f"{cfg.name}: no stable gains: {grids}{weights} all leave a tick-rate pole outside "
-            f"|z| = {space.max_fast_radius:g} or the loop unstable; add smaller gains to the "
-            "grid")
+            f"|z| = {space.max_fast_radius:g} or the loop unstable (at best spectral radius "
+            f"{closest.spectral_radius:.6g}, tick-rate radius {closest.fast_radius:.4g}); "
+            "change the grid or the bounds")
     indices = np.array([[c.ace2_mean, c.e2_mean] for c in candidates])
     front = usable.copy()
     front[usable] = pareto_mask(indices[usable, 0], indices[usable, 1])
