@@ -63,7 +63,7 @@ from agcctl.training.tuning import check_grid, knee_distance, loop_indices, pare
 
 __all__ = ["METHODS", "RULES", "Candidate", "Design", "FsocTraining", "Optimizer", "Parameter",
            "SearchSpace", "config_text", "declared_parameters", "design", "load_space",
-           "loop_radii", "space_from_dict", "with_law_values"]
+           "law_values", "loop_radii", "space_from_dict", "with_law_values"]
 
 RULES = ("cost", "knee")
 """Choice rules: least J, or the knee of the Pareto front."""
