@@ -7,21 +7,27 @@ command line against the library; the choice against a change of the test days.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import re
 import tomllib
+from typing import NamedTuple
 
+import numba
 import numpy as np
 import pandas as pd
 import pytest
 from conftest import synthetic_w
 
 from agcctl.cli import main
-from agcctl.config import load_config
+from agcctl.config import GAIN, config_field, load_config
 from agcctl.controllers import build_controller
+from agcctl.controllers.base import AgcController
 from agcctl.controllers.lookup import with_lookup_gains
+from agcctl.controllers.registry import register_law, unregister_law
 from agcctl.errors import ConfigError, TrainingError
+from agcctl.model.plant import clip
 from agcctl.training.design import (
     Parameter,
     SearchSpace,
@@ -253,3 +259,77 @@ def test_a_law_other_than_lookup_needs_a_space_and_fsoc_is_lookup_only(tmp_path,
                         "s.toml")
     assert main(["tune", "--out", str(tmp_path / "x.txt")]) == 2
     assert "expected a file ending in .toml" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------- a law of one's own
+@dataclasses.dataclass(frozen=True)
+class SocTermConfig:
+    kp: float = config_field(0.5, "1", "RegD per MW of P_ace", GAIN)
+    ke: float = config_field(5.0, "MW/MWh", "RegD per MWh of SoC above half", GAIN)
+
+
+class SocTermParams(NamedTuple):
+    kp: float
+    ke: float
+    half_mwh: float
+    regd_cap_mw: float
+
+
+@numba.njit
+def soc_term_law(p_ace, integral, soc, rega, p_agc, s0, s1, p, table):
+    return clip(-p.kp * p_ace + p.ke * (soc - p.half_mwh), p.regd_cap_mw), s0, s1
+
+
+class SocTermController(AgcController):
+    name = "socterm"
+    law = soc_term_law
+    params_type = SocTermParams
+    config_type = SocTermConfig
+
+    @classmethod
+    def from_config(cls, cfg, agc, table=None):
+        cls.refuse_table(table)
+        section = cfg.law_section(cls.name)
+        return cls(agc, SocTermParams(section.kp, section.ke, 0.5 * cfg.bes.energy_mwh,
+                                      cfg.bes.power_mw))
+
+
+@pytest.fixture
+def socterm():
+    register_law(SocTermController)
+    yield
+    unregister_law("socterm")
+
+
+SOCTERM_SPACE = """
+[parameters.kp]
+grid = [0.25, 0.5, 1.5]
+[parameters.ke]
+grid = [2.0, 10.0]
+bounds = [0.0, 50.0]
+[optimizer]
+max_evaluations = 6
+"""
+
+
+def test_a_law_of_ones_own_is_tuned_and_its_section_read_by_simulate(tmp_path, w, socterm,
+                                                                      capsys):
+    data = ace_csv(tmp_path / "a.csv", w, synthetic_w(21_600, seed=5))
+    out, written, candidates = tune(tmp_path, data, SOCTERM_SPACE, "own", "--controller",
+                                    "socterm")
+    chosen = candidates["chosen"]
+    assert written["socterm"] == {"kp": chosen["kp"], "ke": chosen["ke"]}
+    assert chosen["kp"] != 1.5  # a tick-rate pole near -1.5: refused
+    assert not any(c["stable"] for c in candidates["candidates"] if c["kp"] == 1.5)
+    cfg = load_config(out)
+    assert cfg.law_section("socterm") == SocTermConfig(chosen["kp"], chosen["ke"])
+    best = next(c for c in candidates["candidates"]
+                if (c["kp"], c["ke"]) == (chosen["kp"], chosen["ke"]))
+    assert loop_indices(cfg, w, "socterm") == (best["ace2_mean"], best["e2_mean"])
+    capsys.readouterr()
+    train_only = ace_csv(tmp_path / "train.csv", w, np.zeros(0))
+    assert main(["simulate", "--controller", "socterm", "--config", str(out), "--data",
+                 str(train_only), "--out", str(tmp_path / "sim")]) == 0
+    metrics = json.loads((tmp_path / "sim" / "metrics.json").read_text())["metrics"]
+    assert metrics["ace2_mean"] + 60.0 * metrics["e2_mean"] == pytest.approx(chosen["cost"],
+                                                                            rel=1e-12)

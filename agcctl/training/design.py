@@ -63,7 +63,7 @@ from agcctl.training.tuning import check_grid, knee_distance, loop_indices, pare
 
 __all__ = ["METHODS", "RULES", "Candidate", "Design", "FsocTraining", "Optimizer", "Parameter",
            "SearchSpace", "config_text", "declared_parameters", "design", "load_space",
-           "law_values", "loop_radii", "space_from_dict", "with_law_values"]
+           "loop_radii", "space_from_dict", "with_law_values"]
 
 RULES = ("cost", "knee")
 """Choice rules: least J, or the knee of the Pareto front."""
@@ -247,7 +247,7 @@ def _section_type(law: str) -> type:
     """The dataclass of the law's config section."""
     from agcctl.controllers.registry import get_law
 
-    config_type = getattr(get_law(law), "config_type", None) or SECTIONS.get(law)
+    config_type = get_law(law).config_type
     if config_type is None:
         raise ConfigError(f"law {law!r} declares no config section: nothing to tune")
     return config_type
@@ -273,16 +273,9 @@ def _declared_bounds(accepted: Range) -> tuple[float, float]:
     return float(low), float(accepted.high)
 
 
-def law_values(cfg: Config, law: str) -> Any:
-    """The law's section of ``cfg`` (a built-in section, or the one the law declares)."""
-    if law in SECTIONS:
-        return getattr(cfg, law)
-    return cfg.law_section(law)
-
-
 def with_law_values(cfg: Config, law: str, values: dict[str, float]) -> Config:
     """``cfg`` with ``values`` in the law's section (the other keys as they were)."""
-    section = dataclasses.replace(law_values(cfg, law), **values)
+    section = dataclasses.replace(cfg.law_section(law), **values)
     if law in SECTIONS:
         return dataclasses.replace(cfg, **{law: section})
     return dataclasses.replace(cfg, law_sections={**cfg.law_sections, law: section})
@@ -331,7 +324,7 @@ def _parameter(source: str, law: str, name: str, spec: Any, declared: dict[str, 
     outside = [v for v in values if not pair[0] <= v <= pair[1]]
     if outside:
         raise ConfigError(f"{where}.grid: {outside[0]!r} lies outside bounds = {bounds!r}")
-    start = getattr(law_values(cfg, law), name)
+    start = getattr(cfg.law_section(law), name)
     if not values and not pair[0] <= start <= pair[1]:
         raise ConfigError(f"{where}.bounds = {bounds!r}: the config's {law}.{name} = {start!r} "
                           "(the optimizer's start) lies outside them")
@@ -521,7 +514,7 @@ def design(cfg: Config, w: np.ndarray, space: SearchSpace, *, executor: Executor
     """
     search = _Search(cfg, np.ascontiguousarray(w, dtype=np.float64), space,
                      executor or LocalExecutor(), progress, report)
-    section = law_values(cfg, space.law)
+    section = cfg.law_section(space.law)
     grids = [p.grid or (getattr(section, p.name),) for p in space.parameters]
     for values in itertools.product(*grids):
         search.run(values, "grid")
