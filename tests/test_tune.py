@@ -233,6 +233,8 @@ def test_the_lookup_design_writes_its_trained_f_soc_and_equals_the_library(tmp_p
      r"space\.toml: optimizer: expected rule = \"cost\""),
     ('[parameters.kp]\ngrid = [0.5]\n[optimizer]\nmethod = "BFGS"\n',
      r"space\.toml: optimizer\.method = 'BFGS': expected one of Nelder-Mead, Powell"),
+    ('[parameters.kp]\ngrid = [0.5]\n[fsoc]\nsoc_weights = [10, "a"]\n',
+     r"space\.toml: fsoc\.soc_weights\[1\] = 'a': expected a number >= 0"),
     ("[parameters.kp]\ngrid = [0.5]\n[fsoc]\nstride = 0\n",
      r"space\.toml: fsoc\.stride = 0: expected a positive integer"),
     ("soc_weights = 3\n[parameters.kp]\ngrid = [0.5]\n",

@@ -301,13 +301,14 @@ def _keys(where: str, table: Any, known: Sequence[str]) -> dict:
     return table
 
 
-def _parameter(source: str, law: str, name: str, spec: Any, declared: dict[str, Range],
-               cfg: Config) -> Parameter:
+def _parameter(source: str, law: str, name: str, spec: Any, cfg: Config) -> Parameter:
+    """The ``[parameters.NAME]`` table of a space file, validated."""
     where = f"{source}: parameters.{name}"
-    if name not in declared:
-        raise ConfigError(f"{where}: [{law}] has no float key {name!r} with a range; expected "
-                          f"one of {', '.join(declared) or '(none)'}")
-    accepted = declared[name]
+    try:
+        Parameter.of(law, name)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+    accepted = declared_parameters(law)[name]
     spec = _keys(where, spec, ("grid", "bounds"))
     grid = spec.get("grid", [])
     if not isinstance(grid, list):
@@ -366,8 +367,7 @@ def space_from_dict(data: dict, cfg: Config, law: str, source: str = "<space>") 
     if not isinstance(specs, dict) or not specs:
         raise ConfigError(f"{source}: [parameters]: expected at least one [parameters.KEY] "
                           f"table, KEY one of {', '.join(declared) or '(none)'} of [{law}]")
-    parameters = tuple(_parameter(source, law, name, spec, declared, cfg)
-                       for name, spec in specs.items())
+    parameters = tuple(_parameter(source, law, name, spec, cfg) for name, spec in specs.items())
     optimizer = None
     if "optimizer" in data:
         spec = _keys(f"{source}: optimizer", data["optimizer"], ("method", "max_evaluations"))
@@ -395,6 +395,8 @@ def space_from_dict(data: dict, cfg: Config, law: str, source: str = "<space>") 
         if not isinstance(weights, list):
             raise ConfigError(f"{source}: fsoc.soc_weights = {weights!r}: expected a list of "
                               "numbers >= 0")
+        weights = [_number(f"{source}: fsoc.soc_weights[{i}]", v, SOC_WEIGHT)
+                   for i, v in enumerate(weights)]
         fsoc = FsocTraining(tuple(check_grid(weights, f"{source}: fsoc.soc_weights")),
                             _number(f"{source}: fsoc.stride", spec.get("stride", tr.tune_stride),
                                     STRIDE))
