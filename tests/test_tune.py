@@ -139,6 +139,17 @@ def test_the_cost_rule_takes_the_least_j_and_the_optimizer_improves_on_the_grid(
     assert len({c.values for c in result.candidates}) == len(result.candidates)  # no reruns
 
 
+def test_powell_crosses_refused_points_within_the_bounds(cfg, recwarn):
+    text = CONSTANT_SPACE.replace("grid = [0.25, 0.5, 1.0]", "grid = [0.5]\nbounds = [0.0, 1.5]")
+    text = text.replace("max_evaluations = 8", 'method = "Powell"\nmax_evaluations = 12')
+    result = design(cfg, synthetic_w(20_000, seed=3), constant_space(cfg, text))
+    ran = [c for c in result.candidates if c.stage == "optimizer"]
+    assert 0 < len(ran) <= 12 and any(not c.stable for c in ran)  # K^D_p near 1: refused
+    assert all(0.0 <= c.values[0] <= 1.5 and 0.5 <= c.values[1] <= 40.0 for c in ran)
+    assert result.best.usable and result.best.cost < result.candidates[0].cost
+    assert not [str(w.message) for w in recwarn]
+
+
 def test_the_written_config_reads_back_as_the_chosen_one(cfg, w, tmp_path):
     result = design(cfg, w, constant_space(cfg))
     path = tmp_path / "chosen.toml"

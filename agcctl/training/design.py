@@ -526,9 +526,12 @@ def design(cfg: Config, w: np.ndarray, space: SearchSpace, *, executor: Executor
         usable = [c for c in search.candidates if c.usable]
         start = min(usable, key=lambda c: c.cost).values if usable else tuple(
             g[0] for g in grids)
-        minimize(search.cost, np.array(start), method=space.optimizer.method,
-                 bounds=[p.bounds for p in space.parameters],
-                 options={"maxfev": space.optimizer.max_evaluations})
+        # a refused point costs inf: Powell's bounded line search then meets inf − inf in
+        # its parabolic step, which it drops for a golden-section step (no warning wanted)
+        with np.errstate(invalid="ignore"):
+            minimize(search.cost, np.array(start), method=space.optimizer.method,
+                     bounds=[p.bounds for p in space.parameters],
+                     options={"maxfev": space.optimizer.max_evaluations})
     return _choose(cfg, space, search.candidates, search.tables)
 
 
