@@ -223,6 +223,9 @@ def test_the_lookup_design_writes_its_trained_f_soc_and_equals_the_library(tmp_p
                   soc_weight=expected.soc_weight, stride=30)
     controller = build_controller(chosen, "lookup")  # lookup.fsoc_file names the table
     np.testing.assert_array_equal(controller.table, table.f_soc)
+    tune(tmp_path, data, CONSTANT_SPACE, "lookup")  # the same OUT, a space without f_SoC
+    assert not (out.parent / "chosen-fsoc.npz").exists()
+    assert load_config(out).lookup.fsoc_file == ""
 
 
 @pytest.mark.parametrize("text, message", [

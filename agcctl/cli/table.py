@@ -352,6 +352,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if out.suffix != ".toml":
         raise ConfigError(f"--out {out}: expected a file ending in .toml (a config file)")
     files = tune_files(out)
+    stale = [glob.escape(files["fsoc"].name)]  # a set without f_SoC drops an earlier one
     if space.fsoc is None:
         del files["fsoc"]
     check_outputs(*files.values(), inputs=(args.data, args.space, args.config))
@@ -391,7 +392,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
               f"of {series.source} ({w.size:,} ticks), from config {cfg.name}",
               ", ".join(f"{law}.{k} = {v:.6g}" for k, v in result.values.items())
               + f"; J = mean P_ace² + {space.soc_weight:g}·mean e² = {best.cost:.6g}"]
-    with output_set(out.parent) as stage:
+    with output_set(out.parent, stale=stale) as stage:
         from agcctl.perftable.figures import plot_design  # matplotlib: only when plotting
 
         if trained is not None:
