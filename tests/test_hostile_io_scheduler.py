@@ -34,6 +34,7 @@ COMMANDS = (
     ("train", ("train", "--data", "{ace}", "--stride", "50", "--out", "t.npz")),
     ("table", ("table", "--profile", "quick", "--sizes", "size-200mw-15min", "--no-tune",
                "--no-cache", "--out", "tb")),
+    ("tune", ("tune", "--data", "{ace}", "--out", "t.toml")),
 )
 
 

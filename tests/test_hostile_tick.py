@@ -62,6 +62,7 @@ COMMANDS = {
     "simulate-default-data": ["simulate", "--config", "{cfg}", "--out", "{out}"],
     "train": ["train", "--config", "{cfg}", "--data", "{dir}/ace.csv", "--out",
               "{out}/t.npz"],
+    "tune": ["tune", "--config", "{cfg}", "--data", "{dir}/ace.csv", "--out", "{out}/t.toml"],
     "table": ["table", "--profile", "quick", "--sizes", "{cfg}", "--data", "{dir}/ace.csv",
               "--train-days", "0.03", "--no-cache", "--out", "{out}"],
     "regress": ["regress", "--sizes", "{cfg}", "--data", "{dir}/ace.csv", "--train-days",
