@@ -41,6 +41,7 @@ from agcctl.plugins import (
     load_plugins,
 )
 from agcctl.sim.simulate import compiled, simulate, simulate_fast, simulate_reference
+from agcctl.training.design import design, load_space
 from runtime.messages import BesMessages
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -232,7 +233,8 @@ def ok(result: subprocess.CompletedProcess) -> str:
 
 ORIGINS = {  # how each command line loads the law: a plain module or a distribution
     "module": {"simulate": ["-p", "pisoc_law"], "analyze": "AGCCTL_PLUGINS",
-               "table": ["-p", "pisoc_law"], "replay": ["-p", "pisoc_law"]},
+               "table": ["-p", "pisoc_law"], "replay": ["-p", "pisoc_law"],
+               "tune": ["-p", "pisoc_law"]},
     "distribution": {},  # its agcctl.laws entry point: nothing to name
 }
 
@@ -256,7 +258,7 @@ def origin(request, tmp_path):
     return command
 
 
-def test_a_plug_in_law_is_simulated_analyzed_tabled_and_replayed_with_its_gains(
+def test_a_plug_in_law_is_simulated_analyzed_tuned_tabled_and_replayed_with_its_gains(
         pisoc, files, origin, tmp_path):
     from agcctl.mpc.run import objective  # cvxpy/OSQP
     from agcctl.perftable.run import test_metrics
@@ -283,6 +285,20 @@ def test_a_plug_in_law_is_simulated_analyzed_tabled_and_replayed_with_its_gains(
         build_controller(cfg, "pisoc"), Plant.from_config(cfg), report["soc_fraction"]))))
     assert report["controller"] == "pisoc" and len(report["poles"]) >= 4
     assert {key: report[key] for key in expected} == expected
+
+    # tune: gains designed on the training split, written as a config file with [pisoc]
+    space = tmp_path / "space.toml"
+    space.write_text("[parameters.kp]\ngrid = [0.2, 0.6]\n[parameters.soc_gain]\n"
+                     "grid = [2.0, 12.0]\n")
+    chosen = tmp_path / "tune" / "chosen.toml"
+    origin("tune", "--controller", "pisoc", "--config", str(firm), "--data",
+           str(files / "ace.csv"), "--train-days", str(TRAIN_DAYS), "--space", str(space),
+           "--out", str(chosen), "--no-progress")
+    w_train = PROFILES["quick"].split(files / "ace.csv", TRAIN_DAYS).train.values
+    expected = design(cfg, w_train, load_space(space, cfg, "pisoc"))
+    assert json.loads((tmp_path / "tune" / "chosen-candidates.json").read_text()) == json.loads(
+        json.dumps(expected.to_dict()))
+    assert load_config(chosen).law_section("pisoc") == expected.config.law_section("pisoc")
 
     # table: columns of the law's two gain sets, with their regrets against the MPC
     out = tmp_path / "table"
