@@ -34,6 +34,13 @@ def finite_series(values: object, name: str, *, allow_empty: bool = True) -> np.
             series is empty`` or ``NAME: non-finite value at tick K (nan; N in all)``.
 
     """
+    array = _as_array(values, name, allow_empty)
+    _refuse_non_finite(array, name)
+    return array
+
+
+def _as_array(values: object, name: str, allow_empty: bool) -> np.ndarray:
+    """``values`` as a C-contiguous one-dimensional float64 array; its values unchecked."""
     try:
         array = np.asarray(values, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -43,12 +50,16 @@ def finite_series(values: object, name: str, *, allow_empty: bool = True) -> np.
     array = np.ascontiguousarray(array)
     if not allow_empty and array.size == 0:
         raise DataError(f"{name}: the series is empty")
+    return array
+
+
+def _refuse_non_finite(array: np.ndarray, name: str) -> None:
+    """Raise the one-line error naming the first value of ``array`` that is not finite."""
     bad = np.flatnonzero(~np.isfinite(array))
     if bad.size:
         k = int(bad[0])
         raise DataError(f"{name}: non-finite value at tick {k} ({float(array[k])!r}; "
                         f"{bad.size} in all)")
-    return array
 
 
 def ace_series(values: object, name: str, *, allow_empty: bool = True) -> np.ndarray:
@@ -70,7 +81,10 @@ def ace_series(values: object, name: str, *, allow_empty: bool = True) -> np.nda
             ±1e6 MW, the physical range of uncorrected ACE``.
 
     """
-    array = finite_series(values, name, allow_empty=allow_empty)
+    array = _as_array(values, name, allow_empty)
+    if array.size == 0 or (-ACE_LIMIT_MW <= array.min() and array.max() <= ACE_LIMIT_MW):
+        return array  # finite and in range (a NaN fails both comparisons): two passes, no masks
+    _refuse_non_finite(array, name)
     out = np.flatnonzero(np.abs(array) > ACE_LIMIT_MW)
     if out.size:
         k = int(out[0])

@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 
 from agcctl.config import BesConfig, Config, GeneratorConfig, LookupConfig
 from agcctl.controllers import Observation, build_controller
+from agcctl.errors import AgcctlError
 from agcctl.model.loop import Plant, PlantState
 from agcctl.sim.compiled import COLUMNS
 from agcctl.sim.simulate import simulate, simulate_fast, simulate_reference
@@ -26,8 +27,7 @@ def run_both(cfg, name, w, table=None, state=None):
 
 
 def assert_agree(ref, fast):
-    scale = np.maximum(np.abs(ref.data), 1.0)
-    assert np.all(np.abs(fast.data - ref.data) <= 1e-9 * scale), "fast and reference differ"
+    np.testing.assert_array_equal(fast.data, ref.data)  # the same numbers, bit for bit
     assert ref.final == fast.final
 
 
@@ -136,3 +136,20 @@ def test_invariants(size, eta_c, eta_d, seed, scale, soc0, name, gain):
     pg = np.append(fast["pg"], fast.final.pg)
     assert np.abs(np.diff(pg)).max() <= 400.0 / 300.0 * 2.0 + 1e-9
     assert np.abs(pg).max() <= 400.0
+
+
+@pytest.mark.parametrize("dynamics", list(DYNAMICS))
+def test_a_run_that_leaves_the_finite_numbers_is_refused_alike_on_both_paths(dynamics):
+    """The compiled loop's finiteness probe finds what the value-by-value check finds."""
+    cfg = with_dynamics(Config(), *DYNAMICS[dynamics])
+    table = np.full(cfg.lookup.bins, 5.0)
+    table[: cfg.lookup.bins // 2 - 20] = np.nan  # reached once the BES has discharged
+    w = synthetic_w(20_000, seed=3, scale=600.0)
+    messages = []
+    for run in (simulate_reference, simulate_fast):
+        with pytest.raises(AgcctlError, match="the loop left the range of finite") as info:
+            run(build_controller(cfg, "lookup", table), w, Plant.from_config(cfg),
+                PlantState.from_config(cfg))
+        messages.append(str(info.value))
+    assert messages[0] == messages[1]
+    assert " at tick 0;" not in messages[0]

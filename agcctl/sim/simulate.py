@@ -67,12 +67,12 @@ class SimResult:
 
 
 def _series(n: int) -> np.ndarray:
-    """The (8, n) output of a run, NaN until the loop writes it."""
-    return np.full((len(COLUMNS), n), np.nan)
+    """The (8, n) output of a run, uninitialized: both loops write every tick's column."""
+    return np.empty((len(COLUMNS), n))
 
 
 def _checked(out: np.ndarray) -> np.ndarray:
-    """The output of a run, refused if any value is not finite (or was never written).
+    """The output of a run, refused if any value is not finite.
 
     Raises:
         AgcctlError: Naming the series and the first tick.
@@ -195,10 +195,11 @@ def simulate_fast(controller: AgcController, w: np.ndarray, plant: Plant,
     loop_state[n] = cs["rega"]
     loop_state[n + 1:n + 1 + len(names)] = [cs[name] for name in names]
     kernel = closed_loop if built_in(type(controller)) else closed_loop_uncached
-    kernel(w, plant, controller.params, controller.table, loop_state, out)
+    probe = kernel(w, plant, controller.params, controller.table, loop_state, out)
+    if probe != 0.0:  # a value may not be finite: look at each (a pass over the series)
+        _checked(out)
     controller.reset({"rega": loop_state[n], **dict(zip(names, loop_state[n + 1:]))})
-    return SimResult(_checked(out), PlantState(*loop_state[:n]), controller.state(),
-                     plant.dt_s)
+    return SimResult(out, PlantState(*loop_state[:n]), controller.state(), plant.dt_s)
 
 
 def simulate(controller: Controller, w: np.ndarray, plant: Plant,
