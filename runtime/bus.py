@@ -1,9 +1,10 @@
 """The CAN bus from configuration, and a lean frame link on top of it.
 
 :func:`open_bus` builds a python-can ``Bus`` from the ``[can]`` section (``interface``,
-``channel``) with kernel (or, for other interfaces, python-can) filters for the ids the
-caller receives. :func:`frame_link` wraps it in the two-call interface the runtime and the
-emulator use, ``send(can_id, data)`` and ``recv(timeout) -> (can_id, data) | None``:
+``channel``); the runtime and the emulator open it without receive filters, so every frame
+on the bus reaches them and a frame on another id is counted (``ignored``), not dropped
+unseen. :func:`frame_link` wraps it in the two-call interface the runtime and the emulator
+use, ``send(can_id, data)`` and ``recv(timeout) -> (can_id, data) | None``:
 
 * on SocketCAN it reads and writes ``struct can_frame`` on the bus's own raw socket (the
   socket python-can opened, bound and filtered), which skips python-can's ``Message``
@@ -11,6 +12,11 @@ emulator use, ``send(can_id, data)`` and ``recv(timeout) -> (can_id, data) | Non
   call and every Python object counts: see docs/runtime.md);
 * on any other interface (``virtual`` in the in-process tests and benchmarks) it goes
   through python-can's ``Message`` API.
+
+Nothing received ends the process: an error, remote or extended-id frame is reported as
+:data:`NOT_A_DATA_FRAME`, and a datagram that python-can cannot unpack (``udp_multicast``
+raises ``CanOperationError: could not unpack received message``) or a frame the socket
+returns cut short as :data:`UNDECODABLE`, for the caller to count.
 """
 
 from __future__ import annotations
@@ -25,13 +31,16 @@ from typing import Protocol
 from agcctl.errors import AgcctlError
 
 __all__ = ["FrameLink", "MessageLink", "NOT_A_DATA_FRAME", "SFF_MASK", "SocketcanLink",
-           "frame_link", "open_bus", "open_link"]
+           "UNDECODABLE", "frame_link", "open_bus", "open_link"]
 
 SFF_MASK = 0x7FF
 """Mask of an 11-bit (standard) CAN id."""
 
 NOT_A_DATA_FRAME = -1
 """Id that :meth:`FrameLink.recv` reports for extended-id, remote and error frames."""
+
+UNDECODABLE = -2
+"""Id that :meth:`FrameLink.recv` reports for something received that is not a CAN frame."""
 
 _CAN_FRAME = struct.Struct("=IB3x8s")  # struct can_frame (linux/can.h)
 _FLAGS = 0xE0000000  # CAN_EFF_FLAG | CAN_RTR_FLAG | CAN_ERR_FLAG
@@ -50,13 +59,13 @@ class FrameLink(Protocol):
         """Release the bus."""
 
 
-def open_bus(interface: str, channel: str, receive_ids: Sequence[int]):
-    """Open a python-can bus that receives only standard frames with the given ids.
+def open_bus(interface: str, channel: str, receive_ids: Sequence[int] | None = None):
+    """Open a python-can bus (receiving every frame, or only standard frames of some ids).
 
     Args:
         interface: python-can interface name (``socketcan``, ``virtual``, ...).
         channel: Channel, e.g. ``vcan0``.
-        receive_ids: 11-bit ids to receive.
+        receive_ids: 11-bit ids to receive (kernel or python-can filters); None: all.
 
     Returns:
         The ``can.BusABC`` instance.
@@ -67,7 +76,8 @@ def open_bus(interface: str, channel: str, receive_ids: Sequence[int]):
     """
     import can  # imported here: slow to import, and only the runtime needs it
 
-    filters = [{"can_id": i, "can_mask": SFF_MASK, "extended": False} for i in receive_ids]
+    filters = None if receive_ids is None else [
+        {"can_id": i, "can_mask": SFF_MASK, "extended": False} for i in receive_ids]
     try:
         return can.Bus(interface=interface, channel=channel, can_filters=filters)
     except (can.CanError, OSError, ValueError, ImportError, NotImplementedError) as exc:
@@ -112,6 +122,8 @@ class SocketcanLink:
                 frame = self._sock.recv(_CAN_FRAME.size)
             except BlockingIOError:
                 return None
+        if len(frame) != _CAN_FRAME.size:
+            return UNDECODABLE, frame
         can_id, dlc, data = _CAN_FRAME.unpack(frame)
         return (NOT_A_DATA_FRAME if can_id & _FLAGS else can_id), data[:dlc]
 
@@ -133,6 +145,7 @@ class MessageLink:
 
         self.bus = bus
         self._message = can.Message
+        self._undecodable = can.CanOperationError
 
     def send(self, can_id: int, data: bytes) -> None:
         """Send one frame."""
@@ -140,7 +153,10 @@ class MessageLink:
 
     def recv(self, timeout: float) -> tuple[int, bytes] | None:
         """Next frame within ``timeout`` seconds, or None."""
-        msg = self.bus.recv(timeout=max(timeout, 0.0))
+        try:
+            msg = self.bus.recv(timeout=max(timeout, 0.0))
+        except self._undecodable:  # e.g. a datagram on udp_multicast that is no CAN frame
+            return UNDECODABLE, b""
         if msg is None:
             return None
         if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
@@ -168,14 +184,14 @@ def frame_link(bus) -> SocketcanLink | MessageLink:
     return MessageLink(bus)
 
 
-def open_link(interface: str, channel: str, receive_ids: Sequence[int]
+def open_link(interface: str, channel: str, receive_ids: Sequence[int] | None = None
               ) -> SocketcanLink | MessageLink:
     """:func:`open_bus` then :func:`frame_link`.
 
     Args:
         interface: python-can interface name.
         channel: Channel name.
-        receive_ids: 11-bit ids to receive.
+        receive_ids: 11-bit ids to receive; None: every frame.
 
     Returns:
         The frame link.
