@@ -31,14 +31,21 @@ from typing import Any
 from agcctl.errors import AgcctlError
 from agcctl.json_text import json_text
 
-__all__ = ["EventLog", "LogTail", "TEXT_COLUMNS", "TEXT_VALUES", "TickLog", "parse_row",
-           "read_events", "scan_log"]
+__all__ = ["EventLog", "FOLD_BURST", "INT_COLUMNS", "LogTail", "TEXT_COLUMNS", "TEXT_VALUES",
+           "TickLog", "parse_row", "read_events", "scan_log"]
 
 TEXT_VALUES = {"mode": frozenset({"regulate", "standby"}),
                "status": frozenset({"ok", "missing", "fault", "jump"})}
 """Columns of the tick log that hold words rather than numbers, and the words they take."""
 
 TEXT_COLUMNS = frozenset(TEXT_VALUES)
+
+INT_COLUMNS = frozenset({"tick", "session", "sequence"})
+"""Columns of the tick log that hold integers (the tick and the setpoint's freshness)."""
+
+FOLD_BURST = 20
+"""Rate-limited events (:meth:`EventLog.write_folded`) written per key and second; the
+rest are counted and written as one ``folded`` event."""
 
 
 class TickLog:
@@ -131,11 +138,11 @@ def _parse(columns: Sequence[str], line: str, nan_ok: Collection[str]) -> dict[s
         raise ValueError(f"{len(fields)} fields, expected {len(columns)}")
     row: dict[str, Any] = {}
     for name, text in zip(columns, fields):
-        if name == "tick":
+        if name in INT_COLUMNS:
             try:
                 row[name] = int(text)
             except ValueError:
-                raise ValueError(f"tick = {text!r} is not an integer") from None
+                raise ValueError(f"{name} = {text!r} is not an integer") from None
         elif name in TEXT_VALUES:
             if text not in TEXT_VALUES[name]:
                 raise ValueError(f"{name} = {text!r}: expected one of "
@@ -237,24 +244,62 @@ def _corrupt(path: Path, line: int, problem: str) -> AgcctlError:
 class EventLog:
     """JSON-lines file of faults, recoveries, rejected frames and repairs, flushed per event.
 
+    Events that a flood on the bus can cause (rejected frames) go through
+    :meth:`write_folded`: at most ``burst`` of one kind per second are written, the rest
+    are counted and written as one ``folded`` event (``counts`` by kind, ``from``/``to``
+    on the monotonic clock), so the file stays bounded however long the flood.
+
     Args:
         path: The file.
         truncate: Start it empty (a replay starting from tick 0) instead of appending.
+        burst: Events of one kind written per second by :meth:`write_folded`.
 
     """
 
-    def __init__(self, path: Path, truncate: bool = False) -> None:
+    def __init__(self, path: Path, truncate: bool = False, burst: int = FOLD_BURST) -> None:
         self.path = path
         path.parent.mkdir(parents=True, exist_ok=True)
         self._file = path.open("w" if truncate else "a", encoding="utf-8")
+        self._burst = burst
+        self._window = -math.inf
+        self._written: dict[str, int] = {}
+        self._folded: dict[str, int] = {}
+        self._last_folded = -math.inf
 
     def write(self, **event: Any) -> None:
         """Append one event (as one line of valid JSON)."""
         self._file.write(json_text(event, indent=None))
         self._file.flush()
 
+    def write_folded(self, now: float, **event: Any) -> None:
+        """Append one event, or count it if ``burst`` of its kind came this second.
+
+        Args:
+            now: Monotonic time (s).
+            **event: The event; its kind is ``event:frame:reason`` (those present).
+
+        """
+        if now - self._window >= 1.0:
+            self._flush_folded()
+            self._window = now
+            self._written.clear()
+        kind = ":".join(str(event[k]) for k in ("event", "frame", "reason") if k in event)
+        if self._written.get(kind, 0) < self._burst:
+            self._written[kind] = self._written.get(kind, 0) + 1
+            self.write(**event)
+        else:
+            self._folded[kind] = self._folded.get(kind, 0) + 1
+            self._last_folded = now
+
+    def _flush_folded(self) -> None:
+        if self._folded:
+            self.write(event="folded", counts=dict(self._folded), **{
+                "from": self._window, "to": self._last_folded})
+            self._folded.clear()
+
     def close(self) -> None:
-        """Close the file."""
+        """Write what was folded and close the file."""
+        self._flush_folded()
         self._file.close()
 
 
