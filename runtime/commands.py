@@ -37,7 +37,7 @@ from agcctl.timebase import SECONDS_PER_DAY, STEP_S, day_ticks
 __all__ = ["EMULATOR_DURATION", "REPLAY_TICKS", "RUNTIME_CONFIG", "STATUS_LINE_INTERVAL_S",
            "add_bus_options", "add_commands", "add_vcan_commands", "build_emulator_parser",
            "build_replay_parser", "bus_settings", "cmd_emulator", "cmd_replay", "cmd_vcan_up",
-           "main"]
+           "main", "rate_text"]
 
 STATUS_LINE_INTERVAL_S = 0.5
 """Refresh interval of the live status line (s)."""
@@ -245,7 +245,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 def _print_summary(s: dict) -> None:
     if s.get("ticks_per_s") is not None:
-        print(f"  ticks {s['ticks']:,} in {s['elapsed_s']:.1f} s ({s['ticks_per_s']:,.0f} "
+        print(f"  ticks {s['ticks']:,} in {s['elapsed_s']:.1f} s ({rate_text(s['ticks_per_s'])} "
               "ticks/s)")
     if s["late_median_ms"] is not None:
         print(f"  tick start lateness: median {s['late_median_ms']:.3f} ms, p99 "
@@ -255,10 +255,27 @@ def _print_summary(s: dict) -> None:
         print(f"  status round trip: median {s['rtt_median_ms']:.3f} ms, p99 "
               f"{s['rtt_p99_ms']:.3f} ms, max {s['rtt_max_ms']:.3f} ms")
     rejected = {k.removeprefix("rejected_"): v for k, v in s.items() if k.startswith("rejected_")}
-    print(f"  BES faults {s['faults']} (SoC jumps {s['soc_jumps']}, recovered "
+    print(f"  BES faults {s['faults']} (SoC jumps {s['soc_jumps']}, unexplained SoC "
+          f"{s['soc_unexplained']}, freshness resyncs {s['resyncs']}, recovered "
           f"{s['recoveries']}, standby ticks "
-          f"{s['standby_ticks']}, missing statuses {s['missing']}); rejected frames "
-          + ", ".join(f"{k} {v}" for k, v in rejected.items()))
+          f"{s['standby_ticks']}, missing statuses {s['missing']}, late statuses "
+          f"{s['late_statuses']}); rejected frames "
+          + ", ".join(f"{k} {v}" for k, v in rejected.items())
+          + f"; other ids {s['ignored']}, error frames {s['not_data']}, not CAN "
+          f"{s['undecodable']}")
+
+
+def rate_text(per_s: float) -> str:
+    """A rate with three significant digits below 1,000 (``0.508``, ``25``), else whole.
+
+    Args:
+        per_s: The rate.
+
+    Returns:
+        The text.
+
+    """
+    return f"{per_s:,.0f}" if per_s >= 1000 else f"{per_s:.3g}"
 
 
 # ---------------------------------------------------------------------- emulator
@@ -287,7 +304,7 @@ def cmd_emulator(args: argparse.Namespace) -> int:
     interface, channel, dbc = bus_settings(cfg, args)
     messages = BesMessages(dbc)
     emulator = BesEmulator.from_config(cfg, messages)
-    link = open_link(interface, channel, [messages.setpoint.frame_id])
+    link = open_link(interface, channel)
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set())
                 for sig in (signal.SIGINT, signal.SIGTERM)}

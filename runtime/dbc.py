@@ -269,7 +269,8 @@ def _layout(path: Path, message, signal) -> SignalLayout:
 
 
 def load_codecs(path: str | Path, messages: Mapping[str, Sequence[str]],
-                checksum_signal: str = "Checksum") -> dict[str, FrameCodec]:
+                checksum_signal: str = "Checksum", version: str | None = None
+                ) -> dict[str, FrameCodec]:
     """Read a DBC file with cantools and compile the named messages.
 
     Args:
@@ -278,12 +279,14 @@ def load_codecs(path: str | Path, messages: Mapping[str, Sequence[str]],
             checksum, in the order its codec packs them.
         checksum_signal: Name of the CRC-8 signal every one of these messages must have
             (8 bits, byte-aligned, unsigned).
+        version: The ``VERSION`` the file must declare (None: any).
 
     Returns:
         The codecs by message name.
 
     Raises:
-        ConfigError: If the file is missing or not a valid DBC, a message or one of its
+        ConfigError: If the file is missing or not a valid DBC, declares another version,
+            a message or one of its
             signals is missing or extra, or a signal uses a layout the codec does not
             support (big-endian, IEEE float, a range that does not fit its bits).
 
@@ -297,6 +300,9 @@ def load_codecs(path: str | Path, messages: Mapping[str, Sequence[str]],
         raise ConfigError(f"{path}: DBC file not found") from None
     except (OSError, UnicodeDecodeError, cantools.database.Error, ValueError) as exc:
         raise ConfigError(f"{path}: not a valid DBC file: {str(exc).splitlines()[0]}") from None
+    if version is not None and db.version != version:
+        raise ConfigError(f"{path}: VERSION {db.version!r}, expected {version!r} (the message "
+                          "set this runtime speaks; see docs/runtime.md)")
     codecs = {}
     for name, wanted in messages.items():
         try:

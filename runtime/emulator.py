@@ -7,15 +7,21 @@ answers it with one status frame, and sends a heartbeat every
 C_d, E, SoC bounds, initial SoC, efficiencies; ``[simulation] dt_s``), the bus (``[can]``)
 and the heartbeat period (``[emulator]``).
 
-A setpoint is applied at most once. Frames with a wrong length, a bad checksum or a value
-outside its DBC range are rejected; so is a stale sequence (one at or behind the last
-applied, within half the sequence range). A repeat of the last applied frame, byte for
-byte (a runtime resuming after a crash sends it again), is answered with the same status
-and not applied again. Each case is counted.
+A setpoint is applied at most once, and never an old one. The BES chooses a session at
+random when it starts (its heartbeat says which); a setpoint of another session is
+rejected (``rejected_session``), and within the session only a sequence above the last one
+applied is taken (``rejected_stale`` otherwise: there is no window that wraps, so a
+setpoint replayed from any time before is refused and cannot make later ones look old).
+After the last sequence of the 21-bit range the BES goes on in the next session from 0.
+A repeat of the last applied frame, byte for byte (a runtime resuming after a crash
+sends it again), is answered with the same status and not applied again. Frames with a
+wrong length, a bad checksum or a value outside its DBC range are rejected. Frames with
+other ids, error frames and datagrams that are no CAN frame are counted and dropped.
 """
 
 from __future__ import annotations
 
+import secrets
 import sys
 import threading
 import time
@@ -23,7 +29,7 @@ from collections.abc import Callable
 
 from agcctl.config import Config
 from agcctl.model.plant import BesParams, bes_params, bes_step, clip, lagged
-from runtime.bus import FrameLink
+from runtime.bus import NOT_A_DATA_FRAME, UNDECODABLE, FrameLink
 from runtime.fastcall import entry_point
 from runtime.messages import (
     MODE_REGULATE,
@@ -31,6 +37,7 @@ from runtime.messages import (
     STATE_STANDBY,
     BesMessages,
     FrameError,
+    Freshness,
     Heartbeat,
 )
 
@@ -47,30 +54,44 @@ class BesEmulator:
         messages: The message set.
         bes: BES parameters (the simulator's).
         soc: Initial state of charge (MWh).
+        session: Session to start in (None: chosen at random).
 
     """
 
-    def __init__(self, messages: BesMessages, bes: BesParams, soc: float) -> None:
+    def __init__(self, messages: BesMessages, bes: BesParams, soc: float,
+                 session: int | None = None) -> None:
         self.messages = messages
         self.bes = bes
         self.soc = float(soc)
         self.pe = 0.0
         self.mode = 0
         self.counters = {"accepted": 0, "repeated": 0, "heartbeats": 0, "ignored": 0,
+                         "not_data": 0, "undecodable": 0,
                          "rejected_length": 0, "rejected_checksum": 0, "rejected_range": 0,
-                         "rejected_stale": 0, "send_errors": 0}
+                         "rejected_session": 0, "rejected_stale": 0, "send_errors": 0}
         self._setpoint_id = messages.setpoint.frame_id
         self._bes_step = entry_point(bes_step, self.soc, 0.0, 0.0, bes)
         self._clip = entry_point(clip, 0.0, bes.power_mw)
         self._lagged = entry_point(lagged, 0.0, 0.0, bes.response_alpha)
-        self._last_sequence: int | None = None
+        self.state = Freshness(secrets.randbelow(messages.session_modulus)
+                               if session is None else session, 0)
+        """Session and sequence of the last setpoint applied (0 before any)."""
         self._last_frame = b""
         self._last_status = b""
         self._beat = 0
 
     @classmethod
-    def from_config(cls, cfg: Config, messages: BesMessages) -> BesEmulator:
-        """Emulator of the configuration's BES, at its initial SoC.
+    def from_config(cls, cfg: Config, messages: BesMessages,
+                    session: int | None = None) -> BesEmulator:
+        """Emulator of the configuration's BES, at its initial SoC, in session ``session``.
+
+        Args:
+            cfg: The configuration.
+            messages: The message set.
+            session: The session to start in (None: chosen at random).
+
+        Returns:
+            The emulator.
 
         Raises:
             ConfigError: If the DBC ranges do not cover this BES.
@@ -78,21 +99,21 @@ class BesEmulator:
         """
         bes = bes_params(cfg.bes, cfg.simulation.dt_s)
         messages.check_covers(bes)
-        return cls(messages, bes, cfg.bes.initial_soc_fraction * bes.energy_mwh)
+        return cls(messages, bes, cfg.bes.initial_soc_fraction * bes.energy_mwh, session)
 
-    def restore(self, soc: float, pe: float, last_sequence: int | None) -> None:
+    def restore(self, soc: float, pe: float, last: Freshness) -> None:
         """Continue from a logged state: a local emulator resumed with its replay.
 
         Args:
             soc: The BES's own SoC after the last logged tick (MWh, unrounded).
             pe: Its delivered power after that tick (MW), where a response lag goes on
                 from (the logged value is the status frame's, rounded to its resolution).
-            last_sequence: Sequence of that tick's setpoint (the next one must follow it).
+            last: Session and sequence of that tick's setpoint (the next one follows it).
 
         """
         self.soc = float(soc)
         self.pe = float(pe)
-        self._last_sequence = last_sequence
+        self.state = self.messages.applied(last)
         self._last_frame = self._last_status = b""
 
     def on_frame(self, can_id: int, data: bytes) -> bytes | None:
@@ -107,22 +128,23 @@ class BesEmulator:
 
         """
         if can_id != self._setpoint_id:
-            self.counters["ignored"] += 1
+            self.counters["not_data" if can_id == NOT_A_DATA_FRAME else "undecodable"
+                          if can_id == UNDECODABLE else "ignored"] += 1
             return None
         try:
             setpoint = self.messages.decode_setpoint(data)
         except FrameError as exc:
             self.counters[f"rejected_{exc.reason}"] += 1
             return None
-        if self._last_sequence is not None:
-            modulus = self.messages.sequence_modulus
-            ahead = (setpoint.sequence - self._last_sequence) % modulus
-            if ahead == 0 and data == self._last_frame:
-                self.counters["repeated"] += 1
-                return self._last_status
-            if ahead == 0 or ahead >= modulus // 2:
-                self.counters["rejected_stale"] += 1
-                return None
+        if data == self._last_frame:
+            self.counters["repeated"] += 1
+            return self._last_status
+        if setpoint.session != self.state.session:
+            self.counters["rejected_session"] += 1
+            return None
+        if setpoint.sequence <= self.state.sequence:
+            self.counters["rejected_stale"] += 1
+            return None
         regd = setpoint.regd if setpoint.mode == MODE_REGULATE else 0.0
         power, soc = self._bes_step(self.soc, self.pe, regd, self.bes)
         # what the response lag alone delivers: below it, an SoC limit holds the power back
@@ -132,10 +154,10 @@ class BesEmulator:
         # sequence (a plain tuple: cheaper than the NamedTuple in this hot path)
         status = self.messages.status.encode((
             power, soc, abs(regd) > self.bes.power_mw, power < wanted, power > wanted, 0,
-            setpoint.mode, setpoint.sequence))
+            setpoint.mode, setpoint.sequence % self.messages.status_sequence_modulus))
         self.soc, self.pe, self.mode = soc, power, setpoint.mode
-        self._last_sequence, self._last_frame, self._last_status = (
-            setpoint.sequence, data, status)
+        self.state = self.messages.applied(Freshness(setpoint.session, setpoint.sequence))
+        self._last_frame, self._last_status = data, status
         self.counters["accepted"] += 1
         return status
 
@@ -143,8 +165,9 @@ class BesEmulator:
         """The next heartbeat frame (advances the alive counter)."""
         frame = self.messages.encode_heartbeat(Heartbeat(
             soc=self.soc, state=STATE_REGULATING if self.mode == MODE_REGULATE
-            else STATE_STANDBY, last_sequence=self._last_sequence or 0, counter=self._beat))
-        self._beat = (self._beat + 1) % self.messages.sequence_modulus
+            else STATE_STANDBY, session=self.state.session, last_sequence=self.state.sequence,
+            counter=self._beat))
+        self._beat = (self._beat + 1) % self.messages.counter_modulus
         self.counters["heartbeats"] += 1
         return frame
 

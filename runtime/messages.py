@@ -19,6 +19,9 @@ from runtime.dbc import FrameCodec, FrameError, load_codecs
 DEFAULT_DBC = CONFIG_DIR / "bes.dbc"
 """The message set shipped with agcctl."""
 
+DBC_VERSION = "agcctl-bes 2"
+"""The ``VERSION`` of the message set this runtime speaks (2: session and 21-bit sequence)."""
+
 SETPOINT = "RegD_Setpoint"
 STATUS = "BES_Status"
 HEARTBEAT = "BES_Heartbeat"
@@ -38,6 +41,18 @@ class Setpoint(NamedTuple):
 
     regd: float
     mode: int
+    session: int
+    sequence: int
+
+
+class Freshness(NamedTuple):
+    """Where a setpoint stands in the BES's order: its session and its sequence in it.
+
+    As the BES's state (a heartbeat's Session and LastSequence) it is the last setpoint
+    applied, sequence 0 before any.
+    """
+
+    session: int
     sequence: int
 
 
@@ -59,15 +74,16 @@ class Heartbeat(NamedTuple):
 
     soc: float
     state: int
+    session: int
     last_sequence: int
     counter: int
 
 
 SIGNALS: dict[str, tuple[str, ...]] = {
-    SETPOINT: ("RegD", "Mode", "Sequence"),
+    SETPOINT: ("RegD", "Mode", "Session", "Sequence"),
     STATUS: ("DeliveredPower", "SoC", "PowerLimit", "SocLowLimit", "SocHighLimit", "Fault",
              "Mode", "Sequence"),
-    HEARTBEAT: ("SoC", "State", "LastSequence", "Counter"),
+    HEARTBEAT: ("SoC", "State", "Session", "LastSequence", "Counter"),
 }
 """The DBC signals of each message, in the field order of :class:`Setpoint`,
 :class:`Status` and :class:`Heartbeat`."""
@@ -80,24 +96,33 @@ class BesMessages:
         path: The DBC file (default ``configs/bes.dbc``).
 
     Raises:
-        ConfigError: If the file does not define the three messages with the expected
-            signals, or the sequence signals or SoC scalings disagree.
+        ConfigError: If the file is not version :data:`DBC_VERSION`, does not define the
+            three messages with the expected signals, or the session, sequence or SoC
+            signals disagree.
 
     """
 
     def __init__(self, path: str | Path = DEFAULT_DBC) -> None:
         self.path = Path(path)
-        codecs = load_codecs(self.path, SIGNALS)
+        codecs = load_codecs(self.path, SIGNALS, version=DBC_VERSION)
         self.setpoint: FrameCodec = codecs[SETPOINT]
         self.status: FrameCodec = codecs[STATUS]
         self.heartbeat: FrameCodec = codecs[HEARTBEAT]
-        sequences = {(s.raw_min, s.raw_max) for s in (
-            self.setpoint.signal("Sequence"), self.status.signal("Sequence"),
-            self.heartbeat.signal("LastSequence"), self.heartbeat.signal("Counter"))}
-        if len(sequences) != 1 or next(iter(sequences))[0] != 0:
-            raise ConfigError(f"{self.path}: the Sequence, LastSequence and Counter signals "
-                              "must all count from 0 over the same range")
-        self.sequence_modulus = next(iter(sequences))[1] + 1
+        for pair in (("Session", "Session"), ("Sequence", "LastSequence")):
+            a, b = self.setpoint.signal(pair[0]), self.heartbeat.signal(pair[1])
+            if (a.raw_min, a.raw_max) != (b.raw_min, b.raw_max) or a.raw_min != 0:
+                raise ConfigError(f"{self.path}: {SETPOINT}.{pair[0]} and {HEARTBEAT}."
+                                  f"{pair[1]} must both count from 0 over the same range")
+        self.sequence_max = self.setpoint.signal("Sequence").raw_max
+        """Largest setpoint sequence; after it the BES goes on in the next session."""
+        self.session_modulus = self.setpoint.signal("Session").raw_max + 1
+        for codec, name in ((self.status, "Sequence"), (self.heartbeat, "Counter")):
+            s = codec.signal(name)
+            if s.raw_min != 0 or (s.raw_max + 1) & s.raw_max:
+                raise ConfigError(f"{self.path}: {codec.name}.{name} must count from 0 over "
+                                  "a power of two")
+        self.status_sequence_modulus = self.status.signal("Sequence").raw_max + 1
+        self.counter_modulus = self.heartbeat.signal("Counter").raw_max + 1
         soc_scalings = {(c.signal("SoC").scale, c.signal("SoC").offset)
                         for c in (self.status, self.heartbeat)}
         if len(soc_scalings) != 1:
@@ -129,13 +154,58 @@ class BesMessages:
                     f"{s.raw_max * s.scale:g}] {s.unit} does not cover [{lo:g}, {hi:g}] "
                     "of this BES; use a DBC with a coarser scale")
 
-    def sequence(self, tick: int, base: int = 0) -> int:
-        """Sequence number of the setpoint of tick ``tick`` of a replay numbered from ``base``."""
-        return (base + tick) % self.sequence_modulus
+    def advance(self, last: Freshness, steps: int) -> Freshness:
+        """The freshness ``steps`` setpoints after ``last``.
 
-    def encode_setpoint(self, regd: float, mode: int, sequence: int) -> bytes:
+        Sequences run 1 … :attr:`sequence_max` in a session; after the last one the BES
+        goes on in the next session (mod 256) from 0, so ``(s, sequence_max)`` and
+        ``(s + 1, 0)`` are the same state.
+
+        Args:
+            last: A BES state (or a setpoint's freshness).
+            steps: How many setpoints later (≥ 0).
+
+        Returns:
+            The freshness of that setpoint.
+
+        """
+        position = last.sequence + steps
+        if position <= self.sequence_max:
+            return Freshness(last.session, position)
+        epochs, sequence = divmod(position - 1, self.sequence_max)
+        return Freshness((last.session + epochs) % self.session_modulus, sequence + 1)
+
+    def applied(self, setpoint: Freshness) -> Freshness:
+        """The BES's state after applying the setpoint of this freshness.
+
+        Args:
+            setpoint: The setpoint's session and sequence.
+
+        Returns:
+            The same, or ``(session + 1, 0)`` after the last sequence of a session.
+
+        """
+        if setpoint.sequence < self.sequence_max:
+            return setpoint
+        return Freshness((setpoint.session + 1) % self.session_modulus, 0)
+
+    def distance(self, start: Freshness, state: Freshness) -> int:
+        """How many setpoints ``state`` lies after ``start`` (0 … 256 sessions' worth).
+
+        Args:
+            start: A freshness.
+            state: A later freshness (or a BES state).
+
+        Returns:
+            The number of setpoints from one to the other, counting sessions forward.
+
+        """
+        sessions = (state.session - start.session) % self.session_modulus
+        return sessions * self.sequence_max + state.sequence - start.sequence
+
+    def encode_setpoint(self, regd: float, mode: int, freshness: Freshness) -> bytes:
         """Encode a RegD setpoint frame."""
-        return self.setpoint.encode((regd, mode, sequence))
+        return self.setpoint.encode((regd, mode, freshness.session, freshness.sequence))
 
     def decode_setpoint(self, data: bytes) -> Setpoint:
         """Decode a RegD setpoint frame (raises :class:`~runtime.dbc.FrameError`)."""
@@ -189,7 +259,7 @@ class FrameQuantization:
 
 
 __all__ = [
-    "DEFAULT_DBC", "HEARTBEAT", "MODE_REGULATE", "MODE_STANDBY", "SETPOINT", "STATE_FAULT",
-    "STATE_REGULATING", "STATE_STANDBY", "STATUS", "BesMessages", "FrameError",
-    "FrameQuantization", "Heartbeat", "Setpoint", "Status",
+    "DBC_VERSION", "DEFAULT_DBC", "HEARTBEAT", "MODE_REGULATE", "MODE_STANDBY", "SETPOINT",
+    "STATE_FAULT", "STATE_REGULATING", "STATE_STANDBY", "STATUS", "BesMessages", "FrameError",
+    "FrameQuantization", "Freshness", "Heartbeat", "Setpoint", "Status",
 ]

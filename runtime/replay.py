@@ -39,8 +39,9 @@ from agcctl.controllers.base import AgcController
 from agcctl.errors import AgcctlError
 from agcctl.model.agc import measure
 from agcctl.model.loop import PLANT_STATE, Plant, PlantState, check_rega_path, settle
+from agcctl.model.plant import bes_step
 from agcctl.sim.compiled import COLUMNS
-from runtime.bus import FrameLink
+from runtime.bus import NOT_A_DATA_FRAME, UNDECODABLE, FrameLink
 from runtime.fastcall import entry_point
 from runtime.messages import (
     MODE_REGULATE,
@@ -48,6 +49,7 @@ from runtime.messages import (
     BesMessages,
     FrameError,
     FrameQuantization,
+    Freshness,
     Heartbeat,
     Status,
 )
@@ -72,13 +74,17 @@ MODE_NAMES = {MODE_REGULATE: "regulate", MODE_STANDBY: "standby"}
 
 REJECT_REASONS = ("length", "checksum", "range", "stale")
 
+PENDING_MAX = 64
+"""Setpoints without a status whose late status is still taken (the newest ones)."""
+
 
 def log_columns(controller: AgcController) -> tuple[str, ...]:
     """The tick log's columns for this controller.
 
     ``tick, wall_time``, the simulator's series (:data:`agcctl.sim.compiled.COLUMNS`),
     ``regd_law`` (the law's RegD before quantization and fault handling), ``mode``,
-    ``status`` (``ok``, ``missing``, ``fault`` or ``jump``), ``late_ms``, ``rtt_ms``, the
+    ``session`` and ``sequence`` (the setpoint's freshness), ``status`` (``ok``,
+    ``missing``, ``fault`` or ``jump``), ``late_ms``, ``rtt_ms``, the
     loop state after the tick (:data:`STATE_COLUMNS`), the BES's own SoC
     (:data:`BES_COLUMN`) and the controller's state after the tick (``ctl_<name>``).
 
@@ -89,7 +95,8 @@ def log_columns(controller: AgcController) -> tuple[str, ...]:
         The column names.
 
     """
-    return ("tick", "wall_time", *COLUMNS, "regd_law", "mode", "status", "late_ms", "rtt_ms",
+    return ("tick", "wall_time", *COLUMNS, "regd_law", "mode", "session", "sequence", "status",
+            "late_ms", "rtt_ms",
             *STATE_COLUMNS, BES_COLUMN, *(f"ctl_{name}" for name in controller.state()))
 
 
@@ -150,9 +157,10 @@ class Replay:
         self.on_tick = on_tick
         self.bes_soc = bes_soc
         self.quantize = FrameQuantization(messages)
-        self.counters = {"statuses": 0, "missing": 0, "faults": 0, "soc_jumps": 0,
-                         "recoveries": 0,
-                         "standby_ticks": 0, "heartbeats": 0, "ignored": 0, "send_errors": 0,
+        self.counters = {"statuses": 0, "missing": 0, "late_statuses": 0, "faults": 0,
+                         "soc_jumps": 0, "soc_unexplained": 0, "resyncs": 0, "recoveries": 0,
+                         "standby_ticks": 0, "heartbeats": 0, "ignored": 0, "not_data": 0,
+                         "undecodable": 0, "send_errors": 0,
                          **{f"rejected_{r}": 0 for r in REJECT_REASONS}}
         self.bes_ok = True
         self.heartbeat: Heartbeat | None = None
@@ -173,6 +181,13 @@ class Replay:
                      messages.heartbeat.frame_id)
         check_rega_path(controller, plant)
         self._settle = entry_point(settle, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, plant)
+        self._bes_step = entry_point(bes_step, bes.soc_min_mwh, 0.0, 0.0, bes)
+        self._anchor: Freshness | None = None  # the setpoints are numbered on from it
+        self._anchor_tick = -1
+        self._acked = self._sent = 0  # setpoints after the anchor: answered, sent
+        self._resync: Freshness | None = None
+        self._pending: dict[tuple[int, int], tuple[int, float, float]] = {}
+        self._late: list = []
         self._measure = entry_point(measure, 0.0, 0.0, plant.agc)
 
     def warm_up(self) -> None:
@@ -186,14 +201,17 @@ class Replay:
 
     # ----------------------------------------------------------------- receiving
     def _reject(self, reason: str, frame: str) -> None:
+        """Count a rejected frame; log it (rate-limited) with its arrival and its tick."""
         self.counters[f"rejected_{reason}"] += 1
-        self.events.write(event="rejected", reason=reason, frame=frame, tick=self.tick,
-                          time=self.wall())
+        self.events.write_folded(self.clock(), event="rejected", reason=reason, frame=frame,
+                                 tick=self.tick, time=self.wall())
 
     def _receive(self, timeout: float, expect: tuple[int, int] | None) -> Status | None:
         """Receive one frame within ``timeout``: the status answering ``expect`` or None.
 
-        Heartbeats are recorded; any other acceptable status is stale (rejected).
+        Heartbeats are recorded and checked against the setpoints sent
+        (:meth:`_check_heartbeat`); a valid status that answers a setpoint whose status
+        was missing is kept as late (:meth:`_take_late`); any other status is stale.
         """
         frame = self.link.recv(timeout)
         if frame is None:
@@ -205,25 +223,61 @@ class Replay:
             except FrameError as exc:
                 self._reject(exc.reason, "status")
                 return None
-            if expect is None or (status.sequence, status.mode) != expect:
-                self._reject("stale", "status")
-                return None
             lo, hi = self._soc_range
             if abs(status.pe) > self._pe_limit or not lo <= status.soc <= hi:
                 self._reject("range", "status")
                 return None
-            return status
+            key = (status.sequence, status.mode)
+            if expect is not None and key == expect:
+                return status
+            pending = self._pending.pop(key, None)
+            if pending is None:
+                self._reject("stale", "status")
+            else:
+                self._late.append((pending, status, self.clock(), self.tick, self.wall()))
+            return None
         if can_id == self._ids[2]:
             try:
-                self.heartbeat = self.messages.decode_heartbeat(data)
+                beat = self.messages.decode_heartbeat(data)
             except FrameError as exc:
                 self._reject(exc.reason, "heartbeat")
                 return None
+            self.heartbeat = beat
             self.last_heartbeat = self.clock()
             self.counters["heartbeats"] += 1
+            self._check_heartbeat(beat)
             return None
-        self.counters["ignored"] += 1
+        self.counters["not_data" if can_id == NOT_A_DATA_FRAME else "undecodable"
+                      if can_id == UNDECODABLE else "ignored"] += 1
         return None
+
+    def _check_heartbeat(self, beat: Heartbeat) -> None:
+        """A BES state other than one the setpoints sent explain: number on from it.
+
+        The BES's Session and LastSequence must lie between the last setpoint a status
+        answered and the last one sent. Anything else (a BES restarted in a new session,
+        a setpoint the BES applied that this runtime did not send, a replayed heartbeat)
+        is a ``freshness mismatch`` fault, and the next setpoint follows the heartbeat.
+        """
+        if self._anchor is None:
+            return
+        state = Freshness(beat.session, beat.last_sequence)
+        at = self.messages.distance(self._anchor, state)
+        if self._acked <= at <= self._sent:
+            return
+        self.counters["resyncs"] += 1
+        self.bes_ok = False
+        self.counters["faults"] += 1
+        expected = (self.messages.advance(self._anchor, self._acked),
+                    self.messages.advance(self._anchor, self._sent))
+        self.events.write(event="fault", reason="freshness mismatch", tick=self.tick,
+                          heartbeat={"session": state.session, "last_sequence": state.sequence},
+                          expected_from={"session": expected[0].session,
+                                         "last_sequence": expected[0].sequence},
+                          expected_to={"session": expected[1].session,
+                                       "last_sequence": expected[1].sequence},
+                          time=self.wall())
+        self._resync = state
 
     def _service(self, timeout: float) -> None:
         self._receive(timeout, None)
@@ -277,15 +331,50 @@ class Replay:
         self.counters["recoveries"] += 1
         self.events.write(event="recovered", tick=self.tick, time=self.wall())
 
+    def _explain(self, soc: float, status: Status, tick: int) -> None:
+        """Log a status whose SoC the power it reports does not explain (with the amount).
+
+        From the SoC before the tick, the BES's own step (:func:`agcctl.model.plant.bes_step`)
+        at the reported power gives the SoC the BES must report, within two roundings.
+        """
+        explained = self._bes_step(soc, status.pe, status.pe, self.plant.bes)[1]
+        amount = status.soc - explained
+        if abs(amount) > self.soc_slack_mwh:
+            self.counters["faults"] += 1
+            self.counters["soc_unexplained"] += 1
+            self.events.write(event="fault", reason="SoC unexplained", tick=tick,
+                              soc_from=soc, soc_to=status.soc, pe=status.pe,
+                              explained_soc=explained, amount_mwh=amount, time=self.wall())
+
+    def _take_late(self, pe: float, soc: float, heard: int) -> tuple[float, float, int]:
+        """Amend the ticks whose status came after their deadline; adopt the newest.
+
+        Each late status is logged (``late_status``: the tick it answers, what the BES
+        executed, when it came and in which tick); the newest one not older than the last
+        status heard gives the BES's Pe and SoC from now on.
+        """
+        for (tick, sent, soc_before), status, arrived, in_tick, at in self._late:
+            self.counters["late_statuses"] += 1
+            self.events.write(event="late_status", tick=tick, pe=status.pe, soc=status.soc,
+                              mode=MODE_NAMES.get(status.mode, status.mode),
+                              fault=status.fault, rtt_ms=(arrived - sent) * 1e3,
+                              arrived_in_tick=in_tick, time=at)
+            if tick > heard and not status.fault:
+                self._explain(soc_before, status, tick)
+                pe, soc, heard = status.pe, status.soc, tick
+        self._late.clear()
+        return pe, soc, heard
+
     # ----------------------------------------------------------------- the loop
-    def run(self, first_tick: int, state: PlantState, sequence_base: int = 0,
+    def run(self, first_tick: int, state: PlantState, last: Freshness,
             stop_after: int | None = None, heard: int | None = None) -> dict[str, float]:
         """Run ticks ``first_tick`` … end of the ACE series (or ``stop_after`` ticks).
 
         Args:
             first_tick: Index of the first tick to run.
             state: Loop state at the start of that tick (Pe and S as last reported).
-            sequence_base: Sequence of tick 0's setpoint (tick k sends base + k).
+            last: Session and sequence of the setpoint before ``first_tick``'s (the BES's
+                state at a fresh start); tick k sends the one ``k − first_tick + 1`` after.
             stop_after: Run at most this many ticks.
             heard: The last tick whose status reported ``state.soc`` (−1: the heartbeat
                 before tick 0; default ``first_tick − 1``); bounds the first SoC jump check.
@@ -295,27 +384,41 @@ class Replay:
 
         """
         cfg = self.settings
-        last = len(self.w) if stop_after is None else min(len(self.w), first_tick + stop_after)
-        self.times = times = TickTimes(max(last - first_tick, 0))
+        last_tick = len(self.w) if stop_after is None else min(len(self.w),
+                                                               first_tick + stop_after)
+        self.times = times = TickTimes(max(last_tick - first_tick, 0))
         paced = not cfg.lockstep
         period = self.plant.dt_s / cfg.speed
         plant, settle_tick = self.plant, self._settle
         controller, messages, link = self.controller, self.messages, self.link
         clock, wall, w, quantize = self.clock, self.wall, self.w, self.quantize.regd
         setpoint_id = self._ids[0]
+        status_modulus = messages.status_sequence_modulus
         step, slack = self.soc_step_mwh, self.soc_slack_mwh
         heard = first_tick - 1 if heard is None else heard
         bes_soc = self.bes_soc
         pg, setpoint, pe, soc, integral, seen = (state.pg, state.setpoint, state.pe,
                                                  state.soc, state.integral, state.ace_seen)
         measure_ace = self._measure
+        # the setpoint of first_tick may have gone out already (a crash before its line)
+        self._anchor, self._anchor_tick, self._acked, self._sent = last, first_tick - 1, 0, 1
+        self.tick = first_tick - 1  # a frame is logged in the tick it came in (or after)
+        if self.heartbeat is not None:
+            self._check_heartbeat(self.heartbeat)
         t0 = clock()
         started = t0
-        for j in range(last - first_tick):
-            k = self.tick = first_tick + j
+        for j in range(last_tick - first_tick):
+            k = first_tick + j
             due = t0 + j * period
             if paced:
                 wait_until(due, clock, self.sleep, self._service)
+            self.tick = k
+            if self._resync is not None:  # number on from the BES's state
+                self._anchor, self._anchor_tick = self._resync, k - 1
+                self._acked = self._sent = 0
+                self._resync = None
+            if self._late:
+                pe, soc, heard = self._take_late(pe, soc, heard)
             start = clock()
             if self.bes_ok and start - self.last_heartbeat > cfg.heartbeat_timeout_s:
                 self._fault("heartbeat lost")
@@ -324,21 +427,28 @@ class Replay:
             rega, regd_law = controller.step(Observation(seen, integral, soc, pg, pe))
             mode = MODE_REGULATE if self.bes_ok else MODE_STANDBY
             regd = quantize(regd_law) if mode == MODE_REGULATE else 0.0
-            sequence = messages.sequence(k, sequence_base)
+            steps = k - self._anchor_tick
+            fresh = messages.advance(self._anchor, steps)
+            self._sent = steps
             sent = clock()
             try:
-                link.send(setpoint_id, messages.encode_setpoint(regd, mode, sequence))
+                link.send(setpoint_id, messages.encode_setpoint(regd, mode, fresh))
             except OSError:
                 self.counters["send_errors"] += 1
+            expect = (fresh.sequence % status_modulus, mode)
             status = self._await_status(
                 min(sent + cfg.status_timeout_s, due + period / 2) if paced
-                else sent + cfg.status_timeout_s, (sequence, mode))
+                else sent + cfg.status_timeout_s, expect)
             got = clock()
             if status is None:
                 outcome, regd, pe_next, soc_next = "missing", 0.0, 0.0, soc
                 self.counters["missing"] += 1
+                self._pending[expect] = (k, sent, soc)
+                if len(self._pending) > PENDING_MAX:
+                    del self._pending[next(iter(self._pending))]
                 self._fault("no status")
             else:
+                self._acked = max(self._acked, steps)
                 limit = (k - heard) * step + slack  # the most S can have moved since
                 jumped = abs(status.soc - soc) > limit
                 heard = k
@@ -351,16 +461,20 @@ class Replay:
                     self.counters["statuses"] += 1
                 if jumped:
                     self._jump(soc, soc_next, limit)
-                elif (outcome == "ok" and not self.bes_ok
-                      and got - self.last_heartbeat <= cfg.heartbeat_timeout_s):
-                    self._recover()
+                else:
+                    if not status.fault:
+                        self._explain(soc, status, k)
+                    if (outcome == "ok" and not self.bes_ok
+                            and got - self.last_heartbeat <= cfg.heartbeat_timeout_s):
+                        self._recover()
             self.counters["standby_ticks"] += mode == MODE_STANDBY
             pg_next, setpoint, integral_next = settle_tick(pg, setpoint, integral, seen, rega,
                                                            regd, pe_next, plant)
             late = start - due if paced else math.nan
             rtt = got - sent if status is not None else math.nan
             self.log.write((k, wall(), w[k], p_ace, rega, regd, pg, pe, soc, integral, regd_law,
-                            MODE_NAMES[mode], outcome, late * 1e3, rtt * 1e3, pg_next, setpoint,
+                            MODE_NAMES[mode], fresh.session, fresh.sequence, outcome,
+                            late * 1e3, rtt * 1e3, pg_next, setpoint,
                             pe_next, soc_next, integral_next, seen,
                             math.nan if bes_soc is None else bes_soc(),
                             *controller.state().values()))
@@ -373,7 +487,6 @@ class Replay:
         return {**times.summary(), "elapsed_s": elapsed,
                 "ticks_per_s": times.count / elapsed if elapsed > 0 else math.nan,
                 "period_s": math.nan if not paced else period, **self.counters}
-
 
 if __name__ == "__main__":
     print("python -m runtime.replay: error: moved; run python -m runtime replay, or agcctl "

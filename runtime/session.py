@@ -6,8 +6,8 @@ the benchmark call it directly.
 The output folder holds ``ticks.csv`` (one line per tick, see
 :func:`runtime.replay.log_columns`), ``events.jsonl`` (faults, recoveries, rejected
 frames, log repairs), ``run.json`` (what is replayed: a resume must match it; and the
-initial state and the first sequence number) and ``summary.json`` (timing and counters of
-the last session that ran ticks).
+initial state and the BES's session and last sequence before tick 0) and
+``summary.json`` (timing and counters of the last session that ran ticks).
 
 One run owns the folder at a time (:class:`runtime.outdir.FolderLock`). Everything a run
 may refuse (another owner, a mismatched or damaged ``run.json``, a damaged log) is checked
@@ -40,7 +40,7 @@ from agcctl.json_text import finite_document, finite_json_text, json_text
 from agcctl.model.loop import Plant, PlantState
 from runtime.bus import FrameLink, open_link
 from runtime.emulator import BesEmulator, EmulatorThread
-from runtime.messages import BesMessages
+from runtime.messages import BesMessages, Freshness
 from runtime.outdir import FolderLock
 from runtime.replay import BES_COLUMN, NAN_COLUMNS, Replay, log_columns, state_from_row
 from runtime.ticklog import EventLog, LogTail, TickLog, scan_log
@@ -102,7 +102,7 @@ def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
-def _read_run_file(path: Path, identity: dict, modulus: int) -> dict | None:
+def _read_run_file(path: Path, identity: dict, messages: BesMessages) -> dict | None:
     """The checked ``run.json`` of a replay to resume (None if there is none).
 
     Every field is checked for presence, type and finiteness before it is compared, so a
@@ -138,14 +138,16 @@ def _read_run_file(path: Path, identity: dict, modulus: int) -> dict | None:
         if value != want:
             raise AgcctlError(f"{path}: the logged replay has {key} = {value!r}, this one "
                               f"{want!r}; resume with the same options")
-    if "initial_state" not in logged and "sequence_base" not in logged:
+    if "initial_state" not in logged and "last_sequence" not in logged:
         return logged  # written before the BES answered: nothing was sent (old layout)
-    for key in ("sequence_base", "initial_state"):
+    for key, top in (("session", messages.session_modulus - 1),
+                     ("last_sequence", messages.sequence_max - 1), ("initial_state", None)):
         if key not in logged:
             raise bad(key, "is missing")
-    base = logged["sequence_base"]
-    if not (isinstance(base, int) and not isinstance(base, bool) and 0 <= base < modulus):
-        raise bad("sequence_base", f"= {base!r} is not an integer in 0 … {modulus - 1}")
+        value = logged[key]
+        if top is not None and not (isinstance(value, int) and not isinstance(value, bool)
+                                    and 0 <= value <= top):
+            raise bad(key, f"= {value!r} is not an integer in 0 … {top}")
     initial = logged["initial_state"]
     fields = [f.name for f in dataclasses.fields(PlantState)]
     if not isinstance(initial, dict):
@@ -195,7 +197,7 @@ def _plan(out: Path, identity: dict, columns: tuple[str, ...], resume: bool, tic
                               "--resume or choose another --out")
         return _Plan(True, identity, notice=f"{out}: no tick was logged there: starting the "
                      "replay afresh" if leftovers else None)
-    logged = _read_run_file(run_path, identity, messages.sequence_modulus)
+    logged = _read_run_file(run_path, identity, messages)
     heard = [-1]
 
     def on_row(row: dict) -> None:
@@ -211,7 +213,7 @@ def _plan(out: Path, identity: dict, columns: tuple[str, ...], resume: bool, tic
         raise AgcctlError(f"{run_path}: missing: the log in {out} cannot be resumed without "
                           "its run file")
     if "initial_state" not in logged:
-        raise AgcctlError(f"{run_path}: no initial_state and sequence_base; cannot resume "
+        raise AgcctlError(f"{run_path}: no initial_state and last_sequence; cannot resume "
                           "this log")
     last = tail.last if rows else None
     if last is not None:
@@ -352,8 +354,7 @@ def _session(cfg: Config, controller, w: np.ndarray, out: Path, plan: _Plan,
              settings: RuntimeConfig, *, interface: str,
              channel: str, local_emulator: bool, on_tick, on_start, link: FrameLink | None,
              clock, sleep) -> dict:
-    link = link or open_link(interface, channel,
-                             [messages.status.frame_id, messages.heartbeat.frame_id])
+    link = link or open_link(interface, channel)
     local = log = events = None
     written: list[str] = []  # files this session created or replaced (a fresh start)
     started = False
@@ -362,10 +363,11 @@ def _session(cfg: Config, controller, w: np.ndarray, out: Path, plan: _Plan,
         if local_emulator:
             emulator = BesEmulator.from_config(cfg, messages)
             if last is not None:
-                emulator.restore(last[BES_COLUMN], last["next_pe"], messages.sequence(
-                    last["tick"], plan.logged["sequence_base"]))
-            local = EmulatorThread(emulator,
-                                   open_link(interface, channel, [messages.setpoint.frame_id]),
+                emulator.restore(last[BES_COLUMN], last["next_pe"],
+                                 Freshness(last["session"], last["sequence"]))
+            elif not plan.fresh:  # run.json written, no tick logged: the BES it recorded
+                emulator.state = Freshness(plan.logged["session"], plan.logged["last_sequence"])
+            local = EmulatorThread(emulator, open_link(interface, channel),
                                    cfg.emulator.heartbeat_interval_s)
         if plan.fresh:
             written.append(EVENTS_FILE)
@@ -380,7 +382,7 @@ def _session(cfg: Config, controller, w: np.ndarray, out: Path, plan: _Plan,
         logged = plan.logged
         if plan.fresh:  # run.json before ticks.csv: a start-up killed anywhere is resumable
             initial = dataclasses.replace(PlantState.from_config(cfg), soc=beat.soc)
-            logged = {**logged, "sequence_base": messages.sequence(beat.last_sequence + 1),
+            logged = {**logged, "session": beat.session, "last_sequence": beat.last_sequence,
                       "initial_state": dataclasses.asdict(initial)}
             written.append(RUN_FILE)
             write_text_atomic(out / RUN_FILE, finite_json_text(logged, str(out / RUN_FILE)))
@@ -401,7 +403,9 @@ def _session(cfg: Config, controller, w: np.ndarray, out: Path, plan: _Plan,
         started = True
         if on_start is not None:
             on_start(replay, first)
-        summary = _run(replay, first, state, logged["sequence_base"], plan.heard)
+        before = (Freshness(logged["session"], logged["last_sequence"]) if last is None
+                  else Freshness(last["session"], last["sequence"]))
+        summary = _run(replay, first, state, before, plan.heard)
     except BaseException:
         if not started:  # a fresh replay that never started leaves nothing
             for handle in (log, events):
@@ -423,11 +427,11 @@ def _session(cfg: Config, controller, w: np.ndarray, out: Path, plan: _Plan,
     return summary
 
 
-def _run(replay: Replay, first: int, state: PlantState, sequence_base: int, heard: int) -> dict:
+def _run(replay: Replay, first: int, state: PlantState, before: Freshness, heard: int) -> dict:
     """Run the loop; SIGINT or SIGTERM end it early (the log keeps every complete tick)."""
     previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
-        return {**replay.run(first, state, sequence_base, heard=heard), "interrupted": False}
+        return {**replay.run(first, state, before, heard=heard), "interrupted": False}
     except KeyboardInterrupt:
         return {**replay.times.summary(), **replay.counters, "interrupted": True}
     finally:

@@ -64,8 +64,8 @@ class LoopbackBes:
 
     def _beats_until(self, horizon: float) -> None:
         while self._next_beat <= horizon:
-            if self.alive:
-                self._push(self._next_beat, self.heartbeat_id, self.emulator.heartbeat())
+            if self.alive:  # its content is the BES's state when it is delivered
+                self._push(self._next_beat, self.heartbeat_id, b"")
             self._next_beat += self.interval
 
     def send(self, can_id: int, data: bytes) -> None:
@@ -88,6 +88,8 @@ class LoopbackBes:
         if self._queue and self._queue[0][0] <= horizon:
             at, _, can_id, data = heapq.heappop(self._queue)
             self.clock.t = max(self.clock.t, at)
+            if can_id == self.heartbeat_id and not data:
+                data = self.emulator.heartbeat()
             return can_id, data
         self.clock.t = max(horizon, math.nextafter(self.clock.t, math.inf))  # time moves on
         return None

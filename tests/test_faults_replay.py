@@ -133,7 +133,8 @@ def clean(folder: Path) -> None:
 
 
 def ticks(rows):
-    return [{k: v for k, v in r.items() if k not in CLOCK_COLUMNS} for r in rows]
+    """Every column but the clocks and the session (which the BES chose at random)."""
+    return [{k: v for k, v in r.items() if k not in (*CLOCK_COLUMNS, "session")} for r in rows]
 
 
 @pytest.fixture(scope="module")
@@ -170,6 +171,8 @@ def same_as_uninterrupted(out, reference):
     rows = read_log(out / "ticks.csv")
     assert [int(r["tick"]) for r in rows] == list(range(TICKS))
     assert ticks(rows) == ticks(reference)  # bit for bit: every column but the clocks
+    run = json.loads((out / "run.json").read_text())
+    assert {r["session"] for r in rows} == {str(run["session"])}  # one BES session throughout
     assert [e for e in read_events(out / "events.jsonl") if e["event"] != "log_repaired"] == []
     clean(out)
 
@@ -206,7 +209,8 @@ def test_a_soc_the_bes_cannot_reach_in_a_tick_is_a_logged_fault(setup, damaged):
     before = read_log(damaged / "ticks.csv")[-1]
     edit_line(damaged / "ticks.csv", KILLED_AT + 2, bes_soc="45.0")
     text = ok(replay(setup, damaged, "--resume")).stdout
-    assert "BES faults 1 (SoC jumps 1, recovered 1" in text
+    assert ("BES faults 1 (SoC jumps 1, unexplained SoC 0, freshness resyncs 0, recovered 1"
+            in text)
     events = read_events(damaged / "events.jsonl")
     jump, back = KILLED_AT + 1, KILLED_AT + 2
     assert [(e["event"], e.get("reason"), e["tick"]) for e in events] == [
@@ -333,10 +337,14 @@ RUN_DAMAGE = [
                  "field 'initial_state.soc' = nan is not a finite number", id="soc-nan"),
     pytest.param(lambda r: r["initial_state"].pop("pe"), "field 'initial_state.pe' is missing",
                  id="state-missing"),
-    pytest.param(lambda r: r.update(sequence_base=True), "field 'sequence_base' = True",
-                 id="base-bool"),
-    pytest.param(lambda r: r.pop("sequence_base"), "field 'sequence_base' is missing",
-                 id="base-missing"),
+    pytest.param(lambda r: r.update(last_sequence=True), "field 'last_sequence' = True",
+                 id="sequence-bool"),
+    pytest.param(lambda r: r.update(last_sequence=1 << 21), "field 'last_sequence' = 2097152 "
+                 "is not an integer in 0 … 2097150", id="sequence-range"),
+    pytest.param(lambda r: r.pop("last_sequence"), "field 'last_sequence' is missing",
+                 id="sequence-missing"),
+    pytest.param(lambda r: r.pop("session"), "field 'session' is missing",
+                 id="session-missing"),
 ]
 
 

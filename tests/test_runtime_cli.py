@@ -16,7 +16,7 @@ from agcctl.errors import AgcctlError
 from runtime.bus import open_link
 from runtime.commands import main as runtime_main
 from runtime.emulator import BesEmulator, EmulatorThread
-from runtime.messages import BesMessages
+from runtime.messages import BesMessages, Freshness
 from runtime.ticklog import TickLog, parse_row, scan_log
 from runtime.vcan import is_can_interface, kernel_has_vcan
 
@@ -174,16 +174,20 @@ def test_emulator_command_answers_setpoints_and_reports(tmp_path, capsys):
 
     def client():  # the emulator command needs the main thread (signal handlers)
         frame = None
-        deadline = time.monotonic() + 5
+        deadline = time.monotonic() + 60  # start-up of a loaded machine
         while frame is None or frame[0] != M.heartbeat.frame_id:
             frame = link.recv(deadline - time.monotonic())
             if frame is None:
                 return
-        link.send(M.setpoint.frame_id, M.encode_setpoint(20.0, 1, 0))
+        beat = M.decode_heartbeat(frame[1])  # the setpoint goes to the BES's session
+        first = M.encode_setpoint(20.0, 1, M.advance(Freshness(beat.session, 0), 1))
+        link.send(M.setpoint.frame_id, first)
         while (frame := link.recv(2.0)) is not None and frame[0] != M.status.frame_id:
             pass
         seen["status"] = None if frame is None else M.decode_status(frame[1])
-        link.send(M.setpoint.frame_id, M.encode_setpoint(20.0, 1, 0)[:5])
+        link.send(M.setpoint.frame_id, first[:5])
+        link.send(M.setpoint.frame_id, M.encode_setpoint(
+            20.0, 1, Freshness((beat.session + 1) % 256, 2)))
 
     thread = threading.Thread(target=client)
     thread.start()
@@ -193,9 +197,10 @@ def test_emulator_command_answers_setpoints_and_reports(tmp_path, capsys):
     finally:
         thread.join()
         link.close()
-    assert seen["status"].pe == 20.0 and seen["status"].sequence == 0
+    assert seen["status"].pe == 20.0 and seen["status"].sequence == 1
     report = json.loads(stats.read_text())
     assert report["accepted"] == 1 and report["rejected_length"] == 1
+    assert report["rejected_session"] == 1
     assert "emulator: ready on virtual:cli-emulator" in capsys.readouterr().out
 
 

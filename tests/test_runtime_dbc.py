@@ -19,6 +19,7 @@ from runtime.messages import (
     STATUS,
     BesMessages,
     FrameQuantization,
+    Freshness,
     Heartbeat,
     Status,
 )
@@ -103,29 +104,47 @@ def test_decode_rejects_length_checksum_and_range():
 
 def test_encode_refuses_values_outside_the_dbc_range():
     with pytest.raises(ValueError, match="RegD"):
-        MESSAGES.encode_setpoint(1000.1, 1, 0)
+        MESSAGES.encode_setpoint(1000.1, 1, Freshness(0, 1))
     with pytest.raises(ValueError, match="Mode"):
-        MESSAGES.encode_setpoint(1.0, 2, 0)
+        MESSAGES.encode_setpoint(1.0, 2, Freshness(0, 1))
+    with pytest.raises(ValueError, match="Sequence"):
+        MESSAGES.encode_setpoint(1.0, 1, Freshness(0, 1 << 21))
 
 
 def test_quantization_is_the_codec_round_trip():
     q = FrameQuantization(MESSAGES)
     for x in (0.0, 1e-9, -12.34567891, 199.99995, -200.0, math.pi):
-        assert q.regd(x) == MESSAGES.decode_setpoint(MESSAGES.encode_setpoint(x, 1, 0)).regd
+        assert q.regd(x) == MESSAGES.decode_setpoint(MESSAGES.encode_setpoint(
+            x, 1, Freshness(3, 5))).regd
         assert abs(q.regd(x) - x) <= 0.5e-4 + 1e-12
         assert q.regd(q.regd(x)) == q.regd(x)
     for pe, soc in ((12.3456, 25.00017), (-199.9994, 0.0), (0.0004, 50.0)):
         got = MESSAGES.decode_status(MESSAGES.encode_status(Status(pe, soc, 0, 0, 0, 0, 1, 0)))
         assert (got.pe, got.soc) == (q.pe(pe), q.soc(soc))
         assert abs(got.pe - pe) <= 0.5e-3 + 1e-12 and abs(got.soc - soc) <= 1e-4 + 1e-12
-        beat = MESSAGES.decode_heartbeat(MESSAGES.encode_heartbeat(Heartbeat(soc, 1, 200, 3)))
+        beat = MESSAGES.decode_heartbeat(MESSAGES.encode_heartbeat(Heartbeat(soc, 1, 200, 17, 3)))
         assert beat.soc == q.soc(soc)
 
 
-def test_sequence_wraps_at_the_dbc_range():
-    assert MESSAGES.sequence_modulus == 256
-    assert MESSAGES.sequence(255) == 255 and MESSAGES.sequence(256) == 0
-    assert MESSAGES.sequence(3, base=254) == 1
+def test_freshness_never_wraps_within_a_session_and_goes_on_in_the_next():
+    top = MESSAGES.sequence_max
+    assert top == (1 << 21) - 1 and MESSAGES.session_modulus == 256
+    assert MESSAGES.advance(Freshness(9, 0), 1) == Freshness(9, 1)
+    assert MESSAGES.advance(Freshness(9, top - 1), 1) == Freshness(9, top)
+    assert MESSAGES.advance(Freshness(9, top - 1), 2) == Freshness(10, 1)
+    assert MESSAGES.advance(Freshness(255, top), 1) == Freshness(0, 1)
+    assert MESSAGES.advance(Freshness(4, 5), 3 * top) == Freshness(7, 5)
+    assert MESSAGES.applied(Freshness(9, top)) == Freshness(10, 0)
+    for start, steps in ((Freshness(9, 7), 12), (Freshness(200, top - 3), 10),
+                         (Freshness(255, 1), 5 * top)):
+        assert MESSAGES.distance(start, MESSAGES.advance(start, steps)) == steps
+        assert MESSAGES.distance(start, MESSAGES.applied(MESSAGES.advance(start, steps))) == steps
+    assert MESSAGES.distance(Freshness(9, 7), Freshness(9, 6)) == -1
+
+
+def test_the_dbc_must_be_version_2(tmp_path):
+    with pytest.raises(ConfigError, match="VERSION 'agcctl-bes 1', expected 'agcctl-bes 2'"):
+        BesMessages(edited_dbc(tmp_path, 'VERSION "agcctl-bes 2"', 'VERSION "agcctl-bes 1"'))
 
 
 def test_covers_the_six_sizes_and_refuses_a_bigger_bes():
@@ -146,11 +165,13 @@ def edited_dbc(tmp_path, old, new):
 
 
 @pytest.mark.parametrize("old, new, expected", [
-    (" SG_ RegD : 0|32@1- ", " SG_ RegD : 7|32@0- ", r"RegD: expected a little-endian"),
+    (" SG_ Counter : 51|5@1+ ", " SG_ Counter : 55|5@0+ ", r"Counter: expected a little-endian"),
     (" SG_ Checksum : 56|8@1+ (1,0) [0|255] \"\" BES\n\nBO_ 257", "\nBO_ 257",
      r"RegD_Setpoint: expected an unsigned 8-bit byte-aligned signal 'Checksum'"),
     ("BO_ 258 BES_Heartbeat", "BO_ 258 BES_Alive", r"no message 'BES_Heartbeat'"),
-    ("[-1000|1000]", "[-1000000|1000000]", r"RegD: range .* does not fit in 32 bits"),
+    ("[-1000|1000]", "[-1000000|1000000]", r"RegD: range .* does not fit in 25 bits"),
+    (" SG_ LastSequence : 30|21@1+ (1,0) [0|2097151]", " SG_ LastSequence : 30|21@1+ (1,0) "
+     "[0|1048575]", r"RegD_Setpoint.Sequence and BES_Heartbeat.LastSequence must both count"),
     (" SG_ Fault : 43|1@1+", " SG_ Failure : 43|1@1+", r"BES_Status: signals .*expected"),
     ("VERSION", "VERSI0N garbage", r"not a valid DBC file"),
 ])

@@ -1,4 +1,5 @@
-"""The BES emulator's frame handling: the simulator's bes_step, applied once per setpoint."""
+"""The BES emulator's frame handling: the simulator's bes_step, applied once per setpoint,
+never an old one."""
 
 import pytest
 
@@ -12,26 +13,28 @@ from runtime.messages import (
     STATE_STANDBY,
     BesMessages,
     FrameQuantization,
+    Freshness,
 )
 
 M = BesMessages()
 Q = FrameQuantization(M)
 SP = M.setpoint.frame_id
+SESSION = 7
 
 
 @pytest.fixture
 def emu():
-    return BesEmulator.from_config(Config(), M)
+    return BesEmulator.from_config(Config(), M, session=SESSION)
 
 
-def setpoint(regd, seq, mode=MODE_REGULATE):
-    return M.encode_setpoint(Q.regd(regd), mode, seq)
+def setpoint(regd, seq, mode=MODE_REGULATE, session=SESSION):
+    return M.encode_setpoint(Q.regd(regd), mode, Freshness(session, seq))
 
 
 def test_each_setpoint_runs_bes_step_on_the_received_regd(emu):
     bes = bes_params(BesConfig(), 2.0)
     soc, pe = 25.0, 0.0
-    for seq, regd in enumerate([12.34567, -150.0, 199.9, -3.3333333]):
+    for seq, regd in enumerate([12.34567, -150.0, 199.9, -3.3333333], start=1):
         status = M.decode_status(emu.on_frame(SP, setpoint(regd, seq)))
         pe, soc = bes_step(soc, pe, Q.regd(regd), bes)
         assert emu.soc == soc
@@ -41,14 +44,14 @@ def test_each_setpoint_runs_bes_step_on_the_received_regd(emu):
 
 
 def test_limit_flags():
-    emu = BesEmulator.from_config(Config(bes=BesConfig(initial_soc_fraction=0.0)), M)
-    status = M.decode_status(emu.on_frame(SP, setpoint(250.0, 0)))  # empty: cannot discharge
+    emu = BesEmulator.from_config(Config(bes=BesConfig(initial_soc_fraction=0.0)), M, SESSION)
+    status = M.decode_status(emu.on_frame(SP, setpoint(250.0, 1)))  # empty: cannot discharge
     assert (status.power_limit, status.soc_low_limit, status.soc_high_limit) == (1, 1, 0)
     assert status.pe == 0.0
-    status = M.decode_status(emu.on_frame(SP, setpoint(-50.0, 1)))
+    status = M.decode_status(emu.on_frame(SP, setpoint(-50.0, 2)))
     assert (status.power_limit, status.soc_low_limit, status.soc_high_limit) == (0, 0, 0)
-    full = BesEmulator.from_config(Config(bes=BesConfig(initial_soc_fraction=1.0)), M)
-    status = M.decode_status(full.on_frame(SP, setpoint(-10.0, 0)))
+    full = BesEmulator.from_config(Config(bes=BesConfig(initial_soc_fraction=1.0)), M, SESSION)
+    status = M.decode_status(full.on_frame(SP, setpoint(-10.0, 1)))
     assert (status.power_limit, status.soc_low_limit, status.soc_high_limit) == (0, 0, 1)
 
 
@@ -70,37 +73,63 @@ def test_repeat_is_answered_again_but_applied_once(emu):
     assert emu.soc == soc and emu.counters["accepted"] == 1 and emu.counters["repeated"] == 1
 
 
-@pytest.mark.parametrize("seq, regd", [(7, 41.0), (6, 40.0), (136, 40.0)])
+@pytest.mark.parametrize("seq, regd", [(300, 41.0), (299, 40.0), (1, 40.0), (300 - 139, 40.0),
+                                       (300 - 256 - 139 + 256, 40.0)])
 def test_stale_sequences_are_rejected(emu, seq, regd):
-    emu.on_frame(SP, setpoint(40.0, 7))
+    emu.on_frame(SP, setpoint(40.0, 300))
     soc = emu.soc
     assert emu.on_frame(SP, setpoint(regd, seq)) is None
     assert emu.soc == soc and emu.counters["rejected_stale"] == 1
 
 
-def test_sequence_may_jump_ahead_and_wrap(emu):
+def test_an_old_setpoint_replayed_is_refused_and_stalls_nothing(emu):
+    """Old frames never wrap round into the future: the next genuine one is applied."""
+    old = setpoint(100.0, 61)
+    for seq in range(1, 200):
+        emu.on_frame(SP, setpoint(1.0, seq) if seq != 61 else old)
+    soc = emu.soc
+    assert emu.on_frame(SP, old) is None and emu.soc == soc
+    assert emu.on_frame(SP, setpoint(2.0, 200)) is not None
+    assert emu.counters["rejected_stale"] == 1 and emu.counters["accepted"] == 200
+
+
+def test_a_setpoint_of_another_session_is_refused(emu):
+    assert emu.on_frame(SP, setpoint(10.0, 1, session=SESSION + 1)) is None
+    assert emu.counters["rejected_session"] == 1 and emu.soc == 25.0
+    assert M.decode_heartbeat(emu.heartbeat()).session == SESSION
+
+
+def test_sequence_may_jump_ahead_and_the_session_goes_on_after_the_last(emu):
     emu.on_frame(SP, setpoint(1.0, 250))
-    assert emu.on_frame(SP, setpoint(1.0, 3)) is not None  # 250 → 3 is 9 ahead
-    assert emu.on_frame(SP, setpoint(1.0, 100)) is not None  # 97 ahead (< 128)
-    assert emu.counters["accepted"] == 3
+    assert emu.on_frame(SP, setpoint(1.0, 1000)) is not None
+    assert emu.on_frame(SP, setpoint(1.0, M.sequence_max)) is not None
+    beat = M.decode_heartbeat(emu.heartbeat())
+    assert (beat.session, beat.last_sequence) == (SESSION + 1, 0)
+    assert emu.on_frame(SP, setpoint(1.0, M.sequence_max)) is not None  # the repeat
+    assert emu.on_frame(SP, setpoint(1.0, 1, session=SESSION)) is None
+    nxt = M.advance(Freshness(SESSION, M.sequence_max), 1)
+    assert nxt == Freshness(SESSION + 1, 1)
+    assert emu.on_frame(SP, setpoint(1.0, nxt.sequence, session=nxt.session)) is not None
+    assert emu.counters["accepted"] == 4 and emu.counters["repeated"] == 1
 
 
 def corrupt_checksum(frame):
     return frame[:7] + bytes([frame[7] ^ 0xFF])
 
 
-def out_of_range_regd():
-    word = 20_000_000  # 2000 MW: beyond the DBC range of ±1000 MW
-    data = bytearray(word.to_bytes(4, "little") + bytes([MODE_REGULATE, 0, 3, 0]))
+def raw_setpoint(regd_raw, mode, seq):
+    word = ((regd_raw & (1 << 25) - 1) | mode << 25 | SESSION << 27 | seq << 35)
+    data = bytearray(word.to_bytes(8, "little"))
     data[7] = M.setpoint.checksum(data)
     return bytes(data)
+
+
+def out_of_range_regd():
+    return raw_setpoint(12_000_000, MODE_REGULATE, 3)  # 1200 MW: beyond the DBC's ±1000 MW
 
 
 def bad_mode():
-    data = bytearray(M.encode_setpoint(1.0, MODE_REGULATE, 3))
-    data[4] = 3
-    data[7] = M.setpoint.checksum(data)
-    return bytes(data)
+    return raw_setpoint(10_000, 3, 3)
 
 
 @pytest.mark.parametrize("make, reason", [
@@ -117,6 +146,11 @@ def test_bad_frames_are_rejected_and_never_applied(emu, make, reason):
     assert emu.on_frame(SP, setpoint(10.0, 3)) is not None  # the sequence was not consumed
 
 
-def test_other_ids_are_ignored(emu):
-    assert emu.on_frame(M.status.frame_id, setpoint(10.0, 0)) is None
-    assert emu.counters["ignored"] == 1 and emu.soc == 25.0
+def test_other_ids_error_frames_and_junk_are_counted(emu):
+    from runtime.bus import NOT_A_DATA_FRAME, UNDECODABLE
+
+    assert emu.on_frame(M.status.frame_id, setpoint(10.0, 1)) is None
+    assert emu.on_frame(NOT_A_DATA_FRAME, b"") is None
+    assert emu.on_frame(UNDECODABLE, b"") is None
+    assert (emu.counters["ignored"], emu.counters["not_data"], emu.counters["undecodable"]) == (
+        1, 1, 1) and emu.soc == 25.0

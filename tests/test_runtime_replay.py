@@ -14,7 +14,7 @@ from agcctl.errors import AgcctlError
 from runtime.emulator import BesEmulator
 from runtime.messages import DEFAULT_DBC, BesMessages, FrameQuantization
 from runtime.session import run_replay
-from runtime.ticklog import read_events
+from runtime.ticklog import FOLD_BURST, read_events
 
 M = BesMessages()
 
@@ -201,7 +201,10 @@ def test_bad_status_frames_are_rejected_counted_and_never_applied(tmp_path):
     assert (summary["rejected_checksum"], summary["rejected_length"], summary["rejected_stale"],
             summary["rejected_range"]) == (bad_ticks,) * 4
     events = read_events(tmp_path / "events.jsonl")
-    assert sum(e["event"] == "rejected" for e in events) == 4 * bad_ticks
+    written = sum(e["event"] == "rejected" for e in events)
+    folded = sum(sum(e["counts"].values()) for e in events if e["event"] == "folded")
+    assert written + folded == 4 * bad_ticks  # every one logged or counted in a fold
+    assert written == 4 * FOLD_BURST   # lock-step on the fake clock: all within a second
     assert summary["faults"] == 0
 
 
@@ -284,7 +287,7 @@ def test_a_new_replay_numbers_on_from_the_bes_last_sequence(tmp_path):
     summary, link = replay(tmp_path / "second", w, emulator=emulator)
     sequences = [M.decode_setpoint(d).sequence for _, i, d in link.sent
                  if i == M.setpoint.frame_id]
-    assert sequences[:3] == [101, 102, 103] and sequences[-1] == (101 + 299) % 256
+    assert sequences[:3] == [101, 102, 103] and sequences[-1] == 101 + 299  # never wraps
     assert summary["faults"] == 0 and emulator.counters["rejected_stale"] == 0
     rows = read_log(tmp_path / "second" / "ticks.csv")
     assert np.array_equal(series(rows), offline_replay(cfg, "lookup", w, M, soc0=soc).data)
@@ -312,11 +315,15 @@ def test_a_bes_restarted_behind_the_runtime_is_a_soc_jump_fault(tmp_path):
     assert rows[61]["mode"] == "standby" and rows[61]["status"] == "ok"
     assert {r["mode"] for r in rows[62:]} == {"regulate"}
     events = read_events(tmp_path / "events.jsonl")
+    # a restarted BES is in a new session: its first heartbeat says so, before tick 60
     assert [(e["event"], e.get("reason"), e["tick"]) for e in events] == [
-        ("fault", "SoC jump", 60), ("recovered", None, 61)]
-    assert events[0]["soc_from"] == logged
-    assert events[0]["soc_to"] == float(rows[60]["next_soc"])
-    assert (summary["faults"], summary["soc_jumps"], summary["recoveries"]) == (1, 1, 1)
+        ("fault", "freshness mismatch", 59), ("fault", "SoC jump", 60), ("recovered", None, 61)]
+    assert events[0]["heartbeat"] == {"session": restarted.state.session, "last_sequence": 0}
+    assert rows[60]["session"] == str(restarted.state.session) and rows[60]["sequence"] == "1"
+    assert events[1]["soc_from"] == logged
+    assert events[1]["soc_to"] == float(rows[60]["next_soc"])
+    assert (summary["faults"], summary["soc_jumps"], summary["resyncs"],
+            summary["recoveries"]) == (2, 1, 1, 1)
 
 
 def test_a_soc_jump_during_an_outage_is_logged_too(tmp_path):

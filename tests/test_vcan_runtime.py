@@ -28,7 +28,7 @@ from agcctl.config import load_config
 from runtime.bus import open_link
 from runtime.commands import main as runtime_main
 from runtime.emulator import BesEmulator
-from runtime.messages import BesMessages, FrameQuantization
+from runtime.messages import BesMessages, FrameQuantization, Freshness
 from runtime.ticklog import read_events
 from runtime.vcan import is_can_interface, vcan_up
 
@@ -225,19 +225,27 @@ def test_bad_setpoints_are_rejected_counted_and_never_applied(setup, channel):
     emulator = start_emulator(config, channel, stats)
     q = FrameQuantization(M)
     try:
-        wait_for(lambda: (f := link.recv(0.1)) is not None and f[0] == M.heartbeat.frame_id,
-                 300, "a heartbeat")
-        good = M.encode_setpoint(q.regd(50.0), 1, 10)
+        beats = []
+        wait_for(lambda: (f := link.recv(0.1)) is not None and f[0] == M.heartbeat.frame_id
+                 and not beats.append(f[1]), 300, "a heartbeat")
+        session = M.decode_heartbeat(beats[0]).session
+
+        def setpoint(regd, seq, session=session):
+            return M.encode_setpoint(q.regd(regd), 1, Freshness(session, seq))
+
+        good = setpoint(50.0, 10)
         assert send_and_wait(link, good, 10.0).soc == q.soc(emulator_soc_after(cfg, [50.0]))
-        crc = bytearray(M.encode_setpoint(q.regd(-80.0), 1, 11))
+        crc = bytearray(setpoint(-80.0, 11))
         crc[7] ^= 0x01
-        big = bytearray((20_000_000).to_bytes(4, "little") + bytes([1, 0, 11, 0]))
+        word = (12_000_000 | 1 << 25 | session << 27 | 11 << 35)  # RegD 1200 MW: out of range
+        big = bytearray(word.to_bytes(8, "little"))
         big[7] = M.setpoint.checksum(big)
-        for bad in (bytes(crc), M.encode_setpoint(q.regd(-80.0), 1, 11)[:7], bytes(big),
-                    M.encode_setpoint(q.regd(-80.0), 1, 9),    # stale: behind 10
-                    M.encode_setpoint(q.regd(-80.0), 1, 10)):  # stale: 10 again, other RegD
+        for bad in (bytes(crc), setpoint(-80.0, 11)[:7], bytes(big),
+                    setpoint(-80.0, 9),    # stale: behind 10
+                    setpoint(-80.0, 10),   # stale: 10 again, other RegD
+                    setpoint(-80.0, 11, (session + 1) % 256)):  # another session
             assert send_and_wait(link, bad, 1.0) is None
-        status = send_and_wait(link, M.encode_setpoint(q.regd(-80.0), 1, 11), 10.0)
+        status = send_and_wait(link, setpoint(-80.0, 11), 10.0)
         assert status.sequence == 11
         assert status.soc == q.soc(emulator_soc_after(cfg, [50.0, -80.0]))  # only the good
     finally:
@@ -246,14 +254,14 @@ def test_bad_setpoints_are_rejected_counted_and_never_applied(setup, channel):
     report = json.loads(stats.read_text())
     assert report["accepted"] == 2
     assert (report["rejected_checksum"], report["rejected_length"], report["rejected_range"],
-            report["rejected_stale"]) == (1, 1, 1, 2)
+            report["rejected_stale"], report["rejected_session"]) == (1, 1, 1, 2, 1)
 
 
 def emulator_soc_after(cfg, regds):
-    emu = BesEmulator.from_config(cfg, M)
-    for i, regd in enumerate(regds):
+    emu = BesEmulator.from_config(cfg, M, session=0)
+    for i, regd in enumerate(regds, start=1):
         emu.on_frame(M.setpoint.frame_id, M.encode_setpoint(FrameQuantization(M).regd(regd),
-                                                            1, i))
+                                                            1, Freshness(0, i)))
     return emu.soc
 
 
