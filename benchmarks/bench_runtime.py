@@ -38,7 +38,7 @@ import numpy as np
 from agcctl.config import load_config
 from runtime.bus import open_link
 from runtime.emulator import BesEmulator, EmulatorThread
-from runtime.messages import DEFAULT_DBC, BesMessages
+from runtime.messages import DEFAULT_DBC, BesMessages, Freshness
 from runtime.session import run_replay
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,13 +56,26 @@ def percentiles(values_s) -> tuple[float, float]:
     return float(np.median(v)), float(np.percentile(v, 99))
 
 
+def bes_state(link, messages: BesMessages, timeout_s: float = 300.0) -> Freshness:
+    """The session and last sequence of the BES's next heartbeat (where setpoints go on)."""
+    end = time.monotonic() + timeout_s
+    while (left := end - time.monotonic()) > 0:
+        got = link.recv(left)
+        if got is not None and got[0] == messages.heartbeat.frame_id:
+            beat = messages.decode_heartbeat(got[1])
+            return Freshness(beat.session, beat.last_sequence)
+    raise RuntimeError(f"no BES heartbeat within {timeout_s:g} s")
+
+
 def round_trips(link, messages: BesMessages, n: int, warmup: int = 50) -> list[float]:
     """Time ``n`` setpoint → status round trips as the replay does them (encode, send, wait,
-    decode)."""
+    decode), numbered on from the BES's heartbeat."""
     rtts = []
     status_id = messages.status.frame_id
+    last = bes_state(link, messages)
     for k in range(n + warmup):
-        frame = messages.encode_setpoint(1.0 + (k % 7), 1, messages.sequence(k))
+        fresh = messages.advance(last, k + 1)
+        frame = messages.encode_setpoint(1.0 + (k % 7), 1, fresh)
         t0 = time.perf_counter()
         link.send(messages.setpoint.frame_id, frame)
         while True:
@@ -73,7 +86,7 @@ def round_trips(link, messages: BesMessages, n: int, warmup: int = 50) -> list[f
                 status = messages.decode_status(got[1])
                 break
         t1 = time.perf_counter()
-        assert status.sequence == messages.sequence(k)
+        assert status.sequence == fresh.sequence % messages.status_sequence_modulus
         if k >= warmup:
             rtts.append(t1 - t0)
     return rtts
@@ -101,7 +114,8 @@ def host_part(args, cfg, messages: BesMessages, folder: Path) -> dict:
         os.sched_setaffinity(0, {max(cpus)})
     out = {"pinned": not args.no_pin}
     try:
-        link = open_link("virtual", "bench-rtt", [messages.status.frame_id])
+        link = open_link("virtual", "bench-rtt",
+                         [messages.status.frame_id, messages.heartbeat.frame_id])
         emulator = EmulatorThread(BesEmulator.from_config(cfg, messages),
                                   open_link("virtual", "bench-rtt",
                                             [messages.setpoint.frame_id]),
@@ -150,6 +164,11 @@ def host_part(args, cfg, messages: BesMessages, folder: Path) -> dict:
     return out
 
 
+def guest_emulator_command(config: Path) -> list[str]:
+    """The guest's emulator process: the runtime's own entry (as ``agcctl emulator``)."""
+    return [sys.executable, "-m", "runtime", "emulator", "--config", str(config)]
+
+
 def guest_part(args, messages: BesMessages, folder: Path) -> dict:
     """Real vcan0, the emulator as a separate process (run inside the guest)."""
     out = {}
@@ -164,12 +183,13 @@ def guest_part(args, messages: BesMessages, folder: Path) -> dict:
     config.write_text("[bes]\npower_mw = 200.0\nduration_min = 15.0\n"
                       "[runtime]\nstatus_timeout_s = 5.0\nheartbeat_timeout_s = 10.0\n")
     t0 = time.monotonic()
-    emulator = subprocess.Popen([sys.executable, "-m", "runtime.emulator", "--config",
-                                 str(config)], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    emulator = subprocess.Popen(guest_emulator_command(config), cwd=ROOT,
+                                stdout=subprocess.PIPE, text=True)
     try:
         assert "ready" in emulator.stdout.readline(), "the emulator did not start"
         out["emulator_start_s"] = time.monotonic() - t0
-        link = open_link("socketcan", "vcan0", [messages.status.frame_id])
+        link = open_link("socketcan", "vcan0",
+                         [messages.status.frame_id, messages.heartbeat.frame_id])
         try:
             rtts = round_trips(link, messages, args.guest_rtt_n)
         finally:
