@@ -2,9 +2,10 @@
 
 :func:`open_bus` builds a python-can ``Bus`` from the ``[can]`` section (``interface``,
 ``channel``); the runtime and the emulator open it without receive filters, so every frame
-on the bus reaches them and a frame on another id is counted (``ignored``), not dropped
-unseen. :func:`frame_link` wraps it in the two-call interface the runtime and the emulator
-use, ``send(can_id, data)`` and ``recv(timeout) -> (can_id, data) | None``:
+on the bus reaches them and a frame they do not handle is counted
+(:func:`unhandled_counter`), not dropped unseen. :func:`frame_link` wraps it in the
+two-call interface the runtime and the emulator use, ``send(can_id, data)`` and
+``recv(timeout) -> (can_id, data) | None``:
 
 * on SocketCAN it reads and writes ``struct can_frame`` on the bus's own raw socket (the
   socket python-can opened, bound and filtered), which skips python-can's ``Message``
@@ -25,13 +26,14 @@ import math
 import select
 import socket
 import struct
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from typing import Protocol
 
 from agcctl.errors import AgcctlError
 
 __all__ = ["FrameLink", "MessageLink", "NOT_A_DATA_FRAME", "SFF_MASK", "SocketcanLink",
-           "UNDECODABLE", "frame_link", "open_bus", "open_link"]
+           "UNDECODABLE", "UNHANDLED_COUNTERS", "frame_link", "open_bus", "open_link",
+           "unhandled_counter"]
 
 SFF_MASK = 0x7FF
 """Mask of an 11-bit (standard) CAN id."""
@@ -41,6 +43,9 @@ NOT_A_DATA_FRAME = -1
 
 UNDECODABLE = -2
 """Id that :meth:`FrameLink.recv` reports for something received that is not a CAN frame."""
+
+UNHANDLED_COUNTERS = ("ignored", "own_ids", "not_data", "undecodable")
+"""Counters of received frames a program does not handle (:func:`unhandled_counter`)."""
 
 _CAN_FRAME = struct.Struct("=IB3x8s")  # struct can_frame (linux/can.h)
 _FLAGS = 0xE0000000  # CAN_EFF_FLAG | CAN_RTR_FLAG | CAN_ERR_FLAG
@@ -57,6 +62,26 @@ class FrameLink(Protocol):
 
     def close(self) -> None:
         """Release the bus."""
+
+
+def unhandled_counter(can_id: int, sent_ids: Collection[int]) -> str:
+    """The counter of a received frame that its receiver does not handle.
+
+    Args:
+        can_id: The id :meth:`FrameLink.recv` reported.
+        sent_ids: The ids the receiver sends itself.
+
+    Returns:
+        ``not_data`` (error, remote or extended-id frame), ``undecodable`` (no CAN frame),
+        ``own_ids`` (an id the receiver sends: on ``udp_multicast`` every node hears its
+        own frames; elsewhere another node sends it) or ``ignored`` (any other id).
+
+    """
+    if can_id == NOT_A_DATA_FRAME:
+        return "not_data"
+    if can_id == UNDECODABLE:
+        return "undecodable"
+    return "own_ids" if can_id in sent_ids else "ignored"
 
 
 def open_bus(interface: str, channel: str, receive_ids: Sequence[int] | None = None):

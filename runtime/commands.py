@@ -261,8 +261,8 @@ def _print_summary(s: dict) -> None:
           f"{s['standby_ticks']}, missing statuses {s['missing']}, late statuses "
           f"{s['late_statuses']}); rejected frames "
           + ", ".join(f"{k} {v}" for k, v in rejected.items())
-          + f"; other ids {s['ignored']}, error frames {s['not_data']}, not CAN "
-          f"{s['undecodable']}")
+          + f"; other ids {s['ignored']}, own ids {s['own_ids']}, error frames "
+          f"{s['not_data']}, not CAN {s['undecodable']}")
 
 
 def rate_text(per_s: float) -> str:

@@ -29,7 +29,7 @@ from collections.abc import Callable
 
 from agcctl.config import Config
 from agcctl.model.plant import BesParams, bes_params, bes_step, clip, lagged
-from runtime.bus import NOT_A_DATA_FRAME, UNDECODABLE, FrameLink
+from runtime.bus import UNHANDLED_COUNTERS, FrameLink, unhandled_counter
 from runtime.fastcall import entry_point
 from runtime.messages import (
     MODE_REGULATE,
@@ -65,11 +65,12 @@ class BesEmulator:
         self.soc = float(soc)
         self.pe = 0.0
         self.mode = 0
-        self.counters = {"accepted": 0, "repeated": 0, "heartbeats": 0, "ignored": 0,
-                         "not_data": 0, "undecodable": 0,
+        self.counters = {"accepted": 0, "repeated": 0, "heartbeats": 0,
+                         **dict.fromkeys(UNHANDLED_COUNTERS, 0),
                          "rejected_length": 0, "rejected_checksum": 0, "rejected_range": 0,
                          "rejected_session": 0, "rejected_stale": 0, "send_errors": 0}
         self._setpoint_id = messages.setpoint.frame_id
+        self._sent_ids = (messages.status.frame_id, messages.heartbeat.frame_id)
         self._bes_step = entry_point(bes_step, self.soc, 0.0, 0.0, bes)
         self._clip = entry_point(clip, 0.0, bes.power_mw)
         self._lagged = entry_point(lagged, 0.0, 0.0, bes.response_alpha)
@@ -128,8 +129,7 @@ class BesEmulator:
 
         """
         if can_id != self._setpoint_id:
-            self.counters["not_data" if can_id == NOT_A_DATA_FRAME else "undecodable"
-                          if can_id == UNDECODABLE else "ignored"] += 1
+            self.counters[unhandled_counter(can_id, self._sent_ids)] += 1
             return None
         try:
             setpoint = self.messages.decode_setpoint(data)

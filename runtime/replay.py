@@ -41,7 +41,7 @@ from agcctl.model.agc import measure
 from agcctl.model.loop import PLANT_STATE, Plant, PlantState, check_rega_path, settle
 from agcctl.model.plant import bes_step
 from agcctl.sim.compiled import COLUMNS
-from runtime.bus import NOT_A_DATA_FRAME, UNDECODABLE, FrameLink
+from runtime.bus import UNHANDLED_COUNTERS, FrameLink, unhandled_counter
 from runtime.fastcall import entry_point
 from runtime.messages import (
     MODE_REGULATE,
@@ -159,8 +159,8 @@ class Replay:
         self.quantize = FrameQuantization(messages)
         self.counters = {"statuses": 0, "missing": 0, "late_statuses": 0, "faults": 0,
                          "soc_jumps": 0, "soc_unexplained": 0, "resyncs": 0, "recoveries": 0,
-                         "standby_ticks": 0, "heartbeats": 0, "ignored": 0, "not_data": 0,
-                         "undecodable": 0, "send_errors": 0,
+                         "standby_ticks": 0, "heartbeats": 0,
+                         **dict.fromkeys(UNHANDLED_COUNTERS, 0), "send_errors": 0,
                          **{f"rejected_{r}": 0 for r in REJECT_REASONS}}
         self.bes_ok = True
         self.heartbeat: Heartbeat | None = None
@@ -247,8 +247,7 @@ class Replay:
             self.counters["heartbeats"] += 1
             self._check_heartbeat(beat)
             return None
-        self.counters["not_data" if can_id == NOT_A_DATA_FRAME else "undecodable"
-                      if can_id == UNDECODABLE else "ignored"] += 1
+        self.counters[unhandled_counter(can_id, self._ids[:1])] += 1
         return None
 
     def _check_heartbeat(self, beat: Heartbeat) -> None:

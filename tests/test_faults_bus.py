@@ -226,7 +226,9 @@ def test_junk_on_the_bus_is_counted_survived_and_folded_in_the_event_log(tmp_pat
     assert len(rows) == len(w) and {r["status"] for r in rows} == {"ok"}
     assert summary["rejected_checksum"] == 2000  # exact under the flood
     assert summary["emulator"]["rejected_length"] == 1
-    assert summary["ignored"] >= 1 and summary["emulator"]["ignored"] >= 1
+    assert summary["ignored"] == 1 and summary["emulator"]["ignored"] == 1  # 0x123
+    assert summary["own_ids"] == 1                   # the short setpoint
+    assert summary["emulator"]["own_ids"] == 2000    # the flood of statuses
     assert summary["not_data"] == 1 and summary["emulator"]["not_data"] == 1
     events = read_events(tmp_path / "events.jsonl")
     assert len(events) < 300  # bounded: the flood is folded (20 a second and kind)

@@ -149,8 +149,11 @@ def test_bad_frames_are_rejected_and_never_applied(emu, make, reason):
 def test_other_ids_error_frames_and_junk_are_counted(emu):
     from runtime.bus import NOT_A_DATA_FRAME, UNDECODABLE
 
-    assert emu.on_frame(M.status.frame_id, setpoint(10.0, 1)) is None
+    assert emu.on_frame(0x123, setpoint(10.0, 1)) is None
+    for _ in range(2):
+        assert emu.on_frame(M.status.frame_id, setpoint(10.0, 1)) is None
     assert emu.on_frame(NOT_A_DATA_FRAME, b"") is None
     assert emu.on_frame(UNDECODABLE, b"") is None
-    assert (emu.counters["ignored"], emu.counters["not_data"], emu.counters["undecodable"]) == (
-        1, 1, 1) and emu.soc == 25.0
+    assert {k: emu.counters[k] for k in ("ignored", "own_ids", "not_data", "undecodable")} == {
+        "ignored": 1, "own_ids": 2, "not_data": 1, "undecodable": 1}
+    assert emu.soc == 25.0 and emu.counters["accepted"] == 0
