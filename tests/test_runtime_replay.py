@@ -208,6 +208,21 @@ def test_bad_status_frames_are_rejected_counted_and_never_applied(tmp_path):
     assert summary["faults"] == 0
 
 
+def test_a_frame_rejected_between_two_ticks_is_logged_under_the_tick_it_came_in(tmp_path):
+    links = []
+
+    def on_tick(r):
+        if r.tick == 10:  # tick 11 is due 2 s after tick 10: a bad status 0.5 s after it
+            links[0]._push(r.clock() + 0.5, M.status.frame_id, bytes(8))
+
+    summary, _ = replay(tmp_path, ace_signal(20), lockstep=False, on_tick=on_tick,
+                        setup=links.append)
+    events = read_events(tmp_path / "events.jsonl")
+    assert [(e["event"], e["reason"], e["tick"]) for e in events] == [
+        ("rejected", "checksum", 10)]
+    assert summary["rejected_checksum"] == 1
+
+
 def test_status_with_fault_flag_means_standby(tmp_path):
     def tamper(accepted, frame):
         if accepted == 30:
