@@ -262,20 +262,18 @@ class Replay:
             return
         state = Freshness(beat.session, beat.last_sequence)
         at = self.messages.distance(self._anchor, state)
-        if self._acked <= at <= self._sent:
+        if self._acked <= at <= self._sent or state == self._resync:  # (already noticed)
             return
         self.counters["resyncs"] += 1
         self.bes_ok = False
         self.counters["faults"] += 1
-        expected = (self.messages.advance(self._anchor, self._acked),
-                    self.messages.advance(self._anchor, self._sent))
-        self.events.write(event="fault", reason="freshness mismatch", tick=self.tick,
-                          heartbeat={"session": state.session, "last_sequence": state.sequence},
-                          expected_from={"session": expected[0].session,
-                                         "last_sequence": expected[0].sequence},
-                          expected_to={"session": expected[1].session,
-                                       "last_sequence": expected[1].sequence},
-                          time=self.wall())
+        frm, to = (self.messages.advance(self._anchor, n) for n in (self._acked, self._sent))
+        self.events.write_folded(  # a flood of forged heartbeats cannot fill the disk
+            self.clock(), event="fault", reason="freshness mismatch", tick=self.tick,
+            heartbeat={"session": state.session, "last_sequence": state.sequence},
+            expected_from={"session": frm.session, "last_sequence": frm.sequence},
+            expected_to={"session": to.session, "last_sequence": to.sequence},
+            time=self.wall())
         self._resync = state
 
     def _service(self, timeout: float) -> None:
