@@ -15,6 +15,7 @@ from agcctl.config import Config
 from agcctl.errors import AgcctlError
 from runtime.bus import open_link
 from runtime.commands import main as runtime_main
+from runtime.commands import rate_text
 from runtime.emulator import BesEmulator, EmulatorThread
 from runtime.messages import BesMessages, Freshness
 from runtime.ticklog import TickLog, parse_row, scan_log
@@ -51,9 +52,11 @@ def test_paced_replay_reports_jitter(tmp_path, ace, capsys):
     out = tmp_path / "paced"
     assert main(["replay", "--speed", "100", "--ticks", "40", "--data", str(ace),
                  "--channel", "cli-paced", "--out", str(out), *VIRTUAL]) == 0
-    assert "tick start lateness: median" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "tick start lateness: median" in text
     summary = json.loads((out / "summary.json").read_text())
     assert summary["ticks"] == 40 and summary["mode"] == "100x"
+    assert f"({rate_text(summary['ticks_per_s'])} ticks/s)" in text
     assert 0.015 < summary["elapsed_s"] / 40 < 0.05  # a tick every 20 ms
     assert summary["late_median_ms"] >= 0.0
 
@@ -79,6 +82,12 @@ def test_resume_continues_after_the_last_complete_tick(tmp_path, ace, capsys):
     clock = ("wall_time", "late_ms", "rtt_ms")
     assert [{k: v for k, v in r.items() if k not in clock} for r in resumed] == \
         [{k: v for k, v in r.items() if k not in clock} for r in rows]
+
+
+@pytest.mark.parametrize("rate, text", [(0.508, "0.508"), (0.5, "0.5"), (25.04, "25"),
+                                        (908.4, "908"), (3456.7, "3,457")])
+def test_rates_are_printed_as_measured(rate, text):
+    assert rate_text(rate) == text  # at 1x: 0.508 ticks/s, not "1"
 
 
 def test_replay_errors_are_one_line(tmp_path, ace, capsys):
