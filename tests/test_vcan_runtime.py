@@ -202,9 +202,16 @@ def test_emulator_killed_and_restarted_mid_replay(setup, channel):
     assert float(rows[back]["next_soc"]) == FrameQuantization(M).soc(0.9 * cfg.bes.energy_mwh)
     assert {r["status"] for r in rows[back + 1:]} == {"ok"}
     assert {r["mode"] for r in rows[back + 2:]} == {"regulate"}
+    # the restarted BES is in a new session: its heartbeat says so, the runtime numbers on
+    # from it (setpoints of the old session were refused until then)
     events = read_events(out / "events.jsonl")
-    assert [(e["event"], e.get("reason"), e["tick"]) for e in events] == [
-        ("fault", "no status", lost[0]), ("fault", "SoC jump", back), ("recovered", None, back + 1)]
+    assert [(e["event"], e.get("reason")) for e in events] == [
+        ("fault", "no status"), ("fault", "freshness mismatch"), ("fault", "SoC jump"),
+        ("recovered", None)]
+    assert events[0]["tick"] == lost[0] and lost[0] <= events[1]["tick"] < back
+    assert events[1]["heartbeat"]["last_sequence"] == 0
+    assert [e["tick"] for e in events[2:]] == [back, back + 1]
+    assert rows[back]["session"] == str(events[1]["heartbeat"]["session"])
 
 
 def send_and_wait(link, data, timeout):
