@@ -121,8 +121,9 @@ def run(cfg, w):
     return simulate_fast(build_controller(cfg, "pisoc"), w, plant, PlantState.from_config(cfg))
 
 
-def test_the_docs_show_the_example_module_verbatim():
-    text = (ROOT / "docs" / "controllers.md").read_text(encoding="utf-8")
+@pytest.mark.parametrize("page", ["controllers.md", "tutorial.md"])
+def test_the_docs_show_the_example_module_verbatim(page):
+    text = (ROOT / "docs" / page).read_text(encoding="utf-8")
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
     assert EXAMPLE.read_text(encoding="utf-8") in blocks
 
