@@ -34,9 +34,13 @@ The rule (docs/modules.md, "Code blocks in the docs", says the same):
   script through its own argparse parser, a python block is compiled and its imports run;
   ``[`` ``]`` around the optional parts of a synopsis are dropped, so every option in it is
   parsed), ``skip`` (nothing is run: for what cannot even be parsed here), ``real-data``
-  (runs, and the test is a ``real_data`` test: skipped with one line without the PJM files)
-  and ``continues`` (see above). Every marker gives its reason; a ``START`` must match a
-  command of its block (in a python block, a text of it).
+  (runs, and the test is a ``real_data`` test: skipped with one line without the PJM files),
+  ``continues`` (see above) and ``file `NAME``` (on a block of any language: its text is
+  written to NAME in the folder of every block of the page before it runs, for a file the
+  page shows after the commands that read it). ``NAME=VALUE`` words in front of a command
+  are its environment: a relative path in VALUE that is not in the block's folder is the
+  clone's, and PYTHONPATH keeps this tree after the user's entries. Every marker gives its
+  reason; a ``START`` must match a command of its block (in a python block, a text of it).
 - Never shorten a block to make it fast; mark it ``tiny`` or ``parse-only`` with the time it
   takes.
 """
@@ -62,7 +66,7 @@ SHELLS = ("sh", "bash", "console")
 COLLECTED = (PYTHON, *SHELLS)
 """Fence languages whose blocks are run."""
 
-MODES = ("tiny", "parse-only", "skip", "real-data", "continues")
+MODES = ("tiny", "parse-only", "skip", "real-data", "continues", "file")
 """What a ``doc-test`` marker may say (see the module docstring)."""
 
 TIMEOUT_S = 600
@@ -76,6 +80,7 @@ _MARKER_BODY = re.compile(
 _AGCCTL = ("agcctl", ".venv/bin/agcctl")
 _PYTHONS = ("python", "python3", ".venv/bin/python", ".venv/bin/python3")
 _SHELL_OPERATORS = (">", ">>", "<", "|", "2>", "2>&1")
+_ASSIGNMENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*=")
 
 
 @dataclass(frozen=True)
@@ -131,9 +136,22 @@ class Command:
         return " ".join(self.words)
 
     @property
+    def assignments(self) -> dict[str, str]:
+        """The ``NAME=VALUE`` words in front of the command (its environment)."""
+        out = {}
+        for word in self.words:
+            if not _ASSIGNMENT.match(word):
+                break
+            name, _, value = word.partition("=")
+            out[name] = value
+        return out
+
+    @property
     def program(self) -> tuple[str, tuple[str, ...]]:
-        """``("agcctl" | "python" | "other", arguments)``; a leading ``sudo`` is dropped."""
-        words = self.words[1:] if self.words[0] == "sudo" else self.words
+        """``("agcctl" | "python" | "other", arguments)``; ``NAME=VALUE`` words and a leading
+        ``sudo`` are dropped."""
+        words = self.words[len(self.assignments):]
+        words = words[1:] if words[0] == "sudo" else words
         if words[0] in _AGCCTL:
             return "agcctl", words[1:]
         if words[0] in _PYTHONS:
@@ -266,6 +284,9 @@ def test_every_marker_has_a_mode_a_reason_and_a_block():
                                     f"'MODE `START` — REASON' with MODE one of {MODES}")
                 elif len(m.reason) < 10:
                     problems.append(f"{where}: {m.text!r}: the reason is missing or too short")
+                elif m.mode == "file":
+                    if not re.fullmatch(r"[\w.-]+", m.start):
+                        problems.append(f"{where}: file needs `NAME`, a file name")
                 elif block.lang not in COLLECTED:
                     problems.append(f"{where}: marker on a {block.lang or 'bare'} block, "
                                     "which is not run")
@@ -420,7 +441,9 @@ def _run_command(block: Block, command: Command, cwd: Path, env: dict[str, str])
         return f"parsed: {command.text}"
     if mode == "tiny":
         args = tinier(args, block.marker(command).options)
-    if command.background or command.words[0] == "sudo":
+    if command.assignments:
+        env = _assigned(env, command.assignments, cwd)
+    if command.background or "sudo" in command.words[:len(command.assignments) + 1]:
         pytest.fail(f"{where}: a command run in the background or with sudo cannot be run by "
                     "the test: mark it parse-only or skip, with the reason")
     if kind == "agcctl":
@@ -432,6 +455,35 @@ def _run_command(block: Block, command: Command, cwd: Path, env: dict[str, str])
                         for word in command.words)
         _run(["bash", "-c", text], where, cwd, env)
     return f"ran: {command.text}"
+
+
+def _assigned(env: dict[str, str], assignments: dict[str, str], cwd: Path) -> dict[str, str]:
+    """``env`` with a command's ``NAME=VALUE`` words.
+
+    A relative path in VALUE (``:``-separated) that is not in the block's folder but is in
+    the clone is the clone's (as when the user runs the command from its root); PYTHONPATH
+    keeps this tree after the user's entries, so that ``agcctl`` is still this tree's.
+    """
+    out = dict(env)
+    for name, value in assignments.items():
+        parts = [str(ROOT / part) if part and not os.path.isabs(part)
+                 and not (cwd / part).exists() and (ROOT / part).exists() else part
+                 for part in value.split(os.pathsep)]
+        if name == "PYTHONPATH":
+            parts.append(env["PYTHONPATH"])
+        out[name] = os.pathsep.join(parts)
+    return out
+
+
+def _write_files(block: Block, cwd: Path) -> list[str]:
+    """Write the page's ``file`` blocks into ``cwd``; return their names."""
+    written = []
+    for other in BLOCKS:
+        for marker in other.markers:
+            if other.page == block.page and marker.mode == "file":
+                (cwd / marker.start).write_text(other.code, encoding="utf-8")
+                written.append(marker.start)
+    return written
 
 
 def _python_chain(block: Block) -> list[Block]:
@@ -483,6 +535,8 @@ def test_doc_block(block: Block, tmp_path: Path):
     cwd = tmp_path / "work"
     cwd.mkdir()
     env = _env(tmp_path)
+    for name in _write_files(block, cwd):
+        print(f"wrote {name} (a file block of the page)")
     if block.lang == PYTHON:
         print(_run_python(block, cwd, env))
         return
