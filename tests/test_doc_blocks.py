@@ -38,8 +38,9 @@ The rule (docs/modules.md, "Code blocks in the docs", says the same):
   ``continues`` (see above) and ``file `NAME``` (on a block of any language: its text is
   written to NAME in the folder of every block of the page before it runs, for a file the
   page shows after the commands that read it). ``NAME=VALUE`` words in front of a command
-  are its environment: a relative path in VALUE that is not in the block's folder is the
-  clone's, and PYTHONPATH keeps this tree after the user's entries. Every marker gives its
+  are its environment (``export NAME=VALUE`` that of the block's later commands): a
+  relative path in VALUE that is not in the block's folder is the clone's, and PYTHONPATH
+  keeps this tree after the user's entries. Every marker gives its
   reason; a ``START`` must match a command of its block (in a python block, a text of it).
 - Never shorten a block to make it fast; mark it ``tiny`` or ``parse-only`` with the time it
   takes.
@@ -393,7 +394,25 @@ def _unbracket(words: tuple[str, ...]) -> list[str]:
     return [word.removeprefix("[").removesuffix("]") for word in words]
 
 
-def _parse_agcctl(args: list[str], where: str) -> None:
+PARSE_AGCCTL = """
+import sys
+from agcctl.cli.app import build_parser
+from agcctl.cli.options import load_command_line_plugins
+load_command_line_plugins(sys.argv[1:])
+build_parser().parse_args(sys.argv[1:])
+"""
+"""Parse agcctl's arguments in a process of its own, its plug-ins loaded first (as ``main``)."""
+
+
+def _parse_agcctl(args: list[str], where: str, cwd: Path, env: dict[str, str]) -> None:
+    """Parse an agcctl command line; with plug-ins (``-p``, ``AGCCTL_PLUGINS``) in a
+    process of its own, so that their laws are not registered in this one."""
+    if "-p" in args or env.get("AGCCTL_PLUGINS"):
+        try:
+            _run([sys.executable, "-c", PARSE_AGCCTL, *args], where, cwd, env)
+        except pytest.fail.Exception as failed:
+            pytest.fail(f"{where}: the parser refuses it: {failed}")
+        return
     from agcctl.cli.app import build_parser
 
     try:
@@ -432,7 +451,7 @@ def _run_command(block: Block, command: Command, cwd: Path, env: dict[str, str])
         return f"skipped: {command.text}"
     if mode == "parse-only":
         if kind == "agcctl":
-            _parse_agcctl(_unbracket(args), where)
+            _parse_agcctl(_unbracket(args), where, cwd, env)
         elif kind == "python" and args and not args[0].startswith("-"):
             _run([sys.executable, "-c", PARSE_SCRIPT, *_script(_unbracket(args), cwd)],
                  where, cwd, env)
@@ -546,6 +565,10 @@ def test_doc_block(block: Block, tmp_path: Path):
         pytest.skip(f"{block.id}: marked skip: "
                     + "; ".join(m.reason for m in block.markers if m.mode == "skip"))
     for command in found:
+        if command.words[0] == "export":  # for the block's later commands
+            env = _assigned(env, Command(command.words[1:]).assignments, cwd)
+            print(f"exported: {command.text}")
+            continue
         print(_run_command(block, command, cwd, env))
 
 

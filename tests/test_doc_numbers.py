@@ -19,6 +19,9 @@ docs/modules.md, "Numbers in the docs"):
   - ``<!-- doc-numbers: study benchmarks/study_fast_pole.py -->``: the table that script
     prints, row by row, from its own function.
 
+- A fenced block with ``<!-- doc-numbers: report `agcctl ARGS` -->`` above it: the block is
+  the first lines of what that command prints (a ``real_data`` test: the calibration
+  reports read the real PJM files).
 - The numbers of the sentences in :data:`CLAIMS`: each is a page, a passage with ``{}``
   where the numbers are, and a function that computes them from the shipped files.
 
@@ -37,7 +40,11 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import os
 import re
+import shlex
+import subprocess
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,6 +56,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCS = sorted((ROOT / "docs").glob("*.md"))
 
 _MARKER = re.compile(r"^<!--\s*doc-numbers:\s*(?P<kind>[a-z-]+)\s*(?P<arg>.*?)\s*-->\s*$")
+_REPORT = re.compile(r"^<!--\s*doc-numbers:\s*report\s*`agcctl (?P<args>[^`]+)`\s*-->\s*$")
 _NUMBER = r"([−+-]?\d[\d,]*(?:\.\d+)?)"
 _TABLE_HEADERS = (re.compile(r"^\|\s*BES\s*\|\s*w_e"),
                   re.compile(r"^\|\s*BES\s*\|\s*controller\s*\|\s*gains\s*\|\s*ρ"))
@@ -518,6 +526,37 @@ def test_table(table: Table):
     expected = {"performance": _performance_row, "loops": _loop_row,
                 "study": _study_row}[table.marker]
     _check_rows(table, lambda row: expected(table, row))
+
+
+def reports() -> list[tuple[str, int, str, str]]:
+    """``(page, line, agcctl arguments, the block's text)`` of every report marker."""
+    found = []
+    for path in DOCS:
+        lines = path.read_text(encoding="utf-8").splitlines()
+        for i, line in enumerate(lines[:-1]):
+            marker = _REPORT.match(line)
+            if marker:
+                assert lines[i + 1].startswith("```"), f"{path}:{i + 1}: report above no block"
+                end = next(j for j in range(i + 2, len(lines)) if lines[j].startswith("```"))
+                found.append((path.relative_to(ROOT).as_posix(), i + 1, marker["args"],
+                              "\n".join(lines[i + 2:end])))
+    return found
+
+
+@pytest.mark.real_data
+@pytest.mark.parametrize("page,line,args,shown", reports(),
+                         ids=[f"{r[0]}:{r[1]}" for r in reports()])
+def test_report(page: str, line: int, args: str, shown: str, tmp_path: Path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run([sys.executable, "-m", "agcctl.cli", *shlex.split(args)],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-2000:]
+    printed = done.stdout.strip("\n").splitlines()
+    want = shown.strip("\n").splitlines()
+    differ = [f"page {a!r}\n  now {b!r}" for a, b in zip(want, printed) if a != b]
+    assert len(printed) >= len(want) and not differ, (
+        f"{page}:{line}: agcctl {args} prints another report than the page shows:\n"
+        + "\n".join(differ[:10]))
 
 
 def test_a_stale_number_fails():
