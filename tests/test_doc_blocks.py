@@ -578,3 +578,14 @@ def test_parse_only_refuses_a_removed_option():
     with pytest.raises(pytest.fail.Exception, match="the parser refuses it"):
         _run_command(block, commands(block)[0], ROOT, dict(os.environ))
 
+
+def test_parse_only_with_a_plugin_refuses_a_removed_option(tmp_path: Path):
+    env = _assigned(_env(tmp_path), {"PYTHONPATH": "docs/examples"}, tmp_path)
+    for text, refused in (("agcctl -p pisoc_law simulate --controller pisoc\n", False),
+                          ("agcctl -p pisoc_law simulate --controller pisoc --nope\n", True)):
+        block = Block("x.md", 1, "sh", text, [Marker(0, "", "parse-only", "", "for the test")])
+        if refused:
+            with pytest.raises(pytest.fail.Exception, match="the parser refuses it"):
+                _run_command(block, commands(block)[0], tmp_path, env)
+        else:
+            assert _run_command(block, commands(block)[0], tmp_path, env).startswith("parsed")
