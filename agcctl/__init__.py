@@ -19,7 +19,7 @@ Module map (the equation each holds is in docs/model.md unless said otherwise):
   proposed ``lookup``, paper eq. 11) and their registry;
 - ``agcctl.sim.compiled``, ``agcctl.sim.simulate``: the compiled and the reference closed loop;
 - ``agcctl.training``: best-hindsight training of f_SoC, paper eq. 12 (docs/training.md);
-- ``agcctl.mpc``: the hindsight MPC bound (docs/mpc.md);
+- ``agcctl.mpc``: the MPC reference, a hindsight MPC (docs/mpc.md);
 - ``agcctl.lqr_design``: the LQR gain from the paper's A/B matrices (docs/lqr.md);
 - ``agcctl.metrics``, ``agcctl.pjm_score``: performance measures (docs/metrics.md);
 - ``agcctl.data``: readers, importers, reconstruction of ACE, the calibrated surrogate;

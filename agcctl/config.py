@@ -22,7 +22,7 @@ from typing import Any
 
 from agcctl.errors import ConfigError, OptionError
 from agcctl.resources import configs_dir
-from agcctl.timebase import STEP_S
+from agcctl.timebase import STEP_S, check_day_ticks
 
 __all__ = ["AgcConfig", "BesConfig", "CONFIG_DIR", "COUNT_MAX", "CanConfig", "Config",
            "DAYS", "DAYS_MAX", "DEFAULT_SIZE", "EFFICIENCY_RANGE",
@@ -447,18 +447,41 @@ def _soc_weight_source(value: str) -> bool:
 SOLVER_PASSES = Range(1, 1000, integer=True)
 """Solves per plan of the MPC."""
 
+MPC_HORIZON = Range(2, TICKS_MAX, integer=True)
+"""``mpc.horizon_ticks``: the model needs a stage after the first move (N ≥ 2)."""
+
+MPC_ITERATIONS = Range(100, STEP_MAX, integer=True)
+"""``mpc.max_iter``: a warm-started re-solve takes 30–40 iterations and a cold first plan up
+to about 300; with a limit of 50 no plan is ever made (every move PJM's, docs/mpc.md)."""
+
+MPC_TOLERANCE = Range(1e-9, 1, text="a number from 1e-9 up to 1")
+"""``mpc.eps_abs``, ``mpc.eps_rel``: at 1e-10 every solve stops at ``max_iter`` (4,000)
+unconverged; 1e-8 converges (about 90 iterations a re-solve), 1e-9 only in part."""
+
+MPC_COST_SCALE = Range(1, 1e12, text="a number from 1 up to 1e12")
+"""``mpc.cost_scale``: far below 1 the objective vanishes against OSQP's tolerances, and any
+feasible plan counts as solved (at 1e-300 every solve did, each plan a poor one); at 1 the
+gap to Clarabel is 6e-4 (docs/mpc.md, 'Scaling and solver settings')."""
+
+MPC_MIN_BUDGET_S = 0.1
+"""Smallest nonzero ``mpc.time_budget_s`` (s): the first plan's cold solves at N = 450 take
+0.1–0.6 s, so below this no plan is made on any machine (1e-3 s and 1e-2 s: every move
+PJM's). A budget above it that the machine still cannot meet shows in the fallback share
+(:data:`agcctl.metrics.MAX_FALLBACK_SHARE`): on a loaded 2-core host 0.1 s did not hold
+the first plan either."""
+
 
 @dataclass(frozen=True)
 class MpcConfig:
     """Hindsight MPC reference (docs/mpc.md, 'Formulation')."""
 
     horizon_ticks: int = config_field(
-        450, "ticks", "prediction horizon N (450 = 15 min)", TICKS
+        450, "ticks", "prediction horizon N (450 = 15 min)", MPC_HORIZON
     )
     replan_ticks: int = config_field(1, "ticks", "replan every m ticks", STRIDE)
     time_budget_s: float = config_field(
-        0.0, "s", "solve-time budget per tick, 0 for none (the bound then does not depend on "
-        "the machine's speed); past it the last good plan is followed",
+        0.0, "s", "solve-time budget per tick, 0 for none (the reference then does not depend "
+        "on the machine's speed), else at least 0.1; past it the last good plan is followed",
         Range(0, 1e6, text="a number of seconds from 0 (no budget) up to 1e6"),
     )
     soc_weight_source: str = config_field(
@@ -472,16 +495,16 @@ class MpcConfig:
     cost_scale: float = config_field(
         3000.0, "1", "the objective is its per-unit mean over the horizon times this "
         "(balances it against the constraints for OSQP's step size)",
-        Range(0, 1e12, low_open=True),
+        MPC_COST_SCALE,
     )
     eps_abs: float = config_field(1e-5, "1", "OSQP absolute tolerance (per-unit problem)",
-                            Range(0, 1, low_open=True))
-    eps_rel: float = config_field(1e-5, "1", "OSQP relative tolerance", Range(0, 1, low_open=True))
+                            MPC_TOLERANCE)
+    eps_rel: float = config_field(1e-5, "1", "OSQP relative tolerance", MPC_TOLERANCE)
     max_iter: int = config_field(
-        4000, "", "OSQP iteration limit per solve", STRIDE
+        4000, "", "OSQP iteration limit per solve", MPC_ITERATIONS
     )
     check_termination: int = config_field(
-        10, "", "OSQP checks convergence every this many iterations", STRIDE
+        10, "", "OSQP checks convergence every this many iterations (at most max_iter)", STRIDE
     )
     polishing: bool = config_field(
         False, "", "OSQP polishing: solve the found active set exactly"
@@ -827,15 +850,31 @@ def _check_consistency(config: Config, source: str) -> None:
             f"expected more than emulator.heartbeat_interval_s = "
             f"{config.emulator.heartbeat_interval_s!r}"
         )
-    if config.mpc.replan_ticks > config.mpc.horizon_ticks:  # else the plan runs out: PJM's moves
-        raise ConfigError(
-            f"{source}: mpc.replan_ticks = {config.mpc.replan_ticks!r}: expected at most "
-            f"mpc.horizon_ticks = {config.mpc.horizon_ticks!r}"
-        )
+    _check_mpc(config.mpc, config.simulation.dt_s, source)
     if abs(config.generator.initial_mw) > config.generator.capacity_mw:
         raise ConfigError(
             f"{source}: generator.initial_mw = {config.generator.initial_mw!r}: expected "
             f"within ±capacity_mw"
+        )
+
+
+def _check_mpc(mpc: MpcConfig, dt_s: float, source: str) -> None:
+    """Refuse ``[mpc]`` settings under which no solve can succeed (every move a fallback)."""
+    check_day_ticks(f"{source}: mpc.table_days =", mpc.table_days, dt_s)
+    if mpc.replan_ticks > mpc.horizon_ticks:  # else the plan runs out: PJM's moves
+        raise ConfigError(
+            f"{source}: mpc.replan_ticks = {mpc.replan_ticks!r}: expected at most "
+            f"mpc.horizon_ticks = {mpc.horizon_ticks!r}"
+        )
+    if mpc.check_termination > mpc.max_iter:  # OSQP would never check: no solve converges
+        raise ConfigError(
+            f"{source}: mpc.check_termination = {mpc.check_termination!r}: expected at most "
+            f"mpc.max_iter = {mpc.max_iter!r}"
+        )
+    if 0 < mpc.time_budget_s < MPC_MIN_BUDGET_S:
+        raise ConfigError(
+            f"{source}: mpc.time_budget_s = {mpc.time_budget_s!r}: expected 0 (no budget) or "
+            f"at least {_show_number(MPC_MIN_BUDGET_S)} s (no solve fits in less)"
         )
 
 

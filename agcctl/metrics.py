@@ -21,9 +21,10 @@ from agcctl.pjm_score import performance_score
 from agcctl.series import finite_series
 from agcctl.timebase import SECONDS_PER_HOUR, STEP_S
 
-__all__ = ["NULL_REASONS", "REQUIRED_SERIES", "SOC_LIMIT_TOL", "ace2_mean",
-           "ace_p99_abs", "ace_rms", "compute_metrics", "config_metrics", "e2_mean",
-           "equivalent_full_cycles", "pjm_metrics", "share_at_soc_limits", "soc_deviation",
+__all__ = ["MAX_FALLBACK_SHARE", "NULL_REASONS", "REQUIRED_SERIES", "SOC_LIMIT_TOL",
+           "ace2_mean", "ace_p99_abs", "ace_rms", "compute_metrics", "config_metrics", "e2_mean",
+           "equivalent_full_cycles", "fallback_validity", "invalid_reason", "pjm_metrics",
+           "share_at_soc_limits", "soc_deviation",
            "throughput_mwh"]
 
 REQUIRED_SERIES = ("p_ace", "regd", "pe", "soc")
@@ -38,6 +39,49 @@ NULL_REASONS = {name: _SHORT_RUN
                 for name in ("pjm_score", "pjm_accuracy", "pjm_delay", "pjm_precision")}
 """Why a metric can be NaN, by name: what a metrics file says beside its ``null``
 (:func:`agcctl.json_text.json_text`). The other metrics are finite for every valid run."""
+
+
+MAX_FALLBACK_SHARE = 0.01
+"""Largest share of an MPC run's moves that may be fallbacks for it to count as the reference.
+
+Above it (more than 1 move in 100 a stale plan's or PJM's, after failed solves) the run is
+marked invalid in every output: its J holds too much of the fallbacks' to be the MPC's, and
+the regrets measured against it mean nothing. At or below it, and above 0, the run stays
+valid, with the warning of :func:`agcctl.mpc.run.reference_warning` (docs/mpc.md, 'Fallback and
+counters')."""
+
+
+def fallback_validity(counts: Mapping[str, float], ticks: int) -> dict[str, float]:
+    """Whether an MPC run counts as the reference, by its share of fallback moves.
+
+    Args:
+        counts: The MPC controller's counters (``fallback_plan_moves``,
+            ``fallback_pjm_moves``).
+        ticks: Ticks replayed.
+
+    Returns:
+        ``fallback_share`` (fallback moves / ticks) and ``valid``: 1.0 where the share is at
+        most :data:`MAX_FALLBACK_SHARE`, else 0.0.
+    """
+    moves = counts.get("fallback_plan_moves", 0) + counts.get("fallback_pjm_moves", 0)
+    share = float(moves) / max(ticks, 1)
+    return {"fallback_share": share, "valid": float(share <= MAX_FALLBACK_SHARE)}
+
+
+def invalid_reason(values: Mapping[str, float], ticks: int) -> str | None:
+    """Why an MPC run marked invalid by :func:`fallback_validity` is, in one line; else None.
+
+    Args:
+        values: Its ``fallback_share`` and ``valid`` (an MPC column or run summary).
+        ticks: Ticks replayed.
+    """
+    if values.get("valid", 1.0):
+        return None
+    share = values["fallback_share"]
+    return (f"{share * ticks:,.0f} of {ticks:,} moves ({100 * share:.3g} %) were fallbacks "
+            f"after failed solves, more than the {100 * MAX_FALLBACK_SHARE:g} % allowed: J is "
+            "not the MPC reference's and the regrets mean nothing (docs/mpc.md, 'Fallback and "
+            "counters')")
 
 
 def ace2_mean(p_ace: np.ndarray) -> float:

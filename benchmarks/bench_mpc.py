@@ -1,9 +1,10 @@
 """Benchmark the hindsight MPC: per-tick re-solve, solution quality, 1-day replay, oracle.
 
 Replays the MPC (N = 450, replan every tick) on the first test day of the embedded
-synthetic dataset for the 200 MW / 15 min size, timing every tick. On problems sampled
-from that run it then compares, side by side in the same process: the warm-started compiled
-OSQP solve of the run, a cold-started compiled OSQP solve, cvxpy's own OSQP path
+synthetic dataset of an era (``--era``, default 2020) for the 200 MW / 15 min size, timing
+every tick. On problems sampled from that run it then compares, side by side in the same
+process: the warm-started compiled OSQP solve of the run, a cold-started compiled OSQP solve,
+cvxpy's own OSQP path
 (``problem.solve(solver=cp.OSQP, warm_start=True)``, to show cvxpy's per-solve overhead)
 and Clarabel (the reference for the objective). It reports how loose the charge/discharge
 relaxation is on the same problems, the regret of the causal controllers, and solves the
@@ -31,6 +32,7 @@ import numpy as np
 
 from agcctl.config import load_config
 from agcctl.data.ace import load_ace
+from agcctl.data.eras import DEFAULT_ERA, ERAS
 from agcctl.model.loop import Plant, PlantState
 from agcctl.mpc import HindsightForecast, MpcController
 from agcctl.mpc.controller import osqp_settings
@@ -145,6 +147,8 @@ def main() -> None:
                         help="sampled problems for the solver comparison (>= 20)")
     parser.add_argument("--oracle-ticks", type=int, default=None,
                         help="ticks of the oracle (default: the replay's)")
+    parser.add_argument("--era", choices=sorted(ERAS), default=DEFAULT_ERA,
+                        help="whose synthetic test split and PJM law (default %(default)s)")
     parser.add_argument("--alpha", type=float, default=None,
                         help="OSQP relaxation parameter instead of the config's mpc.alpha "
                              "(e.g. 1.6, OSQP's own default, to compare side by side)")
@@ -152,12 +156,13 @@ def main() -> None:
     ticks = args.ticks or (1_500 if args.quick else DAY)
     oracle_ticks = args.oracle_ticks or (3_600 if args.quick else ticks)
 
-    cfg = load_config("size-200mw-15min")
+    era = ERAS[args.era]
+    cfg = era.loop_config(load_config("size-200mw-15min"))
     if args.alpha is not None:
         cfg = dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, alpha=args.alpha))
     n_horizon = cfg.mpc.horizon_ticks
-    w = load_ace(None, "test").values[: max(ticks, oracle_ticks) + n_horizon + 1]
-    print(f"{cfg.name}: N = {n_horizon}, replan every {cfg.mpc.replan_ticks} tick, "
+    w = load_ace(None, "test", era=era.name).values[: max(ticks, oracle_ticks) + n_horizon + 1]
+    print(f"{cfg.name}, era {era.name}: N = {n_horizon}, replan every {cfg.mpc.replan_ticks} tick, "
           f"budget {cfg.mpc.time_budget_s or 'none'} s, OSQP eps {cfg.mpc.eps_abs:g}, alpha "
           f"{cfg.mpc.alpha:g}, polishing {cfg.mpc.polishing}; {load()}")
 
@@ -230,7 +235,9 @@ def main() -> None:
               f"open loop on the true plant, ticks 0 … n−1); ace2_mean {oracle.ace2_mean:.1f} "
               f"MW², e2_mean {oracle.e2_mean:.2f} MWh²")
         if oracle_ticks == ticks:
-            print(f"  MPC replay J = {run.objective:.1f} MW² on the same ticks")
+            gap = (oracle.replay_objective - run.objective) / run.objective
+            print(f"  MPC replay J = {run.objective:.1f} MW² on the same ticks: the oracle's "
+                  f"plan on the true plant is {100 * gap:+.2f} % from it")
     print(f"mpc: tick_median_ms={np.median(tick_s) * 1e3:.3f} "
           f"tick_p99_ms={np.percentile(tick_s, 99) * 1e3:.3f} "
           f"solver_median_ms={np.median(solver_s) * 1e3:.3f} "

@@ -309,7 +309,7 @@ def test_table_with_mpc_adds_the_bound_and_the_regrets(ace_file, tmp_path, capsy
                                      "--sizes", "size-200mw-15min", "--with-mpc",
                                      "--mpc-days", "0.005")]) == 0
     text = capsys.readouterr().out
-    assert "regret" in text and "hindsight MPC" in text
+    assert "regret" in text and "the MPC reference" in text
     row = json.loads((out / "table.json").read_text())["rows"][0]
     mpc = row["metrics"]["mpc"]
     assert mpc["ticks"] == 216 and mpc["solves"] >= 216
@@ -333,6 +333,7 @@ def test_table_with_mpc_adds_the_bound_and_the_regrets(ace_file, tmp_path, capsy
 @pytest.mark.parametrize("args, message", [
     (["--with-mpc", "--mpc-days", "0"], "--mpc-days 0.0: expected a positive"),
     (["--with-mpc", "--mpc-days", "2"], "lower --mpc-days"),
+    (["--with-mpc", "--mpc-days", "1e-9"], "--mpc-days 1e-09: expected at least one tick of 2 s"),
     (["--mpc-days", "0.1"], "--mpc-days: only with --with-mpc"),
 ])
 def test_table_with_mpc_bad_input(ace_file, tmp_path, capsys, args, message):

@@ -1,5 +1,6 @@
 """Configuration files: defaults, the six sizes, and validation messages."""
 
+import re
 import tomllib
 
 import pytest
@@ -85,6 +86,36 @@ def test_inconsistent_soc_bounds():
                     "soc_max_fraction": 0.2}}
     with pytest.raises(ConfigError, match="soc_min_fraction"):
         config_from_dict(data)
+
+
+@pytest.mark.parametrize("mpc, message", [
+    ({"max_iter": 1}, "mpc.max_iter = 1: expected an integer >= 100 up to 1000000000"),
+    ({"max_iter": 50}, "mpc.max_iter = 50: expected"),
+    ({"eps_abs": 1e-300}, "mpc.eps_abs = 1e-300: expected a number from 1e-9 up to 1"),
+    ({"eps_rel": 1e-10}, "mpc.eps_rel = 1e-10: expected a number from 1e-9"),
+    ({"time_budget_s": 1e-9}, "mpc.time_budget_s = 1e-09: expected 0 (no budget) or at least "
+                              "0.1 s"),
+    ({"time_budget_s": 0.05}, "mpc.time_budget_s = 0.05: expected 0"),
+    ({"check_termination": 200, "max_iter": 100},
+     "mpc.check_termination = 200: expected at most mpc.max_iter = 100"),
+    ({"cost_scale": 1e-300}, "mpc.cost_scale = 1e-300: expected a number from 1 up to 1e12"),
+    ({"horizon_ticks": 1, "replan_ticks": 1}, "mpc.horizon_ticks = 1: expected"),
+    ({"table_days": 1e-9}, "mpc.table_days = 1e-09: expected at least one tick of 2 s"),
+])
+def test_mpc_settings_that_cannot_work_are_refused(mpc, message):
+    data = {"bes": {"power_mw": 1.0, "duration_min": 1.0}, "mpc": mpc}
+    with pytest.raises(ConfigError, match="^x\\.toml: " + re.escape(message)):
+        config_from_dict(data, source="x.toml")
+
+
+def test_mpc_settings_at_their_limits_load():
+    data = {"bes": {"power_mw": 1.0, "duration_min": 1.0},
+            "mpc": {"max_iter": 100, "check_termination": 100, "eps_abs": 1e-9,
+                    "eps_rel": 1e-9, "time_budget_s": 0.1, "cost_scale": 1.0,
+                    "horizon_ticks": 2, "replan_ticks": 2, "table_days": 2 / 86400}}
+    assert config_from_dict(data).mpc.horizon_ticks == 2
+    data["mpc"]["time_budget_s"] = 0.0  # no budget
+    assert config_from_dict(data).mpc.time_budget_s == 0.0
 
 
 def test_replanning_less_often_than_the_horizon_is_refused():

@@ -11,10 +11,14 @@ from conftest import synthetic_w
 from agcctl.cli import main
 from agcctl.config import Config
 from agcctl.controllers import build_controller
+from agcctl.data.ace import load_ace
+from agcctl.errors import AgcctlError
+from agcctl.metrics import MAX_FALLBACK_SHARE, fallback_validity, invalid_reason
 from agcctl.model.loop import Plant, PlantState
 from agcctl.mpc.oracle import solve_oracle
-from agcctl.mpc.run import bound_warning, mpc_table_column, objective, regret, simulate_mpc
+from agcctl.mpc.run import mpc_table_column, objective, reference_warning, regret, simulate_mpc
 from agcctl.sim.simulate import simulate
+from agcctl.timebase import day_ticks
 
 N = 30
 TICKS = 120
@@ -44,6 +48,25 @@ def test_oracle_bounds_the_receding_horizon_mpc(w):
     assert oracle.stats.counts["solve_failures"] == 0
     assert oracle.objective == pytest.approx(
         np.mean(oracle.plan.p_ace ** 2) + 60.0 * oracle.e2_mean)
+
+
+def test_oracle_keeps_the_mpc_weight_per_stage(monkeypatch):
+    # 900 ticks of the first test day of the default data, max_iter cut with the span (a
+    # day: 4,000): at the weight per stage of a day-long oracle at the unscaled cost scale
+    # (96 times less than the MPC's) the solves stop unconverged, as that day's did
+    from agcctl.mpc import oracle as oracle_module
+
+    cfg = Config()
+    cfg = dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, max_iter=1000))
+    w_day = load_ace(None, "test").values[:901]
+    assert oracle_module.oracle_cost_scale(cfg, 900) == 2 * cfg.mpc.cost_scale
+    solved = solve_oracle(cfg, w_day)
+    assert solved.stats.counts["solve_failures"] == 0
+    day = day_ticks(1.0, cfg.simulation.dt_s)
+    monkeypatch.setattr(oracle_module, "oracle_cost_scale",
+                        lambda cfg, n: cfg.mpc.cost_scale * n / day)
+    with pytest.raises(AgcctlError, match="oracle: no pass solved .*maximum iterations"):
+        solve_oracle(cfg, w_day)
 
 
 def test_table_column_reports_means_ticks_counters_and_regrets(w):
@@ -84,30 +107,85 @@ def test_cli_writes_series_metrics_counters_and_regret(tmp_path, capsys):
     out = tmp_path / "out"
     days = 150 * 2.0 / 86400
     assert main(["mpc", "--config", str(cfg), "--data", str(data), "--days", str(days),
-                 "--out", str(out), "--compare", "pjm,lookup", "--no-progress"]) == 0
+                 "--out", str(out), "--compare", "pjm,lookup", "--no-progress",
+                 "--oracle"]) == 0
     series = pd.read_parquet(out / "series.parquet")
     assert len(series) == 150 and "regd" in series
     summary = json.loads((out / "metrics.json").read_text())
     assert summary["ticks"] == 150 and set(summary["regret"]) == {"pjm", "lookup"}
     assert summary["mpc"]["solves"] >= 150 and "tick_p99_ms" in summary["mpc"]
     assert summary["metrics"]["ace2_mean"] == pytest.approx(np.mean(series["p_ace"] ** 2))
+    assert summary["valid"] is True and summary["fallback_share"] == 0.0
+    oracle = summary["oracle"]  # its gap to the receding-horizon run's J on the same ticks
+    assert oracle["gap_to_mpc"] == pytest.approx(
+        (oracle["replay_objective"] - summary["metrics"]["objective"])
+        / summary["metrics"]["objective"], rel=1e-12)
     said = capsys.readouterr()
     assert "regret" in said.out and summary["mpc"].get("solve_failures", 0) == 0
+    assert f"{100 * oracle['gap_to_mpc']:+.2f} % from the MPC's J" in said.out
     assert "warning" not in said.err
 
 
-def test_cli_warns_when_moves_were_fallbacks(tmp_path, capsys):
+def failing_solver(monkeypatch, max_iter=2):
+    """OSQP settings under which no solve converges (the config refuses such a max_iter)."""
+    from agcctl.mpc import controller
+
+    real = controller.osqp_settings
+    monkeypatch.setattr(controller, "osqp_settings",
+                        lambda cfg: dataclasses.replace(real(cfg), max_iter=max_iter,
+                                                        check_termination=1))
+
+
+def test_cli_marks_a_run_of_fallbacks_invalid(tmp_path, capsys, monkeypatch):
     cfg, data = write_inputs(tmp_path, 200)
-    cfg.write_text(cfg.read_text() + "max_iter = 2\n")  # no solve can converge
+    failing_solver(monkeypatch)
     days = 150 * 2.0 / 86400
     assert main(["mpc", "--config", str(cfg), "--data", str(data), "--days", str(days),
                  "--out", str(tmp_path / "out"), "--compare", "pjm", "--no-progress"]) == 0
     summary = json.loads((tmp_path / "out" / "metrics.json").read_text())
     moves = sum(summary["mpc"].get(f"fallback_{k}_moves", 0) for k in ("plan", "pjm"))
     assert moves == 150
-    err = capsys.readouterr().err.strip()
+    assert summary["valid"] is False and summary["fallback_share"] == 1.0
+    assert summary["invalid"].startswith("150 of 150 moves (100 %) were fallbacks")
+    said = capsys.readouterr()
+    assert "INVALID: 150 of 150 moves" in said.out
+    err = said.err.strip()
     assert err.startswith("agcctl: warning: 150 of 150 moves were fallbacks") and "\n" not in err
-    assert "J is not the hindsight bound" in err
+    assert "J is not the MPC reference's" in err
+
+
+def test_validity_by_the_share_of_fallback_moves():
+    assert fallback_validity({}, 100) == {"fallback_share": 0.0, "valid": 1.0}
+    ticks = round(1 / MAX_FALLBACK_SHARE)
+    at = fallback_validity({"fallback_plan_moves": 1.0}, ticks)
+    assert at["valid"] == 1.0 and invalid_reason(at, ticks) is None
+    over = fallback_validity({"fallback_plan_moves": 1.0, "fallback_pjm_moves": 1.0}, ticks)
+    assert over["valid"] == 0.0 and over["fallback_share"] == 2 * MAX_FALLBACK_SHARE
+    assert invalid_reason(over, ticks).startswith("2 of 100 moves (2 %) were fallbacks")
+
+
+def test_table_column_of_fallbacks_is_marked_invalid(monkeypatch):
+    from agcctl.perftable.report import format_text, invalid_mpc, to_csv, to_markdown
+
+    cfg, w = small_cfg(), synthetic_w(TICKS + N, seed=2)
+    good = mpc_table_column(cfg, w, 60.0, n_ticks=TICKS)
+    assert good["valid"] == 1.0 and good["fallback_share"] == 0.0
+    failing_solver(monkeypatch)
+    col = mpc_table_column(cfg, w, 60.0, n_ticks=TICKS)
+    assert col["valid"] == 0.0 and col["fallback_share"] == 1.0
+    col = {k.replace("_lookup", "_proposed"): v for k, v in col.items()}  # a table row's names
+    row = {"label": "200MW/15min", "size": "size-200mw-15min", "soc_weight": 60.0,
+           "metrics": {"proposed": {}, "lqr": {}, "pjm": {}, "mpc": col},
+           "improvement_pct": {i: {"lqr": 0.0, "pjm": 0.0} for i in ("ace2_mean", "e2_mean")},
+           "paper": None, "paper_improvement_pct": None}
+    [line] = invalid_mpc([row])
+    assert line.startswith("INVALID: 200MW/15min: the mpc column: 120 of 120 moves")
+    assert line in format_text([row]) and f"**{line}**" in to_markdown([row])
+    assert "120 INVALID" in format_text([row])
+    head, values = to_csv([row]).splitlines()
+    assert dict(zip(head.split(","), values.split(",")))["mpc valid"] == "0.0"
+    row["metrics"]["mpc"] = good
+    assert invalid_mpc([row]) == [] and "INVALID" not in format_text([row])
 
 
 def test_regret_where_the_mpc_objective_is_zero():
@@ -130,14 +208,14 @@ def test_cli_on_zero_ace_reports_zero_regrets(tmp_path, capsys):
     assert capsys.readouterr().err == ""
 
 
-def test_bound_warning_names_the_rivals_that_beat_the_mpc_and_fallbacks_come_first():
+def test_reference_warning_names_the_rivals_that_beat_the_mpc_and_fallbacks_come_first():
     cfg = Config()
-    assert bound_warning(cfg, 10.0, {"pjm": 30.0, "lqr": 10.0}, {}, 100) is None
-    said = bound_warning(cfg, 10.0, {"pjm": 30.0, "lqr": 9.5, "lookup": 2.0}, {}, 100)
-    assert said.startswith("lqr (J = 9.5), lookup (J = 2) beat the hindsight MPC (J = 10 MW²) "
-                           "on these 100 ticks: here J is no bound")
+    assert reference_warning(cfg, 10.0, {"pjm": 30.0, "lqr": 10.0}, {}, 100) is None
+    said = reference_warning(cfg, 10.0, {"pjm": 30.0, "lqr": 9.5, "lookup": 2.0}, {}, 100)
+    assert said.startswith("lqr (J = 9.5), lookup (J = 2) beat the MPC reference (J = 10 MW²) "
+                           "on these 100 ticks: here it is no bound")
     assert "pjm" not in said and "generator deadband (2 MW)" in said and "\n" not in said
-    fell = bound_warning(cfg, 10.0, {"lqr": 9.5}, {"fallback_pjm_moves": 3.0}, 100)
+    fell = reference_warning(cfg, 10.0, {"lqr": 9.5}, {"fallback_pjm_moves": 3.0}, 100)
     assert fell.startswith("3 of 100 moves were fallbacks after failed solves")
 
 
@@ -161,7 +239,7 @@ def test_cli_warns_when_a_causal_controller_beats_the_mpc(tmp_path, capsys):
     assert max(row["regret"] for row in summary["regret"].values()) < 0
     err = capsys.readouterr().err.strip()
     assert err.startswith("agcctl: warning: pjm (J = ") and "\n" not in err
-    assert ", lqr (J = " in err and "beat the hindsight MPC" in err and "no bound" in err
+    assert ", lqr (J = " in err and "beat the MPC reference" in err and "no bound" in err
 
 
 def test_table_warns_per_size_whose_mpc_column_is_no_bound(capsys):
@@ -179,7 +257,7 @@ def test_table_warns_per_size_whose_mpc_column_is_no_bound(capsys):
     _warn_no_bound(run)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
-    assert err[0].startswith(f"agcctl: warning: {cfg.name}: lqr (J = 4) beat the hindsight MPC")
+    assert err[0].startswith(f"agcctl: warning: {cfg.name}: lqr (J = 4) beat the MPC reference")
 
 
 @pytest.mark.parametrize("extra, message", [

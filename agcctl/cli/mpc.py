@@ -24,7 +24,7 @@ from agcctl.config import load_config, option_type
 from agcctl.data.ace import load_ace
 from agcctl.errors import AgcctlError
 from agcctl.json_text import json_text
-from agcctl.timebase import SECONDS_PER_DAY, day_ticks
+from agcctl.timebase import check_day_ticks
 
 __all__ = ["FORECASTS", "add_commands", "cmd_mpc", "compare_names", "command_line_forecast"]
 
@@ -86,9 +86,15 @@ def compare_names(text: str | None) -> tuple[str, ...]:
 def cmd_mpc(args: argparse.Namespace) -> int:
     """Run ``agcctl mpc``."""
     from agcctl.data.eras import law_text
-    from agcctl.metrics import NULL_REASONS, config_metrics
+    from agcctl.metrics import NULL_REASONS, config_metrics, fallback_validity, invalid_reason
     from agcctl.mpc.oracle import solve_oracle
-    from agcctl.mpc.run import REGRET_UNDEFINED, bound_warning, rival_regrets, simulate_mpc
+    from agcctl.mpc.run import (
+        REGRET_UNDEFINED,
+        reference_warning,
+        regret,
+        rival_regrets,
+        simulate_mpc,
+    )
 
     cfg, era, era_said = command_line_era(load_config(args.config), args.era, args.data)
     out = args.out or Path("out") / f"mpc-{cfg.name}"
@@ -99,11 +105,7 @@ def cmd_mpc(args: argparse.Namespace) -> int:
     choices = {name: command_line_controller(cfg, name, args.fsoc if name == "lookup" else None,
                                              args.gains if name == "lookup" else "paper")
                for name in compare}
-    n = day_ticks(args.days, cfg.simulation.dt_s)
-    if n < 1:
-        raise AgcctlError(f"--days {args.days!r}: expected at least one tick of "
-                          f"{cfg.simulation.dt_s:g} s ({cfg.simulation.dt_s / SECONDS_PER_DAY:.2g} "
-                          "days)")
+    n = check_day_ticks("--days", args.days, cfg.simulation.dt_s)
     check_outputs(out / "series.parquet", out / "metrics.json", inputs=(args.data, args.fsoc))
     ace = load_ace(args.data, args.split, era=era.name)
     forecast = command_line_forecast(args.forecast, args.data, ace.split, era.name)
@@ -118,12 +120,17 @@ def cmd_mpc(args: argparse.Namespace) -> int:
                "regret": rival_regrets(ace.values, run, {name: choice.rival for name, choice
                                                          in choices.items()}),
                **_fsoc(choices)}
+    validity = fallback_validity(run.stats.counts, n)
+    summary.update(fallback_share=validity["fallback_share"], valid=bool(validity["valid"]))
+    if not summary["valid"]:
+        summary["invalid"] = invalid_reason(validity, n)
     if args.oracle:
         oracle = solve_oracle(cfg, ace.values[:n + 1], soc_weight=run.soc_weight,
                               state=run.state)
         summary["oracle"] = {"objective": oracle.objective, "ace2_mean": oracle.ace2_mean,
                              "e2_mean": oracle.e2_mean,
                              "replay_objective": oracle.replay_objective,
+                             "gap_to_mpc": regret(oracle.replay_objective, run.objective),
                              "build_s": oracle.build_s, "solve_s": oracle.solve_s,
                              **oracle.stats.summary()}
     with output_set(out) as stage:  # series and metrics: both new or both old
@@ -137,8 +144,9 @@ def cmd_mpc(args: argparse.Namespace) -> int:
     print(f"wrote {out / 'series.parquet'} and {out / 'metrics.json'}")
     rivals = {name: row["objective"] for name, row in summary["regret"].items()}
     # said last and on stderr, so that it is not lost among the figures; a causal MPC is no
-    # bound to warn about (its fallbacks are in the summary line)
-    warning = forecast is None and bound_warning(cfg, run.objective, rivals, summary["mpc"], n)
+    # reference to warn about (its fallbacks are in the summary line)
+    warning = forecast is None and reference_warning(cfg, run.objective, rivals,
+                                                     summary["mpc"], n)
     if warning:
         print(f"agcctl: warning: {warning}", file=sys.stderr)
     return 0
@@ -187,7 +195,10 @@ def _print_summary(name: str, source: str, split: str, summary: dict, era_said: 
           f"p99 {s.get('tick_p99_ms', float('nan')):.2f} ms")
     for ctl, row in summary["regret"].items():
         print(f"  {ctl:8s} J = {row['objective']:12.6g}   regret = {row['regret']:+.3f}")
+    if not summary["valid"]:
+        print(f"  INVALID: {summary['invalid']}")
     if "oracle" in summary:
         o = summary["oracle"]
         print(f"  oracle   J = {o['objective']:12.6g} (model), {o['replay_objective']:.6g} "
-              f"(its plan on the true plant); solved in {o['solve_s']:.1f} s")
+              f"(its plan on the true plant, {100 * o['gap_to_mpc']:+.2f} % from the MPC's J); "
+              f"solved in {o['solve_s']:.1f} s")

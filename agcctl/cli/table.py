@@ -207,7 +207,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "each (docs/real-data.md); needs the real PJM files (--pjm-dir)")
     add_pjm_dir(tb)
     tb.add_argument("--with-mpc", action="store_true",
-                    help="add the hindsight MPC column and each controller's regret "
+                    help="add the MPC reference column and each controller's regret "
                     "(J - J_mpc)/J_mpc on the MPC's ticks (docs/mpc.md; minutes per size)")
     tb.add_argument("--mpc-days", type=option_type("--mpc-days", "mpc.table_days"), default=None,
                     help="test days the MPC replays, from the start of the test split "
@@ -466,10 +466,12 @@ def _mpc_columns(args: argparse.Namespace, configs: list[Config]
             raise ConfigError("--mpc-days: only with --with-mpc")
         return {}, lambda data: None
 
+    replayed = {cfg.name: mpc_ticks(cfg, args.mpc_days) for cfg in configs}  # before the data
+
     def check(data: SplitData) -> None:
         size = data.test.pieces()[0].size
         for cfg in configs:
-            ticks = mpc_ticks(cfg, args.mpc_days)
+            ticks = replayed[cfg.name]
             need = ticks + cfg.mpc.horizon_ticks
             if need > size:
                 raise ConfigError(
@@ -556,16 +558,16 @@ def _report_table(args: argparse.Namespace, run: TableRun, trace_cfg: Config, ou
 
 
 def _warn_no_bound(run: TableRun) -> None:
-    """One stderr line per size whose MPC column is no hindsight bound (last, not lost)."""
+    """One stderr line per size whose MPC reference is not what is left to gain (last, not lost)."""
     for size in run.sizes:
         mpc = size.metrics.get("mpc")
         if not mpc:
             continue
-        from agcctl.mpc.run import bound_warning  # cvxpy is loaded once the column ran
+        from agcctl.mpc.run import reference_warning  # cvxpy is loaded once the column ran
 
         rivals = {key.removeprefix("objective_"): value for key, value in mpc.items()
                   if key.startswith("objective_")}
-        warning = bound_warning(size.cfg, mpc["objective"], rivals, mpc, int(mpc["ticks"]))
+        warning = reference_warning(size.cfg, mpc["objective"], rivals, mpc, int(mpc["ticks"]))
         if warning:
             print(f"agcctl: warning: {size.cfg.name}: {warning}", file=sys.stderr)
 

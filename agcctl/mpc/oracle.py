@@ -2,7 +2,11 @@
 
 The oracle is the MPC's first plan with the horizon stretched over the whole run
 (N = ticks of the run): the same model, the same passes that settle the direction and clip
-patterns (up to ``mpc.oracle_passes``), no time budget. Its model objective is the second,
+patterns (up to ``mpc.oracle_passes``), no time budget, and the same weight per stage: the
+model's objective is a mean over the horizon times ``mpc.cost_scale``, so the oracle's cost
+scale is ``mpc.cost_scale · N / mpc.horizon_ticks`` (at the configured one, a day's stages
+weigh 96 times less against the constraints than the MPC's, and OSQP stops unconverged:
+docs/mpc.md, 'Full-horizon oracle'). Its model objective is the second,
 tighter reference of ``docs/mpc.md``; its plan played open loop on the true plant shows
 what the model leaves out (the deadband).
 """
@@ -26,7 +30,7 @@ from agcctl.mpc.model import Prediction
 from agcctl.mpc.run import objective, replay_ticks
 from agcctl.sim.simulate import SimResult, simulate_reference
 
-__all__ = ["OracleResult", "PlanPlayback", "solve_oracle"]
+__all__ = ["OracleResult", "PlanPlayback", "oracle_cost_scale", "solve_oracle"]
 
 
 class PlanPlayback:
@@ -91,6 +95,19 @@ class OracleResult:
     stats: MpcStats
 
 
+def oracle_cost_scale(cfg: Config, n: int) -> float:
+    """The oracle's cost scale over ``n`` stages: the MPC's weight per stage kept.
+
+    Args:
+        cfg: Configuration (``mpc.cost_scale``, ``mpc.horizon_ticks``).
+        n: Stages of the oracle's QP.
+
+    Returns:
+        ``mpc.cost_scale · n / mpc.horizon_ticks``.
+    """
+    return cfg.mpc.cost_scale * n / cfg.mpc.horizon_ticks
+
+
 def solve_oracle(cfg: Config, w: np.ndarray, n_ticks: int | None = None, *,
                  soc_weight: float | None = None, state: PlantState | None = None,
                  initial_regd: np.ndarray | None = None) -> OracleResult:
@@ -124,7 +141,7 @@ def solve_oracle(cfg: Config, w: np.ndarray, n_ticks: int | None = None, *,
         raise AgcctlError(f"oracle needs at least 2 ticks, got {n}")
     oracle_cfg = dataclasses.replace(cfg, mpc=dataclasses.replace(
         cfg.mpc, horizon_ticks=n, initial_passes=cfg.mpc.oracle_passes,
-        time_budget_s=0.0))  # no budget
+        cost_scale=oracle_cost_scale(cfg, n), time_budget_s=0.0))  # no budget
     state = state or PlantState.from_config(cfg)
     start = time.perf_counter()
     controller = MpcController(oracle_cfg, forecast, soc_weight, initial_regd)

@@ -13,13 +13,13 @@ from agcctl.config import Config
 from agcctl.controllers import Observation, build_controller
 from agcctl.controllers.registry import LAWS
 from agcctl.errors import AgcctlError
-from agcctl.metrics import ace2_mean, e2_mean
+from agcctl.metrics import ace2_mean, e2_mean, fallback_validity
 from agcctl.model.loop import Plant, PlantState
 from agcctl.mpc.controller import MpcController, MpcStats
 from agcctl.mpc.forecast import Forecast, HindsightForecast
 from agcctl.sim.simulate import SimResult, simulate, simulate_reference
 
-__all__ = ["BASELINES", "REGRET_UNDEFINED", "MpcRun", "bound_warning", "mpc_table_column",
+__all__ = ["BASELINES", "REGRET_UNDEFINED", "MpcRun", "reference_warning", "mpc_table_column",
            "objective", "regret", "regrets", "replay_ticks", "rival_regrets", "simulate_mpc"]
 
 BASELINES = tuple(LAWS)
@@ -229,7 +229,9 @@ def mpc_table_column(cfg: Config, w_test: np.ndarray, w_e: float, *,
     Returns:
         ``ace2_mean`` (MW²), ``e2_mean`` (MWh²), ``objective`` J (MW²), ``ticks``, the
         controller's counters (``solves``, ``solve_failures``, ``time_limit``,
-        ``fallback_plan_moves``, ``fallback_pjm_moves``, ...), and for each causal
+        ``fallback_plan_moves``, ``fallback_pjm_moves``, ...),
+        :func:`~agcctl.metrics.fallback_validity`'s ``fallback_share`` and ``valid``
+        (1.0 or 0.0), and for each causal
         controller c ``objective_<c>`` and ``regret_<c>`` = (J_c − J_mpc) / J_mpc.
 
     Raises:
@@ -241,6 +243,7 @@ def mpc_table_column(cfg: Config, w_test: np.ndarray, w_e: float, *,
            "e2_mean": e2_mean(run.result["soc"], run.energy_mwh), "objective": run.objective,
            "ticks": float(len(run.result))}
     out.update({k: float(v) for k, v in sorted(run.stats.counts.items())})
+    out.update(fallback_validity(run.stats.counts, len(run.result)))
     compared = (rival_regrets(w_test, run, rivals) if rivals is not None
                 else regrets(cfg, w_test, run, table=table))
     for name, row in compared.items():
@@ -249,9 +252,13 @@ def mpc_table_column(cfg: Config, w_test: np.ndarray, w_e: float, *,
     return out
 
 
-def bound_warning(cfg: Config, objective_mw2: float, rivals: dict[str, float],
+def reference_warning(cfg: Config, objective_mw2: float, rivals: dict[str, float],
                   counts: dict[str, float], ticks: int) -> str | None:
-    """Why an MPC run's J is no hindsight bound, in one line; None when nothing says so.
+    """Why an MPC run's J is not what is left to gain, in one line; None when nothing says so.
+
+    The MPC reference is no proven bound: a causal controller can beat it where its model
+    leaves something out (the generator deadband after the next tick) or on a span short
+    against its horizon.
 
     Two things show it: moves that were fallbacks after failed solves (J then holds PJM's
     or stale plans' moves), and a causal controller with a lower J on the same ticks.
@@ -269,14 +276,15 @@ def bound_warning(cfg: Config, objective_mw2: float, rivals: dict[str, float],
     plan, pjm = counts.get("fallback_plan_moves", 0), counts.get("fallback_pjm_moves", 0)
     if plan + pjm:
         return (f"{plan + pjm:.0f} of {ticks:,} moves were fallbacks after failed solves (the "
-                f"last good plan's {plan:.0f}, PJM's {pjm:.0f}): J is not the hindsight bound, "
-                "nor are the regrets measured against it (docs/mpc.md, 'Fallback and counters')")
+                f"last good plan's {plan:.0f}, PJM's {pjm:.0f}): J is not the MPC "
+                "reference's, nor are the regrets measured against it (docs/mpc.md, 'Fallback "
+                "and counters')")
     better = [f"{name} (J = {j:.6g})" for name, j in rivals.items() if j < objective_mw2]
     if not better:
         return None
     deadband = Plant.from_config(cfg).gen.deadband_mw
-    return (f"{', '.join(better)} beat the hindsight MPC (J = {objective_mw2:.6g} MW²) on these "
-            f"{ticks:,} ticks: here J is no bound, and the regrets are not what is left to gain. "
+    return (f"{', '.join(better)} beat the MPC reference (J = {objective_mw2:.6g} MW²) on these "
+            f"{ticks:,} ticks: here it is no bound, and the regrets are not what is left to gain. "
             f"Known causes: ACE moves of the size of the generator deadband ({deadband:g} MW), "
             "which the plan leaves out after the next tick, and a span short against the "
             "horizon, whose plan may give up its first ticks for later ones (docs/mpc.md, "

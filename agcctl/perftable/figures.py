@@ -232,7 +232,7 @@ def plot_regret(sizes: list[SizeResult], path: Path) -> Path:
                       for s in sizes], fontsize=8)
     ax.set_ylabel("regret (J − J_mpc)/J_mpc, %")
     ticks = sorted({int(s.metrics["mpc"]["ticks"]) for s in sizes})
-    ax.set_title("Distance from the hindsight MPC bound, J = mean P_ace² + w_e·mean e² "
+    ax.set_title("Distance from the MPC reference, J = mean P_ace² + w_e·mean e² "
                  f"({', '.join(f'{t:,}' for t in ticks)} ticks)", fontsize=9)
     ax.grid(axis="y", alpha=0.3)
     ax.legend(fontsize=8)

@@ -19,17 +19,24 @@ from agcctl.config import Config
 from agcctl.errors import ConfigError
 from agcctl.parallel import progress_enabled
 from agcctl.perftable.run import Rival
-from agcctl.timebase import day_ticks
+from agcctl.timebase import check_day_ticks
 
 __all__ = ["MpcColumn", "mpc_ticks"]
 
 
 def mpc_ticks(cfg: Config, days: float | None = None) -> int:
-    """Ticks the MPC column replays: ``days`` (default ``mpc.table_days``) at the tick."""
-    days = cfg.mpc.table_days if days is None else days
+    """Ticks the MPC column replays: ``days`` (default ``mpc.table_days``) at the tick.
+
+    Raises:
+        ConfigError: If ``days`` is not a positive number or less than one tick, as for
+            ``agcctl mpc --days``.
+    """
+    if days is None:
+        return check_day_ticks(f"{cfg.name}: mpc.table_days =", cfg.mpc.table_days,
+                               cfg.simulation.dt_s)
     if not (np.isfinite(days) and days > 0):
         raise ConfigError(f"--mpc-days {days}: expected a positive number of days")
-    return max(1, day_ticks(days, cfg.simulation.dt_s))
+    return check_day_ticks("--mpc-days", days, cfg.simulation.dt_s)
 
 
 @dataclass(frozen=True)

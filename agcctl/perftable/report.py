@@ -16,14 +16,15 @@ from typing import Any
 import numpy as np
 
 from agcctl.atomic import write_text_atomic
+from agcctl.metrics import invalid_reason
 from agcctl.perftable.paper import paper_values
 from agcctl.perftable.run import BUILTIN_COLUMNS, TableRun
 from agcctl.training.train import code_version
 
 __all__ = ["BASELINES", "INDICES", "MPC_NOTE", "REGRET_HEADING", "columns", "format_text",
-           "has_regrets", "improvement_pct", "regret_cells", "regret_columns", "regret_heads",
-           "run_document", "size_label", "table_rows", "to_csv", "to_json", "to_markdown",
-           "write_reports"]
+           "has_regrets", "improvement_pct", "invalid_mpc", "regret_cells", "regret_columns",
+           "regret_heads", "run_document", "size_label", "table_rows", "to_csv", "to_json",
+           "to_markdown", "write_reports"]
 
 INDICES = {"ace2_mean": ("ACE² ×10³ MW²", 1e-3), "e2_mean": ("e² MWh²", 1.0)}
 """The two indices of the table: key -> (heading, display scale)."""
@@ -125,6 +126,7 @@ def format_text(rows: list[dict[str, Any]]) -> str:
         widths = [13] + [max(len(h), 8) for h in heads[1:]]
         lines += ["", MPC_NOTE, REGRET_HEADING, _regret_line(heads, widths)]
         lines += [_regret_line(regret_cells(row, compared), widths) for row in rows]
+    lines += invalid_mpc(rows)
     return "\n".join(lines) + "\n"
 
 
@@ -135,10 +137,27 @@ def _regret_line(cells: list[str], widths: list[int]) -> str:
                     + [f"{c:>{w}s}" for c, w in zip(numbers, widths[1:], strict=True)])
 
 
-MPC_NOTE = ("mpc: the hindsight MPC (perfect forecast) runs on the first ticks of the test "
-            "split only (column ticks below); its ACE² and e² are over those ticks.")
+MPC_NOTE = ("mpc: the MPC reference (a receding-horizon MPC with a perfect forecast) runs on "
+            "the first ticks of the test split only (column ticks below); its ACE² and e² are "
+            "over those ticks. It is no proven bound: a causal controller can beat it where "
+            "its model leaves something out (the generator deadband) or on a span short "
+            "against its horizon.")
 REGRET_HEADING = ("J = mean P_ace² + w_e·mean e² (10³ MW²) on the MPC's ticks, and regret "
                   "(J − J_mpc)/J_mpc, %")
+
+
+def invalid_mpc(rows: list[dict[str, Any]]) -> list[str]:
+    """``INVALID: <size>: <why>`` for each row whose MPC column is marked invalid.
+
+    :func:`agcctl.metrics.fallback_validity` marks it (too many fallback moves).
+    """
+    out = []
+    for row in rows:
+        mpc = row["metrics"].get("mpc", {})
+        reason = invalid_reason(mpc, int(mpc.get("ticks", 0)))
+        if reason:
+            out.append(f"INVALID: {row['label']}: the mpc column: {reason}")
+    return out
 
 
 def has_regrets(rows: list[dict[str, Any]]) -> bool:
@@ -175,7 +194,7 @@ def regret_cells(row: dict[str, Any], compared: list[str]) -> list[str]:
     return ([row["label"], f"{mpc['ticks']:,.0f}", f"{mpc['objective'] * 1e-3:.2f}"]
             + [cell(f"objective_{c}", lambda v: f"{v * 1e-3:.2f}") for c in compared]
             + [cell(f"regret_{c}", lambda v: f"{100 * v:+.1f}") for c in compared]
-            + [f"{fallbacks:,.0f}"])
+            + [f"{fallbacks:,.0f}" + (" INVALID" if not mpc.get("valid", 1.0) else "")])
 
 
 def _flat_columns(rows: list[dict[str, Any]]) -> list[tuple[str, str, str]]:
@@ -188,7 +207,8 @@ def _flat_columns(rows: list[dict[str, Any]]) -> list[tuple[str, str, str]]:
     if has_regrets(rows):
         out += [(f"mpc {key}_{c}", "mpc", f"{key}_{c}") for key in ("objective", "regret")
                 for c in regret_columns(rows)]
-        out += [("mpc objective", "mpc", "objective"), ("mpc ticks", "mpc", "ticks")]
+        out += [("mpc objective", "mpc", "objective"), ("mpc ticks", "mpc", "ticks"),
+                ("mpc fallback_share", "mpc", "fallback_share"), ("mpc valid", "mpc", "valid")]
     return out
 
 
@@ -242,6 +262,7 @@ def to_markdown(rows: list[dict[str, Any]]) -> str:
         lines += ["", MPC_NOTE, "", REGRET_HEADING + ":", "",
                   "| " + " | ".join(heads) + " |", "|---|" + "---:|" * (len(heads) - 1)]
         lines += ["| " + " | ".join(regret_cells(row, compared)) + " |" for row in rows]
+    lines += [f"\n**{line}**" for line in invalid_mpc(rows)]
     return "\n".join(lines) + "\n"
 
 

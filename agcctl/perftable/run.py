@@ -13,8 +13,8 @@ chosen together under a bound on the tick-rate poles, :mod:`agcctl.training.gain
 table trained at those gains).
 
 Columns of further registered laws, each with a config of its own, come as ``(name,
-config)`` pairs (:mod:`agcctl.perftable.columns`). Further columns (e.g. a hindsight MPC
-bound) plug in as :data:`ColumnFn` callables; they
+config)`` pairs (:mod:`agcctl.perftable.columns`). Further columns (e.g. the MPC reference)
+plug in as :data:`ColumnFn` callables; they
 run once every size is trained, the sizes side by side (local processes, or the workers of
 a Dask cluster). On a cluster the sizes are also trained side by side, so that the windows
 of all of them keep the workers busy. Each size's numbers are computed the same way in
