@@ -1,10 +1,11 @@
-"""Ctrl-C while the ``agcctl`` command is still importing ends in one line and exit 130.
+"""Ctrl-C or SIGTERM while the ``agcctl`` command is still importing: one line, 130 or 143.
 
 Importing numpy, pandas and numba takes seconds, and a KeyboardInterrupt there would end
-in a traceback. The package imports this module first; when the process is the ``agcctl``
-command (the console script or ``python -m agcctl``, not a library user or a test), it
-replaces the default SIGINT handler until :mod:`agcctl.cli.app` has imported everything and
-calls :func:`done`; from there :func:`agcctl.errors.run_command` handles Ctrl-C.
+in a traceback (and SIGTERM, left to its default, in no line at all). The package imports
+this module first; when the process is the ``agcctl`` command (the console script or
+``python -m agcctl``, not a library user or a test), it replaces the default SIGINT and
+SIGTERM handlers until :mod:`agcctl.cli.app` has imported everything and calls
+:func:`done`; from there :func:`agcctl.errors.run_command` handles both.
 """
 
 from __future__ import annotations
@@ -16,8 +17,14 @@ import threading
 
 
 def _interrupted(signum: int, frame: object) -> None:
-    os.write(2, b"agcctl: error: interrupted (SIGINT) while starting; nothing was written\n")
-    os._exit(128 + signal.SIGINT)
+    name = signal.Signals(signum).name
+    os.write(2, f"agcctl: error: interrupted ({name}) while starting; nothing was "
+                "written\n".encode())
+    os._exit(128 + signum)
+
+
+_DEFAULTS = {signal.SIGINT: signal.default_int_handler, signal.SIGTERM: signal.SIG_DFL}
+"""The handlers this module replaces, each only where it is still Python's default."""
 
 
 def _is_command() -> bool:
@@ -28,15 +35,16 @@ def _is_command() -> bool:
     return any(a == "-m" and b in ("agcctl", "agcctl.cli") for a, b in zip(argv, argv[1:]))
 
 
-_installed = (_is_command() and threading.current_thread() is threading.main_thread()
-              and signal.getsignal(signal.SIGINT) is signal.default_int_handler)
-if _installed:
-    signal.signal(signal.SIGINT, _interrupted)
+_installed = [sig for sig, default in _DEFAULTS.items()
+              if _is_command() and threading.current_thread() is threading.main_thread()
+              and signal.getsignal(sig) is default]
+for _sig in _installed:
+    signal.signal(_sig, _interrupted)
 
 
 def done() -> None:
-    """Give Ctrl-C back to Python's default handler (KeyboardInterrupt)."""
-    global _installed
-    if _installed and signal.getsignal(signal.SIGINT) is _interrupted:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-    _installed = False
+    """Give Ctrl-C and SIGTERM back to Python's defaults (KeyboardInterrupt; SIG_DFL)."""
+    for sig in _installed:
+        if signal.getsignal(sig) is _interrupted:
+            signal.signal(sig, _DEFAULTS[sig])
+    _installed.clear()

@@ -9,10 +9,12 @@ the GIL (the MPC's Python loop) asks for local processes instead (``processes=Tr
 
 from __future__ import annotations
 
+import asyncio
 import gc
 import itertools
 import multiprocessing
 import os
+import queue
 import re
 import signal
 import sys
@@ -28,11 +30,15 @@ from tqdm import tqdm
 from agcctl.errors import AgcctlError
 from agcctl.plugins import load_module, loaded_modules
 
-__all__ = ["DaskExecutor", "Executor", "LocalExecutor", "SCHEDULER_SCHEMES", "SCHEDULER_TIMEOUT_S",
-           "available_cores", "check_scheduler_address", "make_executor", "progress_enabled"]
+__all__ = ["CLUSTER_POLL_S", "DaskExecutor", "Executor", "LocalExecutor", "SCHEDULER_SCHEMES",
+           "SCHEDULER_TIMEOUT_S", "available_cores", "check_scheduler_address", "make_executor",
+           "progress_enabled"]
 
 SCHEDULER_TIMEOUT_S = 3.0
 """How long to wait for a Dask scheduler to answer before giving up."""
+
+CLUSTER_POLL_S = 0.5
+"""How often :meth:`DaskExecutor.map` checks the cluster while no chunk finishes."""
 
 SCHEDULER_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
 """Protocols of a scheduler address (``tcp`` when the address has none)."""
@@ -139,13 +145,18 @@ class LocalExecutor:
 class DaskExecutor:
     """Workers of a ``dask.distributed`` cluster.
 
+    Every wait has a deadline: the connection (the Dask handshake included, which the
+    client itself does not bound), the first worker, each scattered array and each answer
+    of the scheduler take at most ``timeout_s``; a worker that leaves the cluster while
+    chunks are pending, or a lost connection to the scheduler, ends :meth:`map` at once.
+
     Args:
         address: Scheduler address, e.g. ``tcp://10.0.0.5:8786``.
-        timeout_s: Seconds to wait for the scheduler.
+        timeout_s: Seconds to wait for the scheduler (and for a first worker).
 
     Raises:
-        AgcctlError: If the address is not one (checked before connecting) or the scheduler
-            does not answer within ``timeout_s``.
+        AgcctlError: If the address is not one (checked before connecting), the scheduler
+            does not answer within ``timeout_s`` or has no worker within ``timeout_s``.
 
     """
 
@@ -153,6 +164,8 @@ class DaskExecutor:
 
     def __init__(self, address: str, timeout_s: float = SCHEDULER_TIMEOUT_S) -> None:
         check_scheduler_address(address)
+        self.address, self.timeout_s = address, timeout_s
+        _handshake_within(address, timeout_s)
         from dask.distributed import Client
 
         failure, interrupt = None, None
@@ -171,7 +184,39 @@ class DaskExecutor:
                 raise interrupt
             raise AgcctlError(f"--scheduler {address}: no Dask scheduler there (waited up to "
                               f"{timeout_s:g} s; {failure})")
-        self.workers = max(1, len(self.client.scheduler_info().get("workers", {})))
+        try:
+            self._seen = set(self._workers_now())
+            if not self._seen:
+                try:
+                    self.client.wait_for_workers(1, timeout=timeout_s)
+                except TimeoutError:
+                    raise AgcctlError(f"--scheduler {address}: the scheduler has no worker "
+                                      f"(none joined within {timeout_s:g} s)") from None
+                self._seen = set(self._workers_now())
+        except BaseException:
+            self.client.close()
+            raise
+        self.workers = max(1, len(self._seen))
+
+    def _workers_now(self) -> dict:
+        """The scheduler's workers (address: threads), asked with a deadline."""
+        try:
+            return self.client.nthreads(callback_timeout=self.timeout_s)
+        except (TimeoutError, OSError) as exc:
+            raise AgcctlError(f"--scheduler {self.address}: the scheduler did not answer "
+                              f"within {self.timeout_s:g} s ({type(exc).__name__})") from None
+
+    def _check_cluster(self) -> None:
+        """Refuse to wait on: a lost connection, a worker gone while chunks are pending."""
+        if self.client.status != "running":
+            raise AgcctlError(f"--scheduler {self.address}: the connection to the scheduler "
+                              f"was lost mid-run (client {self.client.status})")
+        now = set(self._workers_now())
+        lost = sorted(self._seen - now)
+        if lost:
+            raise AgcctlError(f"--scheduler {self.address}: worker {lost[0]} left the cluster "
+                              "mid-run; the command does not wait for the chunks it held")
+        self._seen |= now
 
     def map(self, fn: Callable[..., Any], shared: Sequence[Any], chunks: Sequence[tuple],
             sizes: Sequence[int], desc: str, progress: bool, *, processes: bool = False,
@@ -179,28 +224,83 @@ class DaskExecutor:
         """Scatter the shared arrays once, run the chunks on the workers; see :class:`Executor`.
 
         ``processes`` changes nothing: the workers are whatever the cluster runs.
-        """
-        from dask.distributed import as_completed as dask_completed
 
-        shared = [self.client.scatter(a, broadcast=True) if isinstance(a, np.ndarray) else a
-                  for a in shared]
-        futures = [self.client.submit(fn, *shared, *chunk, pure=False) for chunk in chunks]
-        order = {future.key: i for i, future in enumerate(futures)}
+        Raises:
+            AgcctlError: A worker left the cluster while chunks were pending, the
+                connection to the scheduler was lost, the scheduler stopped answering, or
+                a chunk killed every worker that ran it; the message names the address.
+        """
+        from distributed import CancelledError, KilledWorker
+
+        futures: list = []
         try:
+            self._check_cluster()
+            shared = [self.client.scatter(a, broadcast=True, timeout=self.timeout_s)
+                      if isinstance(a, np.ndarray) else a for a in shared]
+            futures = [self.client.submit(fn, *shared, *chunk, pure=False) for chunk in chunks]
+            order = {future.key: i for i, future in enumerate(futures)}
+            finished: queue.Queue = queue.Queue()
+            for future in futures:
+                future.add_done_callback(finished.put)
             with _bar(sizes, desc, progress, unit) as bar:
-                for future in dask_completed(futures, loop=self.client.loop):
+                for _ in futures:
+                    while True:
+                        try:
+                            future = finished.get(timeout=CLUSTER_POLL_S)
+                            break
+                        except queue.Empty:  # nothing finished lately: is the cluster there?
+                            self._check_cluster()
                     bar.update(sizes[order[future.key]])
             return self.client.gather(futures)
+        except KilledWorker as exc:
+            self._cancel(futures)
+            raise AgcctlError(f"--scheduler {self.address}: a chunk killed every worker that "
+                              f"ran it ({' '.join(str(exc).split())})") from None
+        except (CancelledError, TimeoutError, OSError) as exc:
+            self._cancel(futures)
+            raise AgcctlError(f"--scheduler {self.address}: the cluster stopped answering "
+                              f"mid-run ({type(exc).__name__})") from None
         except BaseException:  # Ctrl-C included: the cluster drops the queued chunks
-            try:
-                self.client.cancel(futures)
-            except Exception:  # noqa: BLE001 - a lost connection has nothing to cancel
-                pass
+            self._cancel(futures)
             raise
+
+    def _cancel(self, futures: list) -> None:
+        try:
+            self.client.cancel(futures)
+        except Exception:  # noqa: BLE001 - a lost connection has nothing to cancel
+            pass
 
     def close(self) -> None:
         """Disconnect from the scheduler (the cluster keeps running)."""
         self.client.close()
+
+
+def _handshake_within(address: str, timeout_s: float) -> None:
+    """Connect to ``address`` and complete the Dask handshake within ``timeout_s``, or refuse.
+
+    ``Client(timeout=…)`` bounds the connect but not the handshake after it: a server that
+    accepts and never answers would hold the command forever.
+
+    Raises:
+        AgcctlError: Naming the address, when nothing answers there or the handshake does
+            not end in time.
+
+    """
+    from distributed.comm import connect
+
+    async def handshake() -> None:
+        comm = await asyncio.wait_for(connect(address, timeout=timeout_s), timeout_s)
+        await comm.close()
+
+    try:
+        asyncio.run(handshake())
+    except TimeoutError:
+        raise AgcctlError(f"--scheduler {address}: no Dask scheduler there (it accepted the "
+                          f"connection but did not answer within {timeout_s:g} s)") from None
+    except Exception as exc:  # noqa: BLE001 - refused, reset, not Dask: no scheduler
+        raise AgcctlError(f"--scheduler {address}: no Dask scheduler there (waited up to "
+                          f"{timeout_s:g} s; {type(exc).__name__}: "
+                          f"{' '.join(str(exc).split())})") from None
 
 
 def check_scheduler_address(address: str) -> None:

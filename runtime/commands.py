@@ -237,9 +237,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
         print(f"no {SUMMARY_FILE} in {out}: the session that ran the last ticks ended before "
               "writing it")
     if summary["interrupted"]:
-        print(f"interrupted after tick {summary['last_tick']}; continue with --resume",
-              file=sys.stderr)
-        return 130
+        sig = signal.Signals[summary["signal"]]
+        print(f"agcctl: error: interrupted ({sig.name}) after tick {summary['last_tick']}; "
+              "the log keeps every complete tick: continue with --resume", file=sys.stderr)
+        return 128 + sig
     return 0
 
 
@@ -289,8 +290,13 @@ def cmd_emulator(args: argparse.Namespace) -> int:
     emulator = BesEmulator.from_config(cfg, messages)
     link = open_link(interface, channel, [messages.setpoint.frame_id])
     stop = threading.Event()
-    previous = {sig: signal.signal(sig, lambda *_: stop.set())
-                for sig in (signal.SIGINT, signal.SIGTERM)}
+    stopped_by: list[signal.Signals] = []
+
+    def on_signal(signum: int, frame: object) -> None:
+        stopped_by.append(signal.Signals(signum))
+        stop.set()
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     end = math.inf if args.duration is None else time.monotonic() + args.duration
     print(f"emulator: ready on {interface}:{channel} · {cfg.name}: C_d "
           f"{emulator.bes.power_mw:g} MW, E {emulator.bes.energy_mwh:g} MWh, SoC "
@@ -306,6 +312,11 @@ def cmd_emulator(args: argparse.Namespace) -> int:
     if args.stats:
         write_text_atomic(args.stats, json_text(report))
     print("emulator: stopped · " + json_text(report, indent=None), end="", flush=True)
+    if stopped_by:  # stopped by a signal: 130 or 143, like every other command
+        print(file=sys.stdout, flush=True)
+        print(f"agcctl: error: interrupted ({stopped_by[0].name}); the emulator stopped "
+              "serving" + (f" and wrote {args.stats}" if args.stats else ""), file=sys.stderr)
+        return 128 + stopped_by[0]
     return 0
 
 

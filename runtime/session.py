@@ -35,7 +35,7 @@ import numpy as np
 from agcctl.atomic import atomic_path, write_text_atomic
 from agcctl.config import Config, RuntimeConfig
 from agcctl.controllers import build_controller
-from agcctl.errors import AgcctlError
+from agcctl.errors import AgcctlError, Terminated
 from agcctl.json_text import finite_document, finite_json_text, json_text
 from agcctl.model.loop import Plant, PlantState
 from runtime.bus import FrameLink, open_link
@@ -428,11 +428,13 @@ def _run(replay: Replay, first: int, state: PlantState, sequence_base: int, hear
     previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         return {**replay.run(first, state, sequence_base, heard=heard), "interrupted": False}
-    except KeyboardInterrupt:
-        return {**replay.times.summary(), **replay.counters, "interrupted": True}
+    except KeyboardInterrupt as exc:
+        by = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
+        return {**replay.times.summary(), **replay.counters, "interrupted": True,
+                "signal": by.name}
     finally:
         signal.signal(signal.SIGTERM, previous)
 
 
 def _interrupt(*_) -> None:
-    raise KeyboardInterrupt
+    raise Terminated  # a KeyboardInterrupt that says it was SIGTERM (exit code 143)

@@ -91,7 +91,7 @@ def start_emulator(config, channel, stats=None):
     return proc
 
 
-def stop(proc, expect=0):
+def stop(proc, expect=143):
     if proc.is_alive():
         os.kill(proc.pid, signal.SIGTERM)
     proc.join(60)
@@ -130,7 +130,7 @@ def test_fresh_processes_lockstep_replay_equals_the_simulation(setup, channel):
     finally:
         emulator.send_signal(signal.SIGTERM)
         emulator.communicate(timeout=60)
-    assert emulator.returncode == 0
+    assert emulator.returncode == 143  # stopped by SIGTERM
     rows = read_log(out / "ticks.csv")
     assert np.array_equal(series(rows), offline_replay(cfg, "lookup", w, M).data)
     report = json.loads(stats.read_text())

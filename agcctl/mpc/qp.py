@@ -24,6 +24,7 @@ better:
 
 from __future__ import annotations
 
+import signal
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -36,9 +37,11 @@ import scipy.sparse.linalg as spla
 
 __all__ = ["CompiledQp", "NON_FINITE_STATUS", "NO_LIMIT_S", "OsqpSettings", "POLISH_FAILED",
            "SETTINGS_REJECTED_STATUS", "SOLVED", "SOLVE_ERROR_STATUS", "START_REJECTED_STATUS",
-           "SolveInfo", "TIME_LIMIT_STATUS", "UPDATE_REJECTED_STATUS"]
+           "INTERRUPTED", "SolveInfo", "TIME_LIMIT_STATUS", "UPDATE_REJECTED_STATUS"]
 
 SOLVED = osqp.SolverStatus.OSQP_SOLVED
+INTERRUPTED = osqp.SolverStatus.OSQP_SIGINT
+"""OSQP's status when Ctrl-C stopped the solve (OSQP catches SIGINT itself while it runs)."""
 TIME_LIMIT_STATUS = "run time limit reached"
 """OSQP's status text when its time limit stops a solve."""
 
@@ -343,6 +346,13 @@ class CompiledQp:
 
         Returns:
             The solve's outcome.
+
+        Raises:
+            KeyboardInterrupt: Ctrl-C came while OSQP ran (OSQP replaces Python's SIGINT
+                handler during the solve and stops with status ``interrupted``): the
+                command ends as on any other Ctrl-C instead of counting a failed solve.
+                Where SIGINT is ignored (a worker process, which its parent ends), the
+                solve is run again from the same warm start instead.
         """
         start = time.perf_counter()
         if self._start_failure:
@@ -364,6 +374,11 @@ class CompiledQp:
                                  f"osqp_update_settings returned {_flag_text(_flag_of(exc))}",
                                  start)
         flag, info, x, y = self._run()
+        while info.status_val == INTERRUPTED:
+            if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+                raise KeyboardInterrupt
+            self.warm_start(self.x, self.y)
+            flag, info, x, y = self._run()
         total = time.perf_counter() - start
         status, iterations = str(info.status), int(info.iter)
         objective = float(info.obj_val) + self._offset
