@@ -14,6 +14,7 @@ import gc
 import itertools
 import multiprocessing
 import os
+import pickle
 import queue
 import re
 import signal
@@ -330,13 +331,20 @@ def _bar(sizes: Sequence[int], desc: str, progress: bool, unit: str = "win") -> 
                 disable=not progress, leave=False, file=sys.stderr)
 
 
-def _run_in_child(conn: Connection, fn: Callable[..., Any], args: tuple,
+_UNGUARDED_EXIT = 3
+"""Exit code of a worker process whose import of the main module started workers itself."""
+
+
+def _run_in_child(conn: Connection, payload: bytes,
                   plugins: Sequence[tuple[str, str]] = ()) -> None:
-    """Run ``fn(*args)`` in a worker process and send back ``(True, result)`` or ``(False, exc)``.
+    """Run the pickled ``(fn, args)`` in a worker; send back ``(True, result)`` or ``(False, exc)``.
 
     The worker first loads the parent's plug-in modules (``plugins``, from
     :func:`agcctl.plugins.loaded_modules`), so the laws they register are registered here
-    too. Ctrl-C is left to the parent, which terminates the worker. Progress bars here take a
+    too. The work is unpickled here, not by :mod:`multiprocessing` before this runs, so that
+    a function whose module cannot be imported in the worker (an import error in a plug-in)
+    comes back as one error naming it instead of a traceback and a bare exit code.
+    Ctrl-C is left to the parent, which terminates the worker. Progress bars here take a
     thread lock: tqdm's default one is a named semaphore under ``spawn``, which a terminated
     worker could not release (the resource tracker would warn when the command ends).
     """
@@ -345,14 +353,35 @@ def _run_in_child(conn: Connection, fn: Callable[..., Any], args: tuple,
     try:
         for module, origin in plugins:
             load_module(module, origin)
-        outcome = (True, fn(*args))
-    except Exception as exc:  # noqa: BLE001 - raised again in the parent
+        fn, args = pickle.loads(payload)
+    except AgcctlError as exc:  # a plug-in that does not load here: its own one line
         outcome = (False, exc)
+    except Exception as exc:  # noqa: BLE001 - an import error of the work's module
+        outcome = (False, AgcctlError(f"worker process: cannot load its work "
+                                      f"({type(exc).__name__}: {' '.join(str(exc).split())})"))
+    else:
+        try:
+            outcome = (True, fn(*args))
+        except Exception as exc:  # noqa: BLE001 - raised again in the parent
+            outcome = (False, exc)
     try:
         conn.send(outcome)
     except Exception as exc:  # noqa: BLE001 - a result that does not pickle
         conn.send((False, AgcctlError(f"worker process: its result cannot be sent back ({exc})")))
     conn.close()
+
+
+def _no_result(index: int, exitcode: int | None) -> AgcctlError:
+    """The error of a worker process that ended without sending its result back."""
+    if exitcode == _UNGUARDED_EXIT:
+        main = getattr(sys.modules.get("__main__"), "__file__", None) or "the main module"
+        return AgcctlError(f"worker process of chunk {index} could not start: {main} starts "
+                           "worker processes when it is imported; put its work under "
+                           "'if __name__ == \"__main__\":'")
+    how = (f"killed by {signal.Signals(-exitcode).name}" if exitcode is not None
+           and exitcode < 0 and -exitcode in signal.valid_signals() else f"exit code {exitcode}")
+    return AgcctlError(f"worker process of chunk {index} ended without a result ({how}; "
+                       "killed, out of memory, or a crash)")
 
 
 def _process_map(fn: Callable[..., Any], shared: Sequence[Any], chunks: Sequence[tuple],
@@ -362,8 +391,17 @@ def _process_map(fn: Callable[..., Any], shared: Sequence[Any], chunks: Sequence
     Each chunk runs in a spawned process of its own, with the plug-ins of this one, and
     sends its result back over a pipe:
     no semaphores, so nothing for a resource tracker to find when an interrupted command
-    ends at once (:func:`agcctl.errors.exit_now_if_interrupted`).
+    ends at once (:func:`agcctl.errors.exit_now_if_interrupted`). A worker that dies ends
+    the map at once with one error naming the chunk and the cause.
+
+    Raises:
+        AgcctlError: The work does not pickle, a worker cannot load it, or a worker ended
+            without a result (killed; or the main module, imported again in the worker,
+            starts workers itself: a missing ``if __name__ == "__main__":``).
+
     """
+    if getattr(multiprocessing.current_process(), "_inheriting", False):
+        os._exit(_UNGUARDED_EXIT)  # a worker importing an unguarded main: the parent says so
     context = multiprocessing.get_context("spawn")
     plugins = loaded_modules()
     results: list[Any] = [None] * len(chunks)
@@ -371,9 +409,14 @@ def _process_map(fn: Callable[..., Any], shared: Sequence[Any], chunks: Sequence
     waiting = iter(range(len(chunks)))
 
     def start(index: int) -> None:
+        try:
+            payload = pickle.dumps((fn, (*shared, *chunks[index])))
+        except (pickle.PicklingError, AttributeError, TypeError) as exc:
+            raise AgcctlError(f"worker process: {getattr(fn, '__qualname__', fn)} or its "
+                              f"arguments cannot be sent to a worker ({exc})") from None
         reader, writer = context.Pipe(duplex=False)
         process = context.Process(target=_run_in_child, daemon=True,
-                                  args=(writer, fn, (*shared, *chunks[index]), plugins))
+                                  args=(writer, payload, plugins))
         process.start()
         writer.close()
         running[reader] = (index, process)
@@ -392,8 +435,7 @@ def _process_map(fn: Callable[..., Any], shared: Sequence[Any], chunks: Sequence
                     reader.close()
                     process.join()
                     if outcome is None:
-                        raise AgcctlError(f"worker process of chunk {index} ended without a "
-                                          f"result (exit code {process.exitcode})")
+                        raise _no_result(index, process.exitcode)
                     ok, value = outcome
                     if not ok:
                         raise value

@@ -33,7 +33,8 @@ from runtime.ticklog import EventLog, read_events
 
 ROOT = Path(__file__).resolve().parents[1]
 
-HASHING = {("agcctl/fsoc_file.py", "fingerprint"), ("agcctl/data/cache.py", "cache_key")}
+HASHING = {("agcctl/fsoc_file.py", "fingerprint"), ("agcctl/data/cache.py", "cache_key"),
+           ("agcctl/cache_entry.py", "_plain")}
 """json.dumps calls whose text is hashed, never written."""
 
 

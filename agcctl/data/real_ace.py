@@ -125,9 +125,11 @@ def real_data_splits(cfg: Config | None = None, params: SyntheticAceParams | Non
 
     frames = {}
     for name, path in files.items():
-        key = cache_key(dataclasses.asdict(cfg), [dataclasses.asdict(p) for p in surrogates], seed,
-                        source_fingerprint(), sources=(path,))
-        frames[name] = cached_frame("real", key, lambda p=path: build(p))
+        settings = {"file": path.name, "config": dataclasses.asdict(cfg),
+                    "surrogates": [dataclasses.asdict(p) for p in surrogates], "seed": seed,
+                    "code": source_fingerprint()}
+        key = cache_key(settings, sources=(path,))
+        frames[name] = cached_frame("real", key, lambda p=path: build(p), settings)
     out = {}
     for split, (name, days) in SPLIT_DAYS.items():
         frame = frames[name]

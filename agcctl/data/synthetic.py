@@ -422,6 +422,7 @@ def default_dataset(
 
     if not cache:
         return build()
-    key = cache_key(dataclasses.asdict(params), float(n_days), int(seed), str(DEFAULT_START),
-                    sources=(Path(__file__),))
-    return cached_frame("data", key, build)
+    settings = {"params": dataclasses.asdict(params), "days": float(n_days), "seed": int(seed),
+                "start": str(DEFAULT_START)}
+    key = cache_key(settings, sources=(Path(__file__),))
+    return cached_frame("data", key, build, settings)

@@ -36,6 +36,15 @@ import numpy as np
 
 from agcctl._jit_cache import cache_root
 from agcctl.atomic import write_text_atomic
+from agcctl.cache_entry import (
+    STAMP_FIELD,
+    StaleEntry,
+    check_entry_path,
+    check_stamp,
+    content_fingerprint,
+    make_stamp,
+    warn_rebuilt,
+)
 from agcctl.config import Config
 from agcctl.controllers import build_controller
 from agcctl.controllers.lookup import with_lookup_gains
@@ -47,6 +56,7 @@ from agcctl.fsoc_file import (
     compatibility_key,
     fingerprint,
     read_table_file,
+    save_table,
 )
 from agcctl.metrics import config_metrics
 from agcctl.model.loop import Plant, PlantState
@@ -173,7 +183,12 @@ def test_metrics(cfg: Config, pieces: Sequence[np.ndarray], controller: str,
 class TableCache:
     """Tuning results (JSON) and tables (.npz) on disk; None as folder disables it.
 
-    An entry that cannot be read (e.g. truncated by a full disk) is recomputed.
+    Every entry carries a stamp (:mod:`agcctl.cache_entry`): its kind, the key its file is
+    named by, the settings and a fingerprint of its content. An entry that cannot be read
+    (e.g. truncated by a full disk), has no stamp or a stamp that does not match, or holds
+    a defect (a tuning result whose chosen w_e is not on its grid, a table of another
+    plant) is recomputed and overwritten, with one warning line naming the file. A folder
+    where an entry belongs is refused before the work.
 
     Args:
         folder: Cache folder, or None for no caching.
@@ -189,8 +204,15 @@ class TableCache:
         return fingerprint(kind, compatibility_key(cfg), settings,
                            np.ascontiguousarray(w, dtype=np.float64), code_version())
 
-    def _path(self, kind: str, cfg: Config, key: str, suffix: str) -> Path | None:
-        return None if self.folder is None else self.folder / f"{kind}-{cfg.name}-{key}{suffix}"
+    def _entry(self, kind: str, cfg: Config, settings: dict, w: np.ndarray, suffix: str
+               ) -> tuple[Path | None, str, dict]:
+        """The entry's path (None without a cache; a folder refused), key and stamp settings."""
+        key = self.key(kind, cfg, settings, w)
+        if self.folder is None:
+            return None, key, {}
+        path = self.folder / f"{kind}-{cfg.name}-{key}{suffix}"
+        check_entry_path(path)
+        return path, key, {"config": cfg.name, "settings": settings}
 
     def tuning(self, cfg: Config, settings: dict, w: np.ndarray,
                compute: Callable[[], TuningResult]) -> TuningResult:
@@ -200,33 +222,69 @@ class TableCache:
     def search(self, kind: str, result_type: type, cfg: Config, settings: dict,
                w: np.ndarray, compute: Callable[[], Any]) -> Any:
         """A cached search result of ``kind`` (``to_dict``/``from_dict``), or ``compute()``."""
-        path = self._path(kind, cfg, self.key(kind, cfg, settings, w), ".json")
+        path, key, stamped = self._entry(kind, cfg, settings, w, ".json")
         if path is not None and path.is_file():
             try:
-                return result_type.from_dict(json.loads(path.read_text(encoding="utf-8")))
-            except (OSError, ValueError, KeyError, TypeError):
-                pass  # an unreadable entry is recomputed and overwritten
+                return _read_search(path, result_type, kind, key, stamped)
+            except StaleEntry as exc:
+                warn_rebuilt(path, exc)
         result = compute()
         if path is not None:
-            write_text_atomic(path, json.dumps(result.to_dict(), indent=1, allow_nan=False)
-                              + "\n")
+            document = result.to_dict()
+            entry = {STAMP_FIELD: make_stamp(kind, key, stamped, content_fingerprint(document)),
+                     "result": document}
+            write_text_atomic(path, json.dumps(entry, indent=1, allow_nan=False) + "\n")
         return result
 
     def table(self, cfg: Config, settings: dict, w: np.ndarray,
               compute: Callable[[], TrainedTable]) -> tuple[TableFile, bool]:
         """The cached table, or ``compute()`` (then stored); returns (table, was cached)."""
-        path = self._path("table", cfg, self.key("table", cfg, settings, w), ".npz")
+        path, key, stamped = self._entry("table", cfg, settings, w, ".npz")
         if path is not None and path.is_file():
             try:
-                stored = read_table_file(path)
-                check_compatible(stored, cfg, path)
-                return stored, True
-            except ConfigError:
-                pass  # an unreadable entry is recomputed and overwritten
-        trained = compute()
+                return _read_table(path, cfg, key, stamped), True
+            except StaleEntry as exc:
+                warn_rebuilt(path, exc)
+        made = compute().table_file()
         if path is not None:
-            trained.save(path)
-        return trained.table_file(), False
+            stamp = make_stamp("table", key, stamped, _table_fingerprint(made))
+            save_table(path, dataclasses.replace(
+                made, metadata={**made.metadata, STAMP_FIELD: stamp}))
+        return made, False
+
+
+def _read_search(path: Path, result_type: type, kind: str, key: str, stamped: dict) -> Any:
+    """A search result from its cache entry, its stamp and content checked."""
+    try:
+        entry = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise StaleEntry(f"unreadable ({type(exc).__name__}: {exc})") from None
+    document = entry.get("result") if isinstance(entry, dict) else None
+    check_stamp(entry.get(STAMP_FIELD) if isinstance(entry, dict) else None, kind, key,
+                stamped, content_fingerprint(document))
+    try:
+        return result_type.from_dict(document)
+    except Exception as exc:  # noqa: BLE001 - any defect of the content is rebuilt
+        raise StaleEntry(f"its content is defective ({type(exc).__name__}: {exc})") from None
+
+
+def _table_fingerprint(table: TableFile) -> str:
+    """Fingerprint of a table file's content: its arrays and its metadata."""
+    return content_fingerprint(table.f_soc, table.counts, table.raw_mean,
+                       {k: v for k, v in table.metadata.items() if k != STAMP_FIELD})
+
+
+def _read_table(path: Path, cfg: Config, key: str, stamped: dict) -> TableFile:
+    """A table from its cache entry, its stamp, content and plant checked."""
+    try:
+        stored = read_table_file(path)
+        check_compatible(stored, cfg, path)
+    except ConfigError as exc:
+        raise StaleEntry(str(exc).removeprefix(f"{path}: ")) from None
+    check_stamp(stored.metadata.get(STAMP_FIELD), "table", key, stamped,
+                _table_fingerprint(stored))
+    return dataclasses.replace(stored, metadata={k: v for k, v in stored.metadata.items()
+                                                 if k != STAMP_FIELD})
 
 
 def designed_configs(cfg: Config, gains: GainTuning) -> tuple[Config, Config]:

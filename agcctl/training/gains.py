@@ -52,6 +52,8 @@ class GainPoint:
 class GainTuning:
     """The candidates, the chosen gains and the constraint they were chosen under.
 
+    The chosen gains are one of the candidates (else ``ValueError``).
+
     Attributes:
         points: Every candidate, in grid order (K^D_p, then K^D_I, then w_e).
         kp: Chosen K^D_p.
@@ -68,6 +70,11 @@ class GainTuning:
     soc_weight: float
     max_fast_radius: float
     stride: int
+
+    def __post_init__(self) -> None:
+        chosen = (self.kp, self.ki_per_min, self.soc_weight)
+        if chosen not in [(p.kp, p.ki_per_min, p.soc_weight) for p in self.points]:
+            raise ValueError(f"chosen (K^D_p, K^D_I, w_e) = {chosen} is not a candidate")
 
     @property
     def trainings(self) -> int:

@@ -50,6 +50,8 @@ class TuningPoint:
 class TuningResult:
     """The grid, the chosen w_e and the benchmark controllers' indices on the same data.
 
+    The chosen w_e is one of the grid's (else ``ValueError``).
+
     Attributes:
         points: One entry per grid value, in increasing w_e.
         chosen: The knee of the Pareto front.
@@ -62,6 +64,11 @@ class TuningResult:
     chosen: float
     references: dict[str, tuple[float, float]]
     stride: int
+
+    def __post_init__(self) -> None:
+        grid = [p.soc_weight for p in self.points]
+        if self.chosen not in grid:
+            raise ValueError(f"chosen w_e = {self.chosen!r} is not on its grid {grid}")
 
     def to_dict(self) -> dict:
         """JSON-ready form: every number finite; a dominated point's score is null."""
