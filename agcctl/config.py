@@ -27,9 +27,10 @@ from agcctl.timebase import STEP_S
 __all__ = ["AgcConfig", "BesConfig", "CONFIG_DIR", "COUNT_MAX", "CanConfig", "Config",
            "DAYS", "DAYS_MAX", "DEFAULT_SIZE", "EFFICIENCY_RANGE",
            "EmulatorConfig", "FRACTION_RANGE", "GAIN", "GAIN_MAX", "GAIN_SOURCES",
-           "GeneratorConfig", "INITIAL_SOC_MODES", "LAW_SECTIONS", "LQR_WEIGHT", "LookupConfig",
-           "LqrConfig", "MpcConfig", "POWER", "POWER_MAX_MW", "PRESET_GAIN_ENTRY", "PjmConfig",
-           "RENAMED_KEYS", "REQUIRED_KEYS", "Range", "RuntimeConfig", "SECTIONS", "SIZE_NAMES",
+           "GeneratorConfig", "HORIZON", "INITIAL_SOC_MODES", "LAW_SECTIONS", "LQR_WEIGHT",
+           "LookupConfig", "LqrConfig", "MpcConfig", "POWER", "POWER_MAX_MW",
+           "PRESET_GAIN_ENTRY", "PjmConfig", "RENAMED_KEYS", "REQUIRED_KEYS", "Range",
+           "RuntimeConfig", "SECTIONS", "SIZE_NAMES",
            "SOC_WEIGHT", "SOC_WEIGHT_MAX", "SOC_WEIGHT_SOURCES", "SOLVER_PASSES", "SPEED",
            "SPLITS", "STEP_MAX", "STRIDE", "SimulationConfig", "TICK", "TICKS", "TICKS_MAX",
            "TIMEOUT", "TIME_CONSTANT", "TrainingConfig", "check_value", "config_field",
@@ -101,6 +102,7 @@ class Range:
         if self.text:
             return self.text
         kind = "integer" if self.integer else "number"
+        article = "an" if self.integer else "a"
         low = _show_number(self.low, self.integer)
         high = _show_number(self.high, self.integer)
         if self.high >= 1000 and self.low >= 0:
@@ -108,10 +110,9 @@ class Range:
                 return f"a positive {kind} up to {high}"
             if self.low == 1 and self.integer:
                 return f"a positive integer up to {high}"
-            article = "an" if self.integer else "a"
             return f"{article} {kind} >= {low} up to {high}" if not self.low_open else (
                 f"{article} {kind} > {low} up to {high}")
-        return f"a {kind} in {'(' if self.low_open else '['}{low}, {high}]"
+        return f"{article} {kind} in {'(' if self.low_open else '['}{low}, {high}]"
 
     def check(self, value: Any) -> bool:
         """Alias of :meth:`contains`, the ``check`` of a config field."""
@@ -156,6 +157,9 @@ TICKS_MAX = 100_000
 
 TICKS = Range(1, TICKS_MAX, integer=True)
 """Window lengths and horizons (ticks)."""
+
+HORIZON = Range(2, TICKS_MAX, integer=True)
+"""The MPC's horizon (ticks): at least two RegD moves (:class:`agcctl.mpc.model.MpcModel`)."""
 
 STEP_MAX = 1_000_000_000
 """Largest stride or replan interval (ticks), and largest count of windows or iterations."""
@@ -453,7 +457,7 @@ class MpcConfig:
     """Hindsight MPC reference (docs/mpc.md, 'Formulation')."""
 
     horizon_ticks: int = config_field(
-        450, "ticks", "prediction horizon N (450 = 15 min)", TICKS
+        450, "ticks", "prediction horizon N (450 = 15 min)", HORIZON
     )
     replan_ticks: int = config_field(1, "ticks", "replan every m ticks", STRIDE)
     time_budget_s: float = config_field(

@@ -278,13 +278,15 @@ def build_emulator_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentP
 
 def cmd_emulator(args: argparse.Namespace) -> int:
     """Run ``agcctl emulator`` until SIGINT/SIGTERM (or ``--duration``)."""
-    from agcctl.atomic import write_text_atomic
+    from agcctl.atomic import check_output, write_text_atomic
     from agcctl.json_text import json_text
     from runtime.bus import open_link
     from runtime.emulator import BesEmulator, serve
     from runtime.messages import BesMessages
 
     cfg = load_config(args.config)
+    if args.stats:  # fail before serving, not when it stops
+        check_output(args.stats)
     interface, channel, dbc = bus_settings(cfg, args)
     messages = BesMessages(dbc)
     emulator = BesEmulator.from_config(cfg, messages)

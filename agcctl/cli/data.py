@@ -201,10 +201,11 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     era = ERAS[args.era]
     loop = era.loop_config(load_config(args.config) if args.config else None)
     check_outputs(*(args.figures / name for name in cal.FIGURES))  # fail before the fit
-    if args.write_params:
-        check_output(args.write_params)
-    real = cal.real_record(args.pjm_dir, era=era)
     params = load_synthetic_params(args.params or era.params_path)
+    if args.write_params:  # a file that exists, holds every key and can be written
+        check_output(args.write_params)
+        cal.params_toml_text(args.write_params, params)
+    real = cal.real_record(args.pjm_dir, era=era)
     if not args.no_fit:
         fit = cal.calibrate(real.stats, params, args.fit_days, args.fit_seed,
                             args.max_evaluations, era, loop)

@@ -35,16 +35,16 @@ from agcctl.data.signal_stats import (
     power_spectrum,
 )
 from agcctl.data.synthetic import SyntheticAceParams, generate_ace
-from agcctl.errors import ConfigError
+from agcctl.errors import ConfigError, os_reason
 from agcctl.model.loop import Plant, PlantState
 from agcctl.sim.simulate import simulate
 from agcctl.timebase import SECONDS_PER_DAY, SECONDS_PER_HOUR, STEP_S
 
 __all__ = ["ACF_LAGS_S", "CalibrationResult", "ERA_STATISTICS", "FIGURES", "FITTED",
            "RealRecord", "Statistic", "SurrogateRecord", "WARM_UP_S", "WITHIN", "calibrate",
-           "era_statistics", "format_report", "objective", "real_record", "rega_statistics",
-           "regd_statistics", "relative_error", "save_figures", "surrogate_record",
-           "update_params_toml"]
+           "era_statistics", "format_report", "objective", "params_toml_text", "real_record",
+           "rega_statistics", "regd_statistics", "relative_error", "save_figures",
+           "surrogate_record", "update_params_toml"]
 
 WARM_UP_S = 3600.0
 """Simulated time discarded before the statistics (the loop starts at rest)."""
@@ -434,13 +434,31 @@ def update_params_toml(path: str | Path, params: SyntheticAceParams) -> None:
     Every key of :class:`SyntheticAceParams` must already be in the file.
 
     Raises:
-        ConfigError: If a key is missing from the file.
+        ConfigError: If the file cannot be read or a key is missing from it
+            (:func:`params_toml_text`; call that before the work to fail early).
+
+    """
+    write_text_atomic(path, params_toml_text(path, params))
+
+
+def params_toml_text(path: str | Path, params: SyntheticAceParams) -> str:
+    """The text of the parameter file ``path`` with the values of ``params``, comments kept.
+
+    Raises:
+        ConfigError: If the file cannot be read as text or a key is missing from it.
 
     """
     path = Path(path)
     fields = {f.metadata["toml"]: f.name for f in dataclasses.fields(SyntheticAceParams)}
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = os_reason(exc) if isinstance(exc, OSError) else "not UTF-8 text"
+        raise ConfigError(f"{path}: cannot read the parameter file to update ({reason}); "
+                          "--write-params rewrites the values of an existing one, e.g. a "
+                          "copy of data/synthetic-2020.toml") from None
     section, seen, out = "", set(), []
-    for line in path.read_text(encoding="utf-8").splitlines():
+    for line in text.splitlines():
         header = re.match(r"^\s*\[([^\]]+)\]", line)
         if header:
             section = header.group(1).strip()
@@ -458,4 +476,4 @@ def update_params_toml(path: str | Path, params: SyntheticAceParams) -> None:
     missing = set(fields) - seen
     if missing:
         raise ConfigError(f"{path}: missing key(s) {', '.join(sorted(missing))}")
-    write_text_atomic(path, "\n".join(out) + "\n")
+    return "\n".join(out) + "\n"

@@ -206,6 +206,9 @@ def _read_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: invalid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:  # a binary file: tomllib decodes it as UTF-8 text
+        raise ConfigError(f"{path}: not a TOML file (byte {exc.start} is not UTF-8 text)"
+                          ) from None
 
 
 def _known_keys() -> str:
