@@ -843,6 +843,24 @@ def _check_consistency(config: Config, source: str) -> None:
         )
 
 
+_SHADOWS_SAID: set[str] = set()
+
+
+def _say_shadowed(name: str, path: Path) -> None:
+    """Say once per process that a file of this folder is read in place of a shipped size.
+
+    Only for a bare name (``size-200mw-15min``, no folder): ``./size-200mw-15min`` says
+    the file is meant.
+    """
+    shipped = next((c for c in (CONFIG_DIR / name, CONFIG_DIR / f"{name}.toml")
+                    if "/" not in name and c.is_file()), None)
+    if shipped is None or shipped.resolve() == path.resolve() or name in _SHADOWS_SAID:
+        return
+    _SHADOWS_SAID.add(name)
+    print(f"agcctl: warning: {name}: reading the file {name} of this folder, not the shipped "
+          f"size {shipped}; give ./{name} to mean the file, or rename it", file=sys.stderr)
+
+
 def resolve_config_path(name_or_path: str | Path | None) -> Path:
     """Find a config file by path, or by name under ``configs/`` (``.toml`` optional).
 
@@ -851,7 +869,8 @@ def resolve_config_path(name_or_path: str | Path | None) -> Path:
             the default size.
 
     Returns:
-        Path of an existing config file.
+        Path of an existing config file. A file of this folder named like a shipped size
+        is read in its place, with one warning line.
 
     Raises:
         ConfigError: If no such file exists (a folder is not one).
@@ -863,6 +882,8 @@ def resolve_config_path(name_or_path: str | Path | None) -> Path:
     candidates = [path, CONFIG_DIR / path, CONFIG_DIR / f"{path}.toml"]
     for candidate in candidates:
         if candidate.is_file():
+            if candidate is path:
+                _say_shadowed(str(name_or_path), path)
             return candidate
     if path.is_dir():
         raise ConfigError(f"{name_or_path}: is a folder; expected a TOML config file or one of: "

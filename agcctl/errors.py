@@ -28,8 +28,8 @@ from collections.abc import Callable, Iterator
 
 __all__ = ["AgcctlError", "ConfigError", "DataError", "EXIT_INTERRUPTED", "EXIT_USAGE",
            "OptionError", "OutputError", "PluginError", "Terminated", "TrainingError",
-           "exit_now_if_interrupted", "os_error_line", "os_reason", "require_stdout",
-           "run_command"]
+           "exit_now_if_interrupted", "os_error_line", "os_reason", "printable",
+           "require_stdout", "run_command"]
 
 EXIT_USAGE = 2
 """Exit code of a command that ended on a user error."""
@@ -130,9 +130,19 @@ def _sigterm_raises() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+def printable(text: str) -> str:
+    r"""``text`` on one line with every control character escaped (``\x00``, ``\x1b``).
+
+    A message may quote bytes of a bad file; written raw, a NUL, an escape sequence or a
+    carriage return would garble the terminal or hide the rest of the line.
+    """
+    text = " ".join(text.splitlines())
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 def _say(line: str) -> None:
     with contextlib.suppress(OSError, ValueError):
-        print(f"agcctl: error: {line}", file=sys.stderr, flush=True)
+        print(f"agcctl: error: {printable(line)}", file=sys.stderr, flush=True)
 
 
 def run_command(func: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:

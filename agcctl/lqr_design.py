@@ -23,6 +23,7 @@ import numpy as np
 
 from agcctl.config import Config
 from agcctl.errors import ConfigError
+from agcctl.model.plant import lag_factor
 from agcctl.timebase import SECONDS_PER_HOUR
 
 __all__ = ["DESIGN_KEYS", "DESIGN_METHODS", "GAIN_DIGITS", "STATE_NAMES", "controller_gain",
@@ -152,16 +153,21 @@ def refuse_responses(cfg: Config, method: str) -> None:
     design cannot be mapped onto the law, and a design without the dynamic would be for
     another loop.
 
+    A time constant so short that its lag closes the whole gap within one tick
+    (:func:`~agcctl.model.plant.lag_factor` 1.0, e.g. 1e-300 s) is no dynamic: the loop
+    is the one without it, bit for bit.
+
     Raises:
-        ConfigError: Naming the key and its value.
+        ConfigError: Naming the key and its value (and not ``lqr.gain_source``: the
+            ``agcctl lqr`` table asks for every design, whatever the config uses).
 
     """
     for key, value in (("agc.ace_filter_time_constant_s", cfg.agc.ace_filter_time_constant_s),
                        ("bes.response_time_constant_s", cfg.bes.response_time_constant_s)):
-        if value:
-            raise ConfigError(f"{cfg.name}: {key} = {value!r}: lqr.gain_source = \"{method}\" "
-                              "needs it 0 (the law's features do not determine a loop with "
-                              "that response; use \"preset\", \"lqr\" or \"dlqr\")")
+        if lag_factor(cfg.simulation.dt_s, value) != 1.0:
+            raise ConfigError(f"{cfg.name}: {key} = {value!r}: the \"{method}\" design needs it "
+                              "0 (the law's features do not determine a loop with that "
+                              "response; use \"preset\", \"lqr\" or \"dlqr\")")
 
 
 def delayed(ad: np.ndarray, bd: np.ndarray, q: np.ndarray

@@ -9,6 +9,7 @@ command that takes a controller, and joins the performance table as columns of i
 from __future__ import annotations
 
 import json
+import shlex
 
 import law_support
 import numpy as np
@@ -258,7 +259,11 @@ def test_regress_keeps_the_columns_of_a_users_nightly(ace_file, gentle, tmp_path
     assert "no drift" in capsys.readouterr().out
     assert main(common) == 1  # the same run without the user's column is a drift
     text = capsys.readouterr().out
-    assert "pgain-gentle" in text and "agcctl regress --profile quick --update-baseline" in text
+    hint = shlex.split(text.split("regenerate the baseline with: ")[1].splitlines()[0])
+    assert "pgain-gentle" in text and hint == [  # every option of the run, so the same table
+        "agcctl", "regress", "--profile", "quick", "--sizes", SIZE, "--data", str(ace_file),
+        "--train-days", "1", "--soc-weights", "10,100", "--baseline", str(base),
+        "--update-baseline"]
     changed = tmp_path / "v2" / "gentle.toml"  # the same column, other gains
     changed.parent.mkdir()
     changed.write_text(gentle.read_text().replace("kp = 0.25", "kp = 0.3"))

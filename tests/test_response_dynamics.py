@@ -64,9 +64,9 @@ def test_the_controllers_see_the_filtered_ace_the_metrics_the_raw_one():
 
 @pytest.mark.parametrize("method", ["sampled", "loop"])
 def test_the_2s_lqr_designs_refuse_a_response_they_do_not_model(method):
-    with pytest.raises(ConfigError, match=r"^default: bes.response_time_constant_s = 3.0: lqr"):
+    with pytest.raises(ConfigError, match=r"^default: bes.response_time_constant_s = 3.0: the"):
         design_gain(with_dynamics(Config(), 0.0, 3.0), method)
-    with pytest.raises(ConfigError, match=rf'gain_source = "{method}" needs it 0'):
+    with pytest.raises(ConfigError, match=rf'the "{method}" design needs it 0'):
         design_gain(with_dynamics(Config(), 10.0, 0.0), method)
     design_gain(with_dynamics(Config(), 10.0, 3.0), "dlqr")  # the paper's model: no tick
 

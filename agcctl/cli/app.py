@@ -13,8 +13,6 @@ from importlib.metadata import entry_points
 from pathlib import Path
 from typing import NoReturn
 
-import numpy as np
-
 from agcctl import __version__, _startup
 from agcctl.atomic import atomic_path, check_outputs, output_set, write_text_atomic
 from agcctl.cli import analyze as cli_analyze
@@ -33,7 +31,14 @@ from agcctl.cli.options import (
 from agcctl.config import LAW_SECTIONS, describe_fields, load_config
 from agcctl.controllers.registry import LAWS
 from agcctl.data.ace import load_ace
-from agcctl.errors import EXIT_USAGE, exit_now_if_interrupted, require_stdout, run_command
+from agcctl.errors import (
+    EXIT_USAGE,
+    ConfigError,
+    exit_now_if_interrupted,
+    printable,
+    require_stdout,
+    run_command,
+)
 from agcctl.json_text import json_text
 from agcctl.lqr_design import STATE_NAMES, controller_gain, design_gain
 from agcctl.metrics import NULL_REASONS, config_metrics
@@ -72,7 +77,7 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> NoReturn:
         """Print ``agcctl: error: MESSAGE (see PROG --help)`` and exit with code 2."""
-        self.exit(EXIT_USAGE, f"agcctl: error: {message} (see {self.prog} --help)\n")
+        self.exit(EXIT_USAGE, f"agcctl: error: {printable(message)} (see {self.prog} --help)\n")
 
 
 def _laws_line() -> str:
@@ -179,17 +184,23 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_lqr(args: argparse.Namespace) -> int:
     """Run ``agcctl lqr``."""
     cfg = load_config(args.config)
-    rows = {"preset (paper)": np.asarray(cfg.lqr.preset_gain, dtype=float),
-            "control.lqr": design_gain(cfg, "lqr"),
-            "control.dlqr (ZOH)": design_gain(cfg, "dlqr"),
-            "sampled (ZOH+delay)": design_gain(cfg, "sampled"),
-            "loop (2-s loop)": design_gain(cfg, "loop")}
+    in_use = controller_gain(cfg)  # the config's own gain: its failure ends the command
+
+    def row(method: str) -> str:  # a design the config does not use: said where it has none
+        try:
+            return "  ".join(f"{v:10.4f}" for v in design_gain(cfg, method))
+        except ConfigError as exc:
+            return "none: " + str(exc).removeprefix(f"{cfg.name}: ")
+
+    rows = {"preset (paper)": "  ".join(f"{float(v):10.4f}" for v in cfg.lqr.preset_gain),
+            "control.lqr": row("lqr"), "control.dlqr (ZOH)": row("dlqr"),
+            "sampled (ZOH+delay)": row("sampled"), "loop (2-s loop)": row("loop")}
     print(f"{cfg.name}: RegD = -K x, x = [{', '.join(STATE_NAMES)}, regd_prev] "
           "(regd_prev: the last RegD, for the designs with the one-tick delay)")
-    for label, k in rows.items():
-        print(f"  {label:20s} " + "  ".join(f"{v:10.4f}" for v in k))
+    for label, text in rows.items():
+        print(f"  {label:20s} {text}")
     print(f"in use (lqr.gain_source = {cfg.lqr.gain_source}): "
-          + "  ".join(f"{v:.4f}" for v in controller_gain(cfg)))
+          + "  ".join(f"{v:.4f}" for v in in_use))
     return 0
 
 

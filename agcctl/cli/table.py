@@ -12,6 +12,7 @@ import dataclasses
 import glob
 import json
 import math
+import shlex
 import sys
 import tempfile
 import time
@@ -32,7 +33,16 @@ from agcctl.cli.options import (
     designed_text,
     law_name,
 )
-from agcctl.config import DAYS, DAYS_MAX, SIZE_NAMES, Config, Range, load_config, option_type
+from agcctl.config import (
+    DAYS,
+    DAYS_MAX,
+    SIZE_NAMES,
+    Config,
+    Range,
+    load_config,
+    option_type,
+    resolve_config_path,
+)
 from agcctl.data.ace import SplitData, load_real_splits, load_training
 from agcctl.errors import ConfigError
 from agcctl.fsoc_file import check_table_path, save_table
@@ -420,6 +430,11 @@ def _configs(args: argparse.Namespace) -> tuple[list[Config], str, str]:
     names = (SIZE_NAMES if sizes is None
              else comma_list(sizes, "--sizes", "comma-separated config names"))
     data = args.data if not getattr(args, "real_data", False) else "real"
+    files = [resolve_config_path(name).resolve() for name in names]
+    for i, file in enumerate(files):
+        if file in files[:i]:
+            raise ConfigError(f"--sizes {sizes!r}: {names[i]} is the size "
+                              f"{names[files.index(file)]} again; expected each size once")
     runs = [command_line_era(load_config(name), args.era, data) for name in names]
     return [cfg for cfg, _, _ in runs], runs[0][1].name, runs[0][2]
 
@@ -489,6 +504,10 @@ def cmd_table(args: argparse.Namespace) -> int:
     profile = PROFILES[args.profile]
     configs, era, era_said = _configs(args)
     grid = parse_weights(args.soc_weights) if args.soc_weights is not None else None
+    if grid is not None and args.no_tune and args.no_designed:
+        raise ConfigError(f"--soc-weights {args.soc_weights}: no w_e grid is searched under "
+                          "--no-tune --no-designed (every size runs at training.soc_weight); "
+                          "leave one of them out")
     trace_cfg = configs[0] if args.trace_size is None else load_config(args.trace_size)
     if trace_cfg.name not in [c.name for c in configs]:
         raise ConfigError(f"--trace-size {args.trace_size}: not one of the table's sizes")
@@ -602,8 +621,18 @@ def cmd_regress(args: argparse.Namespace) -> int:
           f"(rtol {args.rtol:g}):")
     for drift in drifts:
         print(f"  {drift}")
-    columns = "".join(f" --controller {name}" + ("" if config is None else f"={config}")
-                      for name, config in args.controllers)
-    print("if the change is intended, regenerate the baseline with: agcctl regress "
-          f"--profile {profile.name}{columns} --update-baseline")
+    print(f"if the change is intended, regenerate the baseline with: {_regress_again(args)}")
     return EXIT_DRIFT
+
+
+def _regress_again(args: argparse.Namespace) -> str:
+    """The ``agcctl regress`` line that rewrites this run's baseline: every option it had."""
+    words = ["agcctl", "regress", "--profile", args.profile]
+    for option, value in (("--sizes", args.sizes), ("--era", args.era), ("--data", args.data),
+                          ("--train-days", args.train_days),
+                          ("--soc-weights", args.soc_weights), ("--baseline", args.baseline)):
+        if value is not None:
+            words += [option, f"{value:g}" if isinstance(value, float) else str(value)]
+    for name, config in args.controllers:
+        words += ["--controller", name if config is None else f"{name}={config}"]
+    return shlex.join([*words, "--update-baseline"])
