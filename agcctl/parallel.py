@@ -293,8 +293,9 @@ def _handshake_within(address: str, timeout_s: float) -> None:
         comm = await asyncio.wait_for(connect(address, timeout=timeout_s), timeout_s)
         await comm.close()
 
+    pool = ThreadPoolExecutor(1)  # a loop of its own: the caller may run one (a notebook)
     try:
-        asyncio.run(handshake())
+        pool.submit(asyncio.run, handshake()).result()
     except TimeoutError:
         raise AgcctlError(f"--scheduler {address}: no Dask scheduler there (it accepted the "
                           f"connection but did not answer within {timeout_s:g} s)") from None
@@ -302,6 +303,8 @@ def _handshake_within(address: str, timeout_s: float) -> None:
         raise AgcctlError(f"--scheduler {address}: no Dask scheduler there (waited up to "
                           f"{timeout_s:g} s; {type(exc).__name__}: "
                           f"{' '.join(str(exc).split())})") from None
+    finally:  # Ctrl-C included: the handshake ends by its own deadline
+        pool.shutdown(wait=False)
 
 
 def check_scheduler_address(address: str) -> None:

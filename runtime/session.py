@@ -310,7 +310,8 @@ def run_replay(cfg: Config, controller_name: str, w: np.ndarray, source: str, ou
     Returns:
         The session summary (also written to ``summary.json`` when the session ran ticks),
         with None for a number that was not measured (:data:`SUMMARY_NULL_REASONS`);
-        ``interrupted`` is true when SIGINT or SIGTERM ended it early.
+        ``interrupted`` is true when SIGINT or SIGTERM ended it early, and then ``signal``
+        names which (``SIGINT``, ``SIGTERM``).
 
     Raises:
         AgcctlError: On a bad message set, an output folder owned by another run, a

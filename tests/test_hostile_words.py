@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from agcctl.cli import main
-from agcctl.cli.table import _regress_again
+from agcctl.cli import table as cli_table
 from agcctl.config import Range, load_config
 from agcctl.errors import AgcctlError, run_command
 from agcctl.lqr_design import design_gain
@@ -56,7 +56,7 @@ def test_the_regress_hint_repeats_every_option_of_the_run():
     args = argparse.Namespace(profile="quick", sizes=f"{SIZE},size-300mw-15min", era="2016",
                               data="my data.csv", train_days=1.0, soc_weights="10,100",
                               baseline=Path("b.json"), controllers=[("pgain", "gentle.toml")])
-    assert shlex.split(_regress_again(args)) == [
+    assert shlex.split(cli_table._regress_again(args)) == [
         "agcctl", "regress", "--profile", "quick", "--sizes", f"{SIZE},size-300mw-15min",
         "--era", "2016", "--data", "my data.csv", "--train-days", "1", "--soc-weights",
         "10,100", "--baseline", "b.json", "--controller", "pgain=gentle.toml",
