@@ -447,8 +447,9 @@ def _process_map(fn: Callable[..., Any], shared: Sequence[Any], chunks: Sequence
                     for index in itertools.islice(waiting, 1):
                         start(index)
         return results
-    finally:  # after an error or Ctrl-C the running chunks stop
+    finally:  # after an error or Ctrl-C the running chunks stop: SIGKILL, so that a worker
+        # still starting (its SIGTERM handled by the main module it imports) says nothing
         for reader, (_, process) in running.items():
-            process.terminate()
+            process.kill()
             process.join()
             reader.close()
