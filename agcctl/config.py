@@ -27,9 +27,10 @@ from agcctl.timebase import STEP_S, check_day_ticks
 __all__ = ["AgcConfig", "BesConfig", "CONFIG_DIR", "COUNT_MAX", "CanConfig", "Config",
            "DAYS", "DAYS_MAX", "DEFAULT_SIZE", "EFFICIENCY_RANGE",
            "EmulatorConfig", "FRACTION_RANGE", "GAIN", "GAIN_MAX", "GAIN_SOURCES",
-           "GeneratorConfig", "INITIAL_SOC_MODES", "LAW_SECTIONS", "LQR_WEIGHT", "LookupConfig",
-           "LqrConfig", "MpcConfig", "POWER", "POWER_MAX_MW", "PRESET_GAIN_ENTRY", "PjmConfig",
-           "RENAMED_KEYS", "REQUIRED_KEYS", "Range", "RuntimeConfig", "SECTIONS", "SIZE_NAMES",
+           "GeneratorConfig", "INITIAL_SOC_MODES", "LAW_SECTIONS", "LQR_WEIGHT",
+           "LookupConfig", "LqrConfig", "MpcConfig", "POWER", "POWER_MAX_MW",
+           "PRESET_GAIN_ENTRY", "PjmConfig", "RENAMED_KEYS", "REQUIRED_KEYS", "Range",
+           "RuntimeConfig", "SECTIONS", "SIZE_NAMES",
            "SOC_WEIGHT", "SOC_WEIGHT_MAX", "SOC_WEIGHT_SOURCES", "SOLVER_PASSES", "SPEED",
            "SPLITS", "STEP_MAX", "STRIDE", "SimulationConfig", "TICK", "TICKS", "TICKS_MAX",
            "TIMEOUT", "TIME_CONSTANT", "TrainingConfig", "check_value", "config_field",
@@ -101,6 +102,7 @@ class Range:
         if self.text:
             return self.text
         kind = "integer" if self.integer else "number"
+        article = "an" if self.integer else "a"
         low = _show_number(self.low, self.integer)
         high = _show_number(self.high, self.integer)
         if self.high >= 1000 and self.low >= 0:
@@ -108,10 +110,9 @@ class Range:
                 return f"a positive {kind} up to {high}"
             if self.low == 1 and self.integer:
                 return f"a positive integer up to {high}"
-            article = "an" if self.integer else "a"
             return f"{article} {kind} >= {low} up to {high}" if not self.low_open else (
                 f"{article} {kind} > {low} up to {high}")
-        return f"a {kind} in {'(' if self.low_open else '['}{low}, {high}]"
+        return f"{article} {kind} in {'(' if self.low_open else '['}{low}, {high}]"
 
     def check(self, value: Any) -> bool:
         """Alias of :meth:`contains`, the ``check`` of a config field."""
@@ -878,6 +879,24 @@ def _check_mpc(mpc: MpcConfig, dt_s: float, source: str) -> None:
         )
 
 
+_SHADOWS_SAID: set[str] = set()
+
+
+def _say_shadowed(name: str, path: Path) -> None:
+    """Say once per process that a file of this folder is read in place of a shipped size.
+
+    Only for a bare name (``size-200mw-15min``, no folder): ``./size-200mw-15min`` says
+    the file is meant.
+    """
+    shipped = next((c for c in (CONFIG_DIR / name, CONFIG_DIR / f"{name}.toml")
+                    if "/" not in name and c.is_file()), None)
+    if shipped is None or shipped.resolve() == path.resolve() or name in _SHADOWS_SAID:
+        return
+    _SHADOWS_SAID.add(name)
+    print(f"agcctl: warning: {name}: reading the file {name} of this folder, not the shipped "
+          f"size {shipped}; give ./{name} to mean the file, or rename it", file=sys.stderr)
+
+
 def resolve_config_path(name_or_path: str | Path | None) -> Path:
     """Find a config file by path, or by name under ``configs/`` (``.toml`` optional).
 
@@ -886,7 +905,8 @@ def resolve_config_path(name_or_path: str | Path | None) -> Path:
             the default size.
 
     Returns:
-        Path of an existing config file.
+        Path of an existing config file. A file of this folder named like a shipped size
+        is read in its place, with one warning line.
 
     Raises:
         ConfigError: If no such file exists (a folder is not one).
@@ -898,6 +918,8 @@ def resolve_config_path(name_or_path: str | Path | None) -> Path:
     candidates = [path, CONFIG_DIR / path, CONFIG_DIR / f"{path}.toml"]
     for candidate in candidates:
         if candidate.is_file():
+            if candidate is path:
+                _say_shadowed(str(name_or_path), path)
             return candidate
     if path.is_dir():
         raise ConfigError(f"{name_or_path}: is a folder; expected a TOML config file or one of: "

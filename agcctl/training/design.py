@@ -572,7 +572,7 @@ def _toml_value(value: Any) -> str:
     if isinstance(value, (int, float)):
         return repr(value)
     if isinstance(value, str):
-        return json.dumps(value, ensure_ascii=False)  # JSON's escapes are TOML's
+        return json.dumps(value, ensure_ascii=False, allow_nan=False)  # JSON escapes = TOML
     return "[" + ", ".join(_toml_value(v) for v in value) + "]"
 
 
