@@ -13,7 +13,10 @@ from agcctl.cli import table as cli_table
 from agcctl.config import load_config
 from agcctl.controllers.lookup import load_table
 from agcctl.fsoc_file import read_table_file
+from agcctl.lqr_design import controller_gain
 from agcctl.perftable.regress import BASELINE_DIR, load_baseline
+from agcctl.perftable.run import designed_configs
+from agcctl.training.gains import GainTuning
 
 SIZES = "size-200mw-15min,size-400mw-15min"
 
@@ -57,6 +60,8 @@ def test_table_writes_reports_figures_and_reuses_the_cache(ace_file, tmp_path, c
         assert chosen["stable"] and chosen["fast_radius"] <= 0.9 < max(
             p["fast_radius"] for p in designed["points"])  # K^D_p = 1 is refused
         assert designed["trainings"] == sum(p["trained"] for p in designed["points"])
+        lqr = designed_configs(load_config(row["size"]), GainTuning.from_dict(designed))[0]
+        assert row["lqr_designed_gain"] == controller_gain(lqr).tolist()
         assert row["soc_weight"] in (10.0, 100.0)
         assert row["tuning"]["chosen"] == row["soc_weight"]
         ace = row["metrics"]
@@ -107,13 +112,32 @@ def test_regress_passes_on_its_own_baseline_and_reports_drift(ace_file, tmp_path
     document = json.loads(baseline.read_text())
     document["rows"][0]["metrics"]["lqr"]["ace2_mean"] *= 1 + 1e-5
     document["rows"][1]["f_soc"][7] += 1.0
+    # what the design for the 2-s loop chose is compared too, with the same tolerance
+    document["rows"][0]["designed"]["kp"] *= 1 + 1e-5
+    document["rows"][0]["designed"]["ki_per_min"] *= 1 + 1e-5
+    document["rows"][0]["designed"]["soc_weight"] *= 1 + 1e-5
+    document["rows"][1]["designed_f_soc"][3] += 1.0
+    document["rows"][1]["lqr_designed_gain"][0] *= 1 + 1e-5
     baseline.write_text(json.dumps(document))
     assert main(["regress", *args]) == 1
     printed = capsys.readouterr().out
-    assert "2 difference(s)" in printed
+    assert "7 difference(s)" in printed
     assert "rows[size-200mw-15min].metrics.lqr.ace2_mean" in printed
     assert "rows[size-400mw-15min].f_soc[7]" in printed and "1 of 500 entries" in printed
-    assert main(["regress", *args, "--rtol", "1e-4"]) == 1  # the f_soc change stays
+    for key in ("kp", "ki_per_min", "soc_weight"):
+        assert f"rows[size-200mw-15min].designed.{key}: " in printed
+    assert "rows[size-400mw-15min].designed_f_soc[3]" in printed
+    assert "rows[size-400mw-15min].lqr_designed_gain[0]" in printed
+    assert main(["regress", *args, "--rtol", "1e-4"]) == 1  # the f_soc changes stay
+    printed = capsys.readouterr().out
+    assert "2 difference(s)" in printed and "designed_f_soc[3]" in printed
+    for row in document["rows"]:  # a baseline from before the designed entries drifts
+        for key in ("designed", "designed_f_soc", "lqr_designed_gain"):
+            del row[key]
+    baseline.write_text(json.dumps(document))
+    assert main(["regress", *args, "--rtol", "1e-4"]) == 1
+    printed = capsys.readouterr().out
+    assert "rows[size-200mw-15min].designed: baseline 'missing' -> now 'present'" in printed
 
 
 def test_train_writes_a_table_file(ace_file, tmp_path, capsys):

@@ -1,7 +1,9 @@
 """Comparison of a table run with a committed baseline (docs/regression.md).
 
 The baseline holds, per size, the chosen w_e, the tuning grid's indices, every test metric
-of every column and the f_SoC table, and the fingerprints of the data they came from.
+of every column, the f_SoC table, what the design for the 2-s loop chose (K^D_p, K^D_I, w_e
+with its search, the table trained at those gains and the designed LQR gain), and the
+fingerprints of the data they came from.
 Numbers must agree within a relative tolerance, everything else exactly.
 """
 
@@ -40,10 +42,12 @@ ROW_KEYS = ("size", "label", "soc_weight", "window_ticks", "metrics", "f_soc", "
             "tuning")
 """Row entries the baseline keeps (the paper's values and derived percentages are not)."""
 
-OPTIONAL_ROW_KEYS = ("columns",)
-"""Row entries the baseline keeps where the run has them: the added columns' laws and
-configs (``agcctl table|regress --controller``), so that a baseline with them drifts from a
-run without them."""
+OPTIONAL_ROW_KEYS = ("designed", "designed_f_soc", "lqr_designed_gain", "columns")
+"""Row entries the baseline keeps where the run has them, so that a baseline with them
+drifts from a run without them: what the design for the 2-s loop chose (the (K^D_p, K^D_I,
+w_e) search, the f_SoC table trained at its gains, the designed LQR gain;
+:func:`agcctl.perftable.report.table_rows`), which ``agcctl regress`` always runs, and the
+added columns' laws and configs (``agcctl table|regress --controller``)."""
 
 BASELINE_KEYS = {"profile": (str, "a string, the profile"),
                  "data": (dict, "an object, the data of each split"),

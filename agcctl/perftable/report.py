@@ -16,9 +16,10 @@ from typing import Any
 import numpy as np
 
 from agcctl.atomic import write_text_atomic
+from agcctl.lqr_design import controller_gain
 from agcctl.metrics import invalid_reason
 from agcctl.perftable.paper import paper_values
-from agcctl.perftable.run import BUILTIN_COLUMNS, TableRun
+from agcctl.perftable.run import BUILTIN_COLUMNS, SizeResult, TableRun, designed_configs
 from agcctl.training.train import code_version
 
 __all__ = ["BASELINES", "INDICES", "MPC_NOTE", "REGRET_HEADING", "columns", "format_text",
@@ -50,7 +51,11 @@ def _improvements(metrics: dict[str, dict[str, float]]) -> dict[str, dict[str, f
 
 
 def table_rows(run: TableRun) -> list[dict[str, Any]]:
-    """One JSON-ready row per size: metrics, improvements, w_e, table summary, paper values."""
+    """One JSON-ready row per size: metrics, improvements, w_e, tables, paper values.
+
+    With the designed columns a row also holds what their design chose
+    (:func:`_designed_entries`).
+    """
     rows = []
     for size in run.sizes:
         cfg = size.cfg
@@ -67,13 +72,26 @@ def table_rows(run: TableRun) -> list[dict[str, Any]]:
             "f_soc": [float(v) for v in size.table.f_soc],
             "thin_bins": int(size.table.metadata.get("thin_bins", 0)),
             "tuning": None if size.tuning is None else size.tuning.to_dict(),
-            **({} if size.designed is None else {
-                "designed": size.designed.to_dict(),
-                "designed_f_soc": [float(v) for v in size.designed_table.f_soc]}),
+            **_designed_entries(size),
             **({"columns": {c.column: c.describe(cfg) for c in run.controllers}}
                if run.controllers else {}),
         })
     return rows
+
+
+def _designed_entries(size: SizeResult) -> dict[str, Any]:
+    """What the design for the 2-s loop chose for a size (empty without the designed columns).
+
+    ``designed``: the (K^D_p, K^D_I, w_e) search with its choice; ``designed_f_soc``: the
+    table trained at those gains; ``lqr_designed_gain``: the gain of the ``lqr_designed``
+    column, the LQR designed on the 2-s loop.
+    """
+    if size.designed is None or size.designed_table is None:
+        return {}
+    lqr, _ = designed_configs(size.cfg, size.designed)
+    return {"designed": size.designed.to_dict(),
+            "designed_f_soc": [float(v) for v in size.designed_table.f_soc],
+            "lqr_designed_gain": [float(v) for v in controller_gain(lqr)]}
 
 
 def columns(rows: list[dict[str, Any]]) -> list[str]:
