@@ -35,8 +35,8 @@ __all__ = ["AgcConfig", "BesConfig", "CONFIG_DIR", "COUNT_MAX", "CanConfig", "Co
            "SPLITS", "STEP_MAX", "STRIDE", "SimulationConfig", "TICK", "TICKS", "TICKS_MAX",
            "TIMEOUT", "TIME_CONSTANT", "TrainingConfig", "check_value", "config_field",
            "config_from_dict", "config_to_dict", "declare_law_section", "describe_fields",
-           "field_range", "field_value", "load_config", "option_type", "resolve_config_path",
-           "say_deprecated"]
+           "field_range", "field_value", "load_config", "option_type", "read_toml",
+           "resolve_config_path", "say_deprecated"]
 
 CONFIG_DIR = configs_dir()
 """The shipped ``configs/`` folder (:mod:`agcctl.resources`)."""
@@ -944,13 +944,22 @@ def load_config(name_or_path: str | Path | None = None) -> Config:
 
     """
     path = resolve_config_path(name_or_path)
+    return config_from_dict(read_toml(path), source=str(path), name=path.stem)
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """The TOML document of a file.
+
+    Raises:
+        ConfigError: ``PATH: not valid TOML: …`` or ``PATH: cannot read: …``.
+
+    """
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: cannot read: {exc}") from None
-    return config_from_dict(data, source=str(path), name=path.stem)
 
 
 def config_to_dict(config: Config) -> dict[str, dict[str, Any]]:

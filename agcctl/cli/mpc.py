@@ -35,7 +35,7 @@ FORECASTS = ("hindsight", "persistence", "ar")
 def add_commands(sub: argparse._SubParsersAction) -> None:
     """Add the ``mpc`` command."""
     mpc = sub.add_parser(
-        "mpc", help="replay the hindsight MPC reference (knows the future ACE)",
+        "mpc", help="replay the MPC reference (knows the future ACE) or a causal MPC",
         description="Replay the receding-horizon hindsight MPC on the true plant; write the "
         "tick series (parquet) and metrics with solver counters and the regret of the "
         "causal controllers (JSON). See docs/mpc.md.",

@@ -48,7 +48,6 @@ import dataclasses
 import itertools
 import json
 import math
-import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,7 +55,15 @@ from typing import Any
 
 import numpy as np
 
-from agcctl.config import SECTIONS, SOC_WEIGHT, STRIDE, Config, Range, config_to_dict
+from agcctl.config import (
+    SECTIONS,
+    SOC_WEIGHT,
+    STRIDE,
+    Config,
+    Range,
+    config_to_dict,
+    read_toml,
+)
 from agcctl.errors import ConfigError, TrainingError
 from agcctl.parallel import Executor, LocalExecutor
 from agcctl.training.tuning import check_grid, knee_distance, loop_indices, pareto_mask
@@ -412,13 +419,7 @@ def load_space(path: str | Path, cfg: Config, law: str) -> SearchSpace:
 
     """
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read: {exc}") from None
-    return space_from_dict(data, cfg, law, str(path))
+    return space_from_dict(read_toml(path), cfg, law, str(path))
 
 
 # ---------------------------------------------------------------------- the search
