@@ -206,16 +206,28 @@ def test_config_values_on_the_real_command_line(tmp_path, command, section, key,
     assert snapshot(tmp_path) == before
 
 
-@pytest.mark.parametrize("lqr, method", [
-    ({"design_ki_per_s": 0.0}, "control.lqr"),  # singular Riccati: the integrator is lost
+@pytest.mark.parametrize("lqr, method, source", [
+    ({"design_ki_per_s": 0.0}, "control.lqr", "lqr"),  # singular Riccati: integrator lost
     ({"design_ki_per_s": 1e6, "design_rega_time_constant_s": 1e-3, "inertia_s": 1e-3},
-     "control.dlqr"),  # the ZOH of the design model overflows
+     "control.dlqr", "dlqr"),  # the ZOH of the design model overflows
 ])
-def test_lqr_design_without_a_finite_solution_is_one_line(tmp_path, lqr, method):
-    cfg = tmp_path / "lqr.toml"
-    cfg.write_text("[bes]\npower_mw = 200.0\nduration_min = 15.0\n[lqr]\n"
-                   + "".join(f"{k} = {v!r}\n" for k, v in lqr.items()))
-    done = run_cli("lqr", "--config", str(cfg), cwd=tmp_path)
+def test_lqr_design_without_a_finite_solution_is_one_line(tmp_path, lqr, method, source):
+    body = ("[bes]\npower_mw = 200.0\nduration_min = 15.0\n[lqr]\n"
+            + "".join(f"{k} = {v!r}\n" for k, v in lqr.items()))
+    # the preset in use: the design is shown as none, with why, and the command goes on
+    shown = tmp_path / "shown.toml"
+    shown.write_text(body)
+    done = run_cli("lqr", "--config", str(shown), cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    row = next(line for line in done.stdout.splitlines()
+               if line.strip().startswith(method) and "none:" in line)
+    for word in ("no finite solution", "lqr.design_ki_per_s", "lqr.q_soc", "bes.duration_min",
+                 "gain_source"):
+        assert word in row, row
+    # the design in use: one line, exit 2
+    used = tmp_path / "used.toml"
+    used.write_text(body + f'gain_source = "{source}"\n')
+    done = run_cli("lqr", "--config", str(used), cwd=tmp_path)
     assert done.returncode == 2, done.stderr
     line = assert_one_line(done.stderr, method, "no finite solution", "lqr.design_ki_per_s",
                            "lqr.q_soc", "bes.duration_min")

@@ -162,7 +162,10 @@ def test_both_processes_survive_the_junk_and_count_it_exactly(heard):
     folder, w, result = heard
     assert "ready" in result["emulator_ready"], result
     assert result["replay_rc"] == 0 and result["replay_stderr"] == "", result
-    assert result["emulator_rc"] == 0 and result["emulator_stderr"] == "", result
+    # stopped by SIGTERM after the replay: 143 and the one interrupted line, nothing else
+    assert result["emulator_rc"] == 143, result
+    assert result["emulator_stderr"].startswith("agcctl: error: interrupted (SIGTERM)"), result
+    assert result["emulator_stderr"].count("\n") == 1, result
     sent = result["sent"]
     assert sent["junk"] > 10 and result["unpackable"] == sent["junk"]  # the outsider too
     emulator = json.loads((folder / "emulator.json").read_text())
