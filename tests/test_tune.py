@@ -19,13 +19,13 @@ import numpy as np
 import pandas as pd
 import pytest
 from conftest import synthetic_w
+from law_support import registered
 
 from agcctl.cli import main
 from agcctl.config import GAIN, config_field, load_config
 from agcctl.controllers import build_controller
 from agcctl.controllers.base import AgcController
 from agcctl.controllers.lookup import with_lookup_gains
-from agcctl.controllers.registry import register_law, unregister_law
 from agcctl.errors import ConfigError, TrainingError
 from agcctl.model.plant import clip
 from agcctl.training.design import (
@@ -312,9 +312,7 @@ class SocTermController(AgcController):
 
 @pytest.fixture
 def socterm():
-    register_law(SocTermController)
-    yield
-    unregister_law("socterm")
+    yield from registered(SocTermController)
 
 
 SOCTERM_SPACE = """
