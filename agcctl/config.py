@@ -530,6 +530,14 @@ class MpcConfig:
         1.0, "d", "days of the test split (from its start) that the MPC column of "
         "`agcctl table --with-mpc` replays", DAYS,
     )
+    table_replan_ticks: int = config_field(
+        3, "ticks", "replan interval m of the table's MPC column; its error bar against the "
+        "every-tick re-solve is measured on two pieces of error_days each", STRIDE,
+    )
+    error_days: float = config_field(
+        1.0, "d", "length of each of the two test pieces (the first, and the one of largest "
+        "mean ACE²) on which the MPC column measures its error bar (at most its span)", DAYS,
+    )
 
 
 def _non_empty(value: str) -> bool:
@@ -862,11 +870,13 @@ def _check_consistency(config: Config, source: str) -> None:
 def _check_mpc(mpc: MpcConfig, dt_s: float, source: str) -> None:
     """Refuse ``[mpc]`` settings under which no solve can succeed (every move a fallback)."""
     check_day_ticks(f"{source}: mpc.table_days =", mpc.table_days, dt_s)
-    if mpc.replan_ticks > mpc.horizon_ticks:  # else the plan runs out: PJM's moves
-        raise ConfigError(
-            f"{source}: mpc.replan_ticks = {mpc.replan_ticks!r}: expected at most "
-            f"mpc.horizon_ticks = {mpc.horizon_ticks!r}"
-        )
+    check_day_ticks(f"{source}: mpc.error_days =", mpc.error_days, dt_s)
+    for key in ("replan_ticks", "table_replan_ticks"):
+        if getattr(mpc, key) > mpc.horizon_ticks:  # else the plan runs out: PJM's moves
+            raise ConfigError(
+                f"{source}: mpc.{key} = {getattr(mpc, key)!r}: expected at most "
+                f"mpc.horizon_ticks = {mpc.horizon_ticks!r}"
+            )
     if mpc.check_termination > mpc.max_iter:  # OSQP would never check: no solve converges
         raise ConfigError(
             f"{source}: mpc.check_termination = {mpc.check_termination!r}: expected at most "

@@ -74,7 +74,9 @@ def test_table_column_reports_means_ticks_counters_and_regrets(w):
     col = mpc_table_column(cfg, w, 60.0, n_ticks=TICKS - 10)
     assert col["ticks"] == TICKS - 10
     assert col["objective"] == pytest.approx(col["ace2_mean"] + 60.0 * col["e2_mean"])
-    assert col["solves"] >= TICKS - 10 and col.get("solve_failures", 0.0) == 0.0
+    # a plan every mpc.table_replan_ticks ticks (the first one may take several passes)
+    assert col["replan_ticks"] == cfg.mpc.table_replan_ticks == 3
+    assert col["replans"] == -(-(TICKS - 10) // 3) and col.get("solve_failures", 0.0) == 0.0
     assert all(isinstance(v, float) for v in col.values())
     # each causal controller on the same ticks from the same state, with the given table
     table = np.full(cfg.lookup.bins, 30.0)

@@ -16,11 +16,14 @@ from agcctl.errors import AgcctlError
 from agcctl.metrics import ace2_mean, e2_mean, fallback_validity
 from agcctl.model.loop import Plant, PlantState
 from agcctl.mpc.controller import MpcController, MpcStats
+from agcctl.mpc.error_bar import ErrorBar, error_pieces, with_replan
 from agcctl.mpc.forecast import Forecast, HindsightForecast
 from agcctl.sim.simulate import SimResult, simulate, simulate_reference
+from agcctl.timebase import check_day_ticks
 
-__all__ = ["BASELINES", "REGRET_UNDEFINED", "MpcRun", "reference_warning", "mpc_table_column",
-           "objective", "regret", "regrets", "replay_ticks", "rival_regrets", "simulate_mpc"]
+__all__ = ["BASELINES", "REGRET_UNDEFINED", "MpcRun", "column_error_bar", "reference_warning",
+           "mpc_table_column", "objective", "regret", "regrets", "replay_ticks", "rival_regrets",
+           "simulate_mpc"]
 
 BASELINES = tuple(LAWS)
 """The causal controllers an MPC run is compared with."""
@@ -209,12 +212,14 @@ def mpc_table_column(cfg: Config, w_test: np.ndarray, w_e: float, *,
     """The MPC column of the performance table for one storage size, with the regrets.
 
     Replays the MPC with w_e on ``w_test`` from the config's initial state for ``n_ticks``
-    ticks (reading N ticks further ahead), then runs the causal controllers (by default
-    PJM, LQR and the lookup controller with ``table``) on the same ticks from the same
-    state.
+    ticks (reading N ticks further ahead), replanning every ``mpc.table_replan_ticks``
+    ticks, then runs the causal controllers (by default PJM, LQR and the lookup controller
+    with ``table``) on the same ticks from the same state, and measures the column's error
+    bar against the every-tick re-solve (:func:`column_error_bar`).
 
-    Cost: one OSQP solve per tick (``replan_ticks`` = 1), a few ms each (``docs/mpc.md``
-    has the measured figures), so minutes per simulated day.
+    Cost: one OSQP solve per replan, a few ms each (``docs/mpc.md`` has the measured
+    figures), so minutes per simulated day; the error bar adds the every-tick re-solve of
+    two pieces (one piece is the column's own span when that is the piece length).
 
     Args:
         cfg: Configuration of the storage size.
@@ -227,9 +232,10 @@ def mpc_table_column(cfg: Config, w_test: np.ndarray, w_e: float, *,
             :func:`rival_regrets` (a table row's columns, designed ones included).
 
     Returns:
-        ``ace2_mean`` (MW²), ``e2_mean`` (MWh²), ``objective`` J (MW²), ``ticks``, the
-        controller's counters (``solves``, ``solve_failures``, ``time_limit``,
-        ``fallback_plan_moves``, ``fallback_pjm_moves``, ...),
+        ``ace2_mean`` (MW²), ``e2_mean`` (MWh²), ``objective`` J (MW²), ``ticks``,
+        :meth:`ErrorBar.metrics <agcctl.mpc.error_bar.ErrorBar.metrics>` (``replan_ticks``,
+        ``error_bar``, …), the controller's counters (``solves``, ``solve_failures``,
+        ``time_limit``, ``fallback_plan_moves``, ``fallback_pjm_moves``, ...),
         :func:`~agcctl.metrics.fallback_validity`'s ``fallback_share`` and ``valid``
         (1.0 or 0.0), and for each causal
         controller c ``objective_<c>`` and ``regret_<c>`` = (J_c − J_mpc) / J_mpc.
@@ -238,10 +244,13 @@ def mpc_table_column(cfg: Config, w_test: np.ndarray, w_e: float, *,
         AgcctlError: If ``w_test`` cannot cover ``n_ticks`` plus the horizon, or on the
             bad input :func:`simulate_mpc` rejects.
     """
-    run = simulate_mpc(cfg, w_test, n_ticks, soc_weight=w_e, progress=progress)
+    run = simulate_mpc(with_replan(cfg, cfg.mpc.table_replan_ticks), w_test, n_ticks,
+                       soc_weight=w_e, progress=progress)
     out = {"ace2_mean": ace2_mean(run.result["p_ace"]),
            "e2_mean": e2_mean(run.result["soc"], run.energy_mwh), "objective": run.objective,
            "ticks": float(len(run.result))}
+    out.update(column_error_bar(cfg, w_test, w_e, len(run.result), run.objective,
+                                progress=progress).metrics())
     out.update({k: float(v) for k, v in sorted(run.stats.counts.items())})
     out.update(fallback_validity(run.stats.counts, len(run.result)))
     compared = (rival_regrets(w_test, run, rivals) if rivals is not None
@@ -250,6 +259,44 @@ def mpc_table_column(cfg: Config, w_test: np.ndarray, w_e: float, *,
         out[f"objective_{name}"] = row["objective"]
         out[f"regret_{name}"] = row["regret"]
     return out
+
+
+def column_error_bar(cfg: Config, w_test: np.ndarray, soc_weight: float, column_ticks: int,
+                     column_objective: float, *, progress: bool = False) -> ErrorBar:
+    """Replay the pieces with the column's replan interval and with the every-tick re-solve.
+
+    Args:
+        cfg: Configuration of the size (``mpc.table_replan_ticks``, ``mpc.error_days``).
+        w_test: Uncorrected ACE of the test split (MW).
+        soc_weight: w_e of J.
+        column_ticks: Ticks the column replayed from the start of the split.
+        column_objective: The column's J; reused as the first piece's where the piece is
+            the column's span (same ticks, state and setting).
+        progress: Show a progress bar per replay on stderr.
+
+    Returns:
+        The error bar. With m = 1 the column is the every-tick re-solve: no piece is
+        replayed and the error bar is 0.
+
+    Raises:
+        ConfigError: If ``mpc.error_days`` is less than one tick.
+    """
+    m = cfg.mpc.table_replan_ticks
+    piece = min(column_ticks, check_day_ticks(f"{cfg.name}: mpc.error_days =",
+                                              cfg.mpc.error_days, cfg.simulation.dt_s))
+    if m == 1:
+        return ErrorBar(1, piece, (), (), ())
+    starts = tuple(error_pieces(w_test, piece, cfg.mpc.horizon_ticks))
+    span = piece + cfg.mpc.horizon_ticks
+
+    def piece_objective(start: int, replan: int) -> float:
+        if replan == m and start == 0 and piece == column_ticks:
+            return column_objective
+        return simulate_mpc(with_replan(cfg, replan), w_test[start:start + span], piece,
+                            soc_weight=soc_weight, progress=progress).objective
+
+    return ErrorBar(m, piece, starts, tuple(piece_objective(s, m) for s in starts),
+                    tuple(piece_objective(s, 1) for s in starts))
 
 
 def reference_warning(cfg: Config, objective_mw2: float, rivals: dict[str, float],
