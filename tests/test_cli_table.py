@@ -277,6 +277,42 @@ BAD_BASELINES = [
 ]
 
 
+def test_regress_with_mpc_compares_the_column_within_its_error_bar(ace_file, tmp_path, capsys):
+    baseline = tmp_path / "baseline.json"
+    args = ["--profile", "quick", "--data", str(ace_file), "--train-days", "1", "--sizes",
+            "size-200mw-15min", "--soc-weights", "10,100", "--no-progress", "--baseline",
+            str(baseline)]
+    mpc = ["--with-mpc", "--mpc-days", "0.002"]  # 86 ticks, and two pieces of 86 for the bar
+    assert main(["regress", *args, "--update-baseline"]) == 0
+    assert main(["regress", *args, *mpc]) == 2  # refused before the work
+    assert "rows[0].metrics.mpc is missing" in one_error_line(capsys)
+    assert main(["regress", *args, *mpc, "--update-baseline"]) == 0
+    assert main(["regress", *args, *mpc]) == 0
+    assert main(["regress", *args]) == 0  # the MPC column is --with-mpc's to check
+    assert capsys.readouterr().out.count("no drift") == 2
+    document = json.loads(baseline.read_text())
+    column = document["rows"][0]["metrics"]["mpc"]
+    bar = column["error_bar"]
+    assert 1e-9 < bar < 0.05 and column["replan_ticks"] == 3 and column["error_pieces"] == 2
+
+    def drifted(**changes):
+        edited = json.loads(json.dumps(document))
+        edited["rows"][0]["metrics"]["mpc"].update(changes)
+        baseline.write_text(json.dumps(edited))
+        code = main(["regress", *args, *mpc])
+        return code, capsys.readouterr().out
+
+    j, r = column["objective"], column["regret_pjm"]
+    assert drifted(objective=j * (1 + bar / 2), solves=1.0)[0] == 0  # within; not compared
+    assert drifted(regret_pjm=r + bar * (1 + abs(r)) / 2)[0] == 0
+    code, printed = drifted(objective=j * (1 + 3 * bar), regret_pjm=r + 3 * bar * (1 + abs(r)),
+                            ticks=column["ticks"] + 1)
+    assert code == 1 and "3 difference(s)" in printed
+    assert "metrics.mpc.objective" in printed and "metrics.mpc.ticks" in printed
+    assert "metrics.mpc.regret_pjm" in printed and "beyond the error bar" in printed
+    assert "--with-mpc --update-baseline" in printed
+
+
 @pytest.mark.parametrize("name, text, message", BAD_BASELINES, ids=[b[0] for b in BAD_BASELINES])
 def test_regress_reports_a_malformed_baseline_as_bad_input_not_drift(tmp_path, capsys,
                                                                     monkeypatch, name, text,
@@ -336,7 +372,11 @@ def test_table_with_mpc_adds_the_bound_and_the_regrets(ace_file, tmp_path, capsy
     assert "regret" in text and "the MPC reference" in text
     row = json.loads((out / "table.json").read_text())["rows"][0]
     mpc = row["metrics"]["mpc"]
-    assert mpc["ticks"] == 216 and mpc["solves"] >= 216
+    assert mpc["ticks"] == 216 and mpc["replans"] == 216 / 3 and mpc["replan_ticks"] == 3
+    # its error bar against the every-tick re-solve, on two pieces of its own length
+    assert mpc["error_ticks"] == 216 and mpc["error_pieces"] == 2
+    assert mpc["error_bar"] == max(abs(mpc["error_diff_0"]), abs(mpc["error_diff_1"])) > 0
+    assert f"±{100 * mpc['error_bar']:.3f}%" in text
     compared = ("proposed", "lqr", "pjm", "lqr_designed", "proposed_designed")
     assert {f"regret_{c}" for c in compared} <= set(mpc)  # every causal column of the row
     for column in compared:
@@ -350,6 +390,8 @@ def test_table_with_mpc_adds_the_bound_and_the_regrets(ace_file, tmp_path, capsy
     assert " | regret proposed | " in markdown and " | regret proposed_designed | " in markdown
     head = (out / "table.csv").read_text().splitlines()[0]
     assert "mpc regret_proposed" in head and "mpc regret_lqr_designed" in head
+    assert "mpc error_bar" in head and "mpc replan_ticks" in head
+    assert f"±{100 * mpc['error_bar']:.3f}%" in markdown
     assert "regret lqr_designed" in text
     assert (out / "regret.png").stat().st_size > 10_000
 

@@ -55,12 +55,13 @@ def test_a_lag_that_closes_within_a_tick_is_no_lag():
 def test_the_regress_hint_repeats_every_option_of_the_run():
     args = argparse.Namespace(profile="quick", sizes=f"{SIZE},size-300mw-15min", era="2016",
                               data="my data.csv", train_days=1.0, soc_weights="10,100",
-                              baseline=Path("b.json"), controllers=[("pgain", "gentle.toml")])
+                              baseline=Path("b.json"), controllers=[("pgain", "gentle.toml")],
+                              mpc_days=0.5, with_mpc=True)
     assert shlex.split(cli_table._regress_again(args)) == [
         "agcctl", "regress", "--profile", "quick", "--sizes", f"{SIZE},size-300mw-15min",
         "--era", "2016", "--data", "my data.csv", "--train-days", "1", "--soc-weights",
-        "10,100", "--baseline", "b.json", "--controller", "pgain=gentle.toml",
-        "--update-baseline"]
+        "10,100", "--baseline", "b.json", "--mpc-days", "0.5", "--controller",
+        "pgain=gentle.toml", "--with-mpc", "--update-baseline"]
 
 
 def test_control_bytes_of_a_file_are_escaped_in_the_error_line(capsys):

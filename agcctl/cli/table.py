@@ -59,8 +59,10 @@ from agcctl.perftable.regress import (
     DEFAULT_RTOL,
     baseline_document,
     baseline_path,
+    check_baseline_mpc,
     compare,
     load_baseline,
+    without_mpc,
 )
 from agcctl.perftable.report import format_text, run_document, to_json, write_reports
 from agcctl.perftable.run import ColumnFn, TableRun, default_cache_dir, run_table
@@ -216,12 +218,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
                     "test on 2016-03-06..07 and on the July 2020 days, one report folder "
                     "each (docs/real-data.md); needs the real PJM files (--pjm-dir)")
     add_pjm_dir(tb)
-    tb.add_argument("--with-mpc", action="store_true",
-                    help="add the MPC reference column and each controller's regret "
-                    "(J - J_mpc)/J_mpc on the MPC's ticks (docs/mpc.md; minutes per size)")
-    tb.add_argument("--mpc-days", type=option_type("--mpc-days", "mpc.table_days"), default=None,
-                    help="test days the MPC replays, from the start of the test split "
-                    "(default each size's mpc.table_days)")
+    _add_mpc(tb)
     tb.add_argument("--trace-size", default=None,
                     help="size of the ACE/SoC trace figure (default: the first size)")
     tb.add_argument("--trace-day", type=option_type("--trace-day", TRACE_DAY), default=0,
@@ -247,8 +244,20 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     rg.add_argument("--out", metavar="FILE", type=Path, default=None,
                     help="also write the recomputed document here (for inspection)")
     add_controller_columns(rg)
+    _add_mpc(rg)
     _add_execution(rg)
     rg.set_defaults(func=cmd_regress)
+
+
+def _add_mpc(parser: argparse.ArgumentParser) -> None:
+    """``--with-mpc`` and ``--mpc-days`` of ``table`` and ``regress``."""
+    parser.add_argument("--with-mpc", action="store_true",
+                        help="add the MPC reference column and each controller's regret "
+                        "(J - J_mpc)/J_mpc on the MPC's ticks, with its error bar "
+                        "(docs/mpc.md; minutes per size)")
+    parser.add_argument("--mpc-days", type=option_type("--mpc-days", "mpc.table_days"),
+                        default=None, help="test days the MPC replays, from the start of the "
+                        "test split (default each size's mpc.table_days)")
 
 
 def _add_profile(parser: argparse.ArgumentParser, default: str = "full") -> None:
@@ -602,11 +611,17 @@ def cmd_regress(args: argparse.Namespace) -> int:
         check_output(args.out, inputs=(path,))
     if args.update_baseline:
         check_output(path)
+    mpc, check_mpc = _mpc_columns(args, configs)
+    if baseline is not None and args.with_mpc:
+        check_baseline_mpc(baseline, path)
     started = time.perf_counter()
     grid = parse_weights(args.soc_weights) if args.soc_weights is not None else None
-    run = _table_run(args, profile, configs, None, True, grid,
-                     profile.split(args.data, args.train_days, era))
+    data = profile.split(args.data, args.train_days, era)
+    check_mpc(data)
+    run = _table_run(args, profile, configs, None, True, grid, data, mpc)
     current = baseline_document(run_document(run))
+    if baseline is not None and not args.with_mpc:  # the MPC column is --with-mpc's to check
+        baseline = without_mpc(baseline)
     seconds = time.perf_counter() - started
     if args.out is not None:
         write_text_atomic(args.out, to_json(current))
@@ -632,9 +647,12 @@ def _regress_again(args: argparse.Namespace) -> str:
     words = ["agcctl", "regress", "--profile", args.profile]
     for option, value in (("--sizes", args.sizes), ("--era", args.era), ("--data", args.data),
                           ("--train-days", args.train_days),
-                          ("--soc-weights", args.soc_weights), ("--baseline", args.baseline)):
+                          ("--soc-weights", args.soc_weights), ("--baseline", args.baseline),
+                          ("--mpc-days", args.mpc_days)):
         if value is not None:
             words += [option, f"{value:g}" if isinstance(value, float) else str(value)]
+    if args.with_mpc:
+        words.append("--with-mpc")
     for name, config in args.controllers:
         words += ["--controller", name if config is None else f"{name}={config}"]
     return shlex.join([*words, "--update-baseline"])

@@ -4,7 +4,8 @@ The baseline holds, per size, the chosen w_e, the tuning grid's indices, every t
 of every column, the f_SoC table, what the design for the 2-s loop chose (K^D_p, K^D_I, w_e
 with its search, the table trained at those gains and the designed LQR gain), and the
 fingerprints of the data they came from.
-Numbers must agree within a relative tolerance, everything else exactly.
+Numbers must agree within a relative tolerance, everything else exactly; the MPC column
+(``agcctl regress --with-mpc``) within its own measured error bar (:func:`compare_mpc`).
 """
 
 from __future__ import annotations
@@ -20,8 +21,9 @@ from agcctl.errors import AgcctlError
 from agcctl.resources import data_dir
 
 __all__ = ["ATOL", "BASELINE_DIR", "BASELINE_KEYS", "DEFAULT_RTOL", "Drift", "OPTIONAL_ROW_KEYS",
-           "ROW_KEYS", "SUMMARIZED_LIST", "baseline_document", "baseline_path", "compare",
-           "load_baseline"]
+           "MPC_EXACT", "MPC_SOLVER_COUNTERS", "ROW_KEYS", "SUMMARIZED_LIST", "baseline_document",
+           "baseline_path", "check_baseline_mpc", "compare", "compare_mpc", "load_baseline",
+           "without_mpc"]
 
 DEFAULT_RTOL = 1e-9
 """Default relative tolerance on every number.
@@ -53,6 +55,13 @@ BASELINE_KEYS = {"profile": (str, "a string, the profile"),
                  "data": (dict, "an object, the data of each split"),
                  "rows": (list, "a list, one row per size")}
 """Top-level keys of a baseline (:func:`baseline_document`), with their JSON type and meaning."""
+
+MPC_EXACT = ("ticks", "replan_ticks", "valid", "error_ticks", "error_pieces")
+"""Entries of the MPC column compared exactly (with the ``error_start_<i>`` of each piece)."""
+
+MPC_SOLVER_COUNTERS = ("replans", "solves", "update_rejected", "time_limit")
+"""Counters of the MPC column that say how the solver got there, not what it found: not
+compared (with the ``status:<status>`` counts). Failures, fallbacks and validity are."""
 
 SUMMARIZED_LIST = 10
 """Number lists longer than this are reported as one line (count, worst element)."""
@@ -196,6 +205,8 @@ def compare(baseline: Any, current: Any, rtol: float = DEFAULT_RTOL,
                 drifts.append(Drift(here, "missing", "present"))
             elif key == "rows":
                 drifts += _compare_rows(baseline[key], current[key], rtol, here)
+            elif key == "mpc" and where.endswith(".metrics"):
+                drifts += compare_mpc(baseline[key], current[key], rtol, here)
             else:
                 drifts += compare(baseline[key], current[key], rtol, here)
         return drifts
@@ -239,3 +250,65 @@ def _compare_number_list(baseline: list, current: list, rtol: float,
     return [Drift(f"{where}[{worst}]", baseline[worst], current[worst],
                   f"{len(bad)} of {len(baseline)} entries differ; worst relative change "
                   f"{_relative(float(baseline[worst]), float(current[worst])):.2e}")]
+
+
+def compare_mpc(baseline: Any, current: Any, rtol: float, where: str) -> list[Drift]:
+    """Differences of a row's MPC column, within the error bar the baseline states.
+
+    The column's J is the reference only to within its error bar (the measured difference
+    of its replan interval from the every-tick re-solve; a solver setting or version moves
+    it as much, docs/regression.md): J, ACE², e² and each causal controller's J agree within
+    that relative tolerance e (at least ``rtol``); a regret r = J_c/J_mpc − 1 within an
+    absolute e·(1 + |r|), the error bar's own figures within an absolute e. The entries of
+    :data:`MPC_EXACT` agree exactly; :data:`MPC_SOLVER_COUNTERS` are not compared; every
+    other entry (failures, fallbacks, the fallback share) as in :func:`compare`.
+    """
+    if not (isinstance(baseline, dict) and isinstance(current, dict)):
+        return compare(baseline, current, rtol, where)
+    bar = baseline.get("error_bar", 0.0)
+    bar = max(rtol, float(bar)) if _is_number(bar) else rtol
+    drifts = []
+    for key in list(baseline) + [k for k in current if k not in baseline]:
+        here = f"{where}.{key}"
+        if key in MPC_SOLVER_COUNTERS or key.startswith("status:"):
+            continue
+        if key not in current or key not in baseline:
+            drifts.append(Drift(here, "present" if key in baseline else "missing",
+                                "missing" if key in baseline else "present"))
+            continue
+        old, new = baseline[key], current[key]
+        if not (_is_number(old) and _is_number(new)):
+            drifts += compare(old, new, rtol, here)
+        elif key in MPC_EXACT or key.startswith("error_start_"):
+            drifts += [] if old == new else [Drift(here, old, new)]
+        elif key in ("objective", "ace2_mean", "e2_mean") or key.startswith("objective_"):
+            drifts += compare(old, new, bar, here)
+        elif key.startswith("regret_") or key == "error_bar" or key.startswith("error_diff_"):
+            allowed = bar * (1 + abs(old)) if key.startswith("regret_") else bar
+            if abs(new - old) > allowed:
+                drifts.append(Drift(here, old, new, f"change {new - old:+.2e} beyond the "
+                                    f"error bar's {allowed:.2e}"))
+        else:
+            drifts += compare(old, new, rtol, here)
+    return drifts
+
+
+def without_mpc(document: dict[str, Any]) -> dict[str, Any]:
+    """A baseline document less its rows' MPC columns (what a run without the MPC checks)."""
+    rows = [{**row, "metrics": {k: v for k, v in row["metrics"].items() if k != "mpc"}}
+            if isinstance(row.get("metrics"), dict) else row for row in document["rows"]]
+    return {**document, "rows": rows}
+
+
+def check_baseline_mpc(document: dict[str, Any], path: Path) -> None:
+    """Refuse, before the work, a baseline without the MPC column that ``--with-mpc`` checks.
+
+    Raises:
+        AgcctlError: Naming the file and the first row without one.
+    """
+    for i, row in enumerate(document["rows"]):
+        metrics = row.get("metrics")
+        if not (isinstance(metrics, dict) and isinstance(metrics.get("mpc"), dict)):
+            raise AgcctlError(f"{path}: baseline field rows[{i}].metrics.mpc is missing: the "
+                              "baseline has no MPC column to compare --with-mpc against "
+                              "(write one with agcctl regress --with-mpc --update-baseline)")

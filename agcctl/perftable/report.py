@@ -156,10 +156,12 @@ def _regret_line(cells: list[str], widths: list[int]) -> str:
 
 
 MPC_NOTE = ("mpc: the MPC reference (a receding-horizon MPC with a perfect forecast) runs on "
-            "the first ticks of the test split only (column ticks below); its ACE² and e² are "
-            "over those ticks. It is no proven bound: a causal controller can beat it where "
-            "its model leaves something out (the generator deadband) or on a span short "
-            "against its horizon.")
+            "the first ticks of the test split (column ticks below); its ACE² and e² are "
+            "over those ticks. It replans every mpc.table_replan_ticks ticks; ±x % is the "
+            "largest difference of its J from the every-tick re-solve measured on two pieces "
+            "of the test split (mpc.error_days each). It is no proven bound: a causal "
+            "controller can beat it where its model leaves something out (the generator "
+            "deadband) or on a span short against its horizon.")
 REGRET_HEADING = ("J = mean P_ace² + w_e·mean e² (10³ MW²) on the MPC's ticks, and regret "
                   "(J − J_mpc)/J_mpc, %")
 
@@ -209,10 +211,18 @@ def regret_cells(row: dict[str, Any], compared: list[str]) -> list[str]:
     def cell(key: str, text: Callable[[float], str]) -> str:
         return text(mpc[key]) if key in mpc else ""
 
-    return ([row["label"], f"{mpc['ticks']:,.0f}", f"{mpc['objective'] * 1e-3:.2f}"]
+    return ([row["label"], f"{mpc['ticks']:,.0f}", _mpc_objective(mpc)]
             + [cell(f"objective_{c}", lambda v: f"{v * 1e-3:.2f}") for c in compared]
             + [cell(f"regret_{c}", lambda v: f"{100 * v:+.1f}") for c in compared]
             + [f"{fallbacks:,.0f}" + (" INVALID" if not mpc.get("valid", 1.0) else "")])
+
+
+def _mpc_objective(mpc: dict[str, float]) -> str:
+    """J_mpc (10³ MW²) with its error bar, "J ±x %" (:mod:`agcctl.mpc.error_bar`)."""
+    text = f"{mpc['objective'] * 1e-3:.2f}"
+    if "error_bar" not in mpc:  # a table.json written before the error bar
+        return text
+    return f"{text} ±{100 * mpc['error_bar']:.3f}%"
 
 
 def _flat_columns(rows: list[dict[str, Any]]) -> list[tuple[str, str, str]]:
@@ -226,6 +236,7 @@ def _flat_columns(rows: list[dict[str, Any]]) -> list[tuple[str, str, str]]:
         out += [(f"mpc {key}_{c}", "mpc", f"{key}_{c}") for key in ("objective", "regret")
                 for c in regret_columns(rows)]
         out += [("mpc objective", "mpc", "objective"), ("mpc ticks", "mpc", "ticks"),
+                ("mpc replan_ticks", "mpc", "replan_ticks"), ("mpc error_bar", "mpc", "error_bar"),
                 ("mpc fallback_share", "mpc", "fallback_share"), ("mpc valid", "mpc", "valid")]
     return out
 
