@@ -398,7 +398,7 @@ def test_table_with_mpc_adds_the_bound_and_the_regrets(ace_file, tmp_path, capsy
 
 @pytest.mark.parametrize("args, message", [
     (["--with-mpc", "--mpc-days", "0"], "--mpc-days 0.0: expected a positive"),
-    (["--with-mpc", "--mpc-days", "2"], "lower --mpc-days"),
+    (["--with-mpc", "--mpc-days", "0.51"], "replays 22,032 ticks, but"),
     (["--with-mpc", "--mpc-days", "1e-9"], "--mpc-days 1e-09: expected at least one tick of 2 s"),
     (["--mpc-days", "0.1"], "--mpc-days: only with --with-mpc"),
 ])

@@ -8,7 +8,7 @@ from conftest import synthetic_w
 
 from agcctl.config import Config
 from agcctl.mpc.error_bar import error_pieces
-from agcctl.mpc.run import mpc_table_column, simulate_mpc
+from agcctl.mpc.run import held_past_end, mpc_table_column, simulate_mpc
 
 N = 30
 PIECE = 40
@@ -65,3 +65,14 @@ def test_every_tick_column_has_no_error_and_replays_no_piece(monkeypatch):
     col = mpc_table_column(cfg, w, 60.0, n_ticks=PIECE)
     assert len(calls) == 1 and col["error_bar"] == 0.0 and col["error_pieces"] == 0
     assert col["replans"] == PIECE
+
+
+def test_a_column_over_the_whole_split_holds_the_last_ace_for_its_last_plans():
+    w = synthetic_w(3 * PIECE, seed=4)
+    held = held_past_end(w, len(w), N)
+    assert len(held) == len(w) + N and (held[len(w):] == w[-1]).all()
+    assert held[:len(w)].tolist() == w.tolist()
+    assert held_past_end(w, len(w) - N, N) is w
+    col = mpc_table_column(small_cfg(), w, 60.0, n_ticks=len(w))
+    assert col["ticks"] == len(w) and col["error_pieces"] == 2  # the pieces' horizons fit
+    assert col.get("solve_failures", 0.0) == 0.0

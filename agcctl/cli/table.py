@@ -496,12 +496,10 @@ def _mpc_columns(args: argparse.Namespace, configs: list[Config]
         size = data.test.pieces()[0].size
         for cfg in configs:
             ticks = replayed[cfg.name]
-            need = ticks + cfg.mpc.horizon_ticks
-            if need > size:
+            if ticks > size:
                 raise ConfigError(
-                    f"--with-mpc: {cfg.name} replays {ticks:,} ticks with a "
-                    f"{cfg.mpc.horizon_ticks}-tick horizon, which needs {need:,} contiguous "
-                    f"test ticks, but {data.test.split} has {size:,}; lower --mpc-days")
+                    f"--with-mpc: {cfg.name} replays {ticks:,} ticks, but {data.test.split} "
+                    f"has {size:,} contiguous ticks; lower --mpc-days")
 
     column = MpcColumn(args.mpc_days, not args.no_progress)
     return {"mpc": column}, check

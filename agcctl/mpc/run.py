@@ -23,7 +23,7 @@ from agcctl.timebase import check_day_ticks
 
 __all__ = ["BASELINES", "REGRET_UNDEFINED", "MpcRun", "column_error_bar", "reference_warning",
            "mpc_table_column", "objective", "regret", "regrets", "replay_ticks", "rival_regrets",
-           "simulate_mpc"]
+           "held_past_end", "simulate_mpc"]
 
 BASELINES = tuple(LAWS)
 """The causal controllers an MPC run is compared with."""
@@ -226,7 +226,9 @@ def mpc_table_column(cfg: Config, w_test: np.ndarray, w_e: float, *,
         w_test: Uncorrected ACE of the test period (MW).
         w_e: SoC weight of the objective (≥ 0).
         table: The lookup controller's f_SoC table; None means its configured source.
-        n_ticks: Ticks to replay; None means ``len(w_test) − N``.
+        n_ticks: Ticks to replay, at most ``len(w_test)``; None means ``len(w_test) − N``.
+            Past ``len(w_test) − N`` the last plans see the last ACE value held
+            (:func:`held_past_end`).
         progress: Show a progress bar on stderr.
         rivals: The causal controllers instead, by the name to report them under, as in
             :func:`rival_regrets` (a table row's columns, designed ones included).
@@ -244,7 +246,8 @@ def mpc_table_column(cfg: Config, w_test: np.ndarray, w_e: float, *,
         AgcctlError: If ``w_test`` cannot cover ``n_ticks`` plus the horizon, or on the
             bad input :func:`simulate_mpc` rejects.
     """
-    run = simulate_mpc(with_replan(cfg, cfg.mpc.table_replan_ticks), w_test, n_ticks,
+    run = simulate_mpc(with_replan(cfg, cfg.mpc.table_replan_ticks),
+                       held_past_end(w_test, n_ticks, cfg.mpc.horizon_ticks), n_ticks,
                        soc_weight=w_e, progress=progress)
     out = {"ace2_mean": ace2_mean(run.result["p_ace"]),
            "e2_mean": e2_mean(run.result["soc"], run.energy_mwh), "objective": run.objective,
@@ -259,6 +262,23 @@ def mpc_table_column(cfg: Config, w_test: np.ndarray, w_e: float, *,
         out[f"objective_{name}"] = row["objective"]
         out[f"regret_{name}"] = row["regret"]
     return out
+
+
+def held_past_end(w: np.ndarray, n_ticks: int | None, horizon_ticks: int) -> np.ndarray:
+    """``w``, its last value held for the plans of a replay that runs to its end.
+
+    A replay of ``n_ticks`` ticks reads N = ``horizon_ticks`` ticks ahead; where that
+    passes the end of the data (the MPC column over the whole test split) the plans made in
+    the last N ticks see the last ACE value held, as a persistence forecast would.
+
+    Returns:
+        ``w`` itself where it covers ``n_ticks`` + N ticks (or ``n_ticks`` is None), else
+        ``w`` followed by its last value up to that length.
+    """
+    missing = 0 if n_ticks is None else n_ticks + horizon_ticks - len(w)
+    if missing <= 0 or n_ticks > len(w):  # too short even without the horizon: refused later
+        return w
+    return np.concatenate([w, np.full(missing, w[-1])])
 
 
 def column_error_bar(cfg: Config, w_test: np.ndarray, soc_weight: float, column_ticks: int,

@@ -1,8 +1,9 @@
 """The hindsight-MPC column of the performance table and the regret of each controller.
 
-The MPC replays the first ``mpc.table_days`` days of the test split (one OSQP solve per
-tick, so minutes per day; the full 15 test days would take hours per size); the sizes run
-side by side, one process each (:func:`agcctl.perftable.run.run_table`). The causal
+The MPC replays the first ``mpc.table_days`` days of the test split (up to the whole split),
+replanning every ``mpc.table_replan_ticks`` ticks, with its error bar against the
+every-tick re-solve (:mod:`agcctl.mpc.error_bar`); the sizes run side by side, one process
+each (:func:`agcctl.perftable.run.run_table`). The causal
 controllers are run again on exactly those ticks from the same initial state, with the
 size's w_e and trained table, so that J = mean P_ace² + w_e·mean e² and the regret
 (J − J_mpc)/J_mpc compare like with like.
