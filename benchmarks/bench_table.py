@@ -23,7 +23,11 @@
 The last line is for tracking::
 
     table: full_s=… mpc15_s=… mpc_tps=… windows_per_s=… evals_per_window=… max_rel_gap=…
+    mpc_error=…
 
+``mpc_error`` is the largest error bar of the MPC column over the sizes
+(:mod:`agcctl.mpc.error_bar`), measured here on two pieces of ``--mpc-ticks`` each (the
+table's own is measured on two whole days).
 ``mpc_tps`` is MPC ticks per second of the whole machine (both processes together).
 ``--quick`` runs the quick profile and 600-tick MPC replays (a few minutes) instead.
 """
@@ -139,8 +143,10 @@ def mpc_side_by_side(ticks: int) -> tuple[list[float], list[float], float]:
     return ticks_s, gaps, wall
 
 
-def mpc_column_run(data, sizes: list, ticks: int, workers: int | None) -> tuple[float, int]:
-    """The table's MPC column of ``sizes`` over ``ticks`` ticks each: ``(wall s, workers)``."""
+def mpc_column_run(data, sizes: list, ticks: int, workers: int | None
+                   ) -> tuple[float, int, list[dict]]:
+    """The table's MPC column of ``sizes`` over ``ticks`` ticks each, with its error bar on
+    two pieces of ``ticks`` each: ``(wall s, processes at once, each size's metrics)``."""
     executor = LocalExecutor(workers)
     day = day_ticks(1.0, sizes[0].cfg.simulation.dt_s)
     column = MpcColumn(days=ticks / day)
@@ -150,7 +156,7 @@ def mpc_column_run(data, sizes: list, ticks: int, workers: int | None) -> tuple[
     for size, metrics in zip(sizes, results, strict=True):
         if metrics["ticks"] != ticks or any(metrics.get(k, 0) for k in FAILURES):
             sys.exit(f"MPC column of {size.cfg.name}: {metrics}")
-    return wall, min(executor.workers, len(sizes))
+    return wall, min(executor.workers, len(sizes)), results
 
 
 def mpc_table_run(days: int) -> float:
@@ -204,25 +210,35 @@ def main() -> None:
           + " and ".join(f"{t * 1e3:.2f} ms" for t in ticks_s)
           + f"; {tps:,.0f} ticks/s together (target 1,080); max gap to Clarabel "
           f"{max(gaps):.2e} (target 1e-4)", flush=True)
-    column_wall, at_once = mpc_column_run(data, sizes, mpc_ticks, args.workers)
-    print(f"the table's MPC column, {len(sizes)} sizes x {mpc_ticks:,} ticks, {at_once} "
-          f"processes at once: {column_wall:.1f} s, {len(sizes) * mpc_ticks / column_wall:,.0f} "
-          "ticks/s with process start, compilation and the causal controllers' runs")
+    column_wall, at_once, columns = mpc_column_run(data, sizes, mpc_ticks, args.workers)
+    replan = int(columns[0]["replan_ticks"])
+    error = max(c["error_bar"] for c in columns)
+    print(f"the table's MPC column (a plan every {replan} ticks), {len(sizes)} sizes x "
+          f"{mpc_ticks:,} ticks, {at_once} processes at once, with its error bar (two pieces of "
+          f"{mpc_ticks:,} ticks, each also re-solved every tick): {column_wall:.1f} s with "
+          "process start, compilation and the causal controllers' runs; error bar "
+          + ", ".join(f"{c['error_bar']:.1e}" for c in columns)
+          + f" (largest {error:.2e}, target 5e-4)", flush=True)
     day = day_ticks(1.0, load_config(SIZE_NAMES[0]).simulation.dt_s)
     if args.mpc_days is not None:
         mpc15 = mpc_table_run(args.mpc_days)
         print(f"agcctl table --profile full --with-mpc --mpc-days {args.mpc_days}: {mpc15:.0f} s")
     else:
-        rounds = math.ceil(len(SIZE_NAMES) / at_once)
-        column15 = rounds * TABLE_DAYS * day * tick
+        # per size: 2 pieces re-solved every tick (tick s each) and, at the column's interval,
+        # the column and the second piece; from the short run: t_m = (size s - 2 L t_1) / 2 L
+        rounds = math.ceil(len(sizes) / at_once)
+        per_size = column_wall / rounds
+        tick_m = max((per_size - 2 * mpc_ticks * tick) / (2 * mpc_ticks), 0.0)
+        column15 = rounds * day * ((TABLE_DAYS + 1) * tick_m + 2 * tick)
         mpc15 = wall + column15
         print(f"agcctl table --profile full --with-mpc --mpc-days {TABLE_DAYS}: {wall:,.0f} s "
               f"table + {column15:,.0f} s MPC column ({rounds} rounds of {at_once} sizes side by "
-              f"side x {TABLE_DAYS} days x {day:,} ticks x {tick * 1e3:.2f} ms) = {mpc15:,.0f} s "
+              f"side x {day:,} ticks x ({TABLE_DAYS} + 1 days x {tick_m * 1e3:.2f} ms at m = "
+              f"{replan} + 2 days x {tick * 1e3:.2f} ms at m = 1)) = {mpc15:,.0f} s "
               "EXTRAPOLATED (target 3,600 s)")
     print(f"table: full_s={wall:.1f} mpc15_s={mpc15:.0f} mpc_tps={tps:.0f} "
           f"windows_per_s={rate:.0f} evals_per_window={per_window:.1f} "
-          f"max_rel_gap={max(gaps):.3e}")
+          f"max_rel_gap={max(gaps):.3e} mpc_error={error:.3e}")
 
 
 if __name__ == "__main__":
