@@ -538,6 +538,15 @@ class MpcConfig:
         1.0, "d", "length of each of the two test pieces (the first, and the one of largest "
         "mean ACE²) on which the MPC column measures its error bar (at most its span)", DAYS,
     )
+    piece_days: float = config_field(
+        0.0, "d", "0: the MPC column is one chained replay; else pieces of this many days, "
+        "replayed side by side, each after a warm-up of warmup_ticks", Range(
+            0, DAYS_MAX, text="0 (one chained replay) or a number of days up to 10000"),
+    )
+    warmup_ticks: int = config_field(
+        1800, "ticks", "warm-up of each later piece of the MPC column from the initial state, "
+        "dropped (1800 = 1 h)", Range(0, STEP_MAX, integer=True),
+    )
 
 
 def _non_empty(value: str) -> bool:
@@ -871,6 +880,8 @@ def _check_mpc(mpc: MpcConfig, dt_s: float, source: str) -> None:
     """Refuse ``[mpc]`` settings under which no solve can succeed (every move a fallback)."""
     check_day_ticks(f"{source}: mpc.table_days =", mpc.table_days, dt_s)
     check_day_ticks(f"{source}: mpc.error_days =", mpc.error_days, dt_s)
+    if mpc.piece_days:
+        check_day_ticks(f"{source}: mpc.piece_days =", mpc.piece_days, dt_s)
     for key in ("replan_ticks", "table_replan_ticks"):
         if getattr(mpc, key) > mpc.horizon_ticks:  # else the plan runs out: PJM's moves
             raise ConfigError(

@@ -7,8 +7,9 @@ import pytest
 from conftest import synthetic_w
 
 from agcctl.config import Config
+from agcctl.mpc.column import held_past_end, mpc_table_column
 from agcctl.mpc.error_bar import error_pieces
-from agcctl.mpc.run import held_past_end, mpc_table_column, simulate_mpc
+from agcctl.mpc.run import simulate_mpc
 
 N = 30
 PIECE = 40
@@ -55,13 +56,14 @@ def test_error_bar_is_the_larger_difference_of_two_independent_replays():
 
 
 def test_every_tick_column_has_no_error_and_replays_no_piece(monkeypatch):
-    from agcctl.mpc import run
+    from agcctl.mpc import column
 
     cfg = small_cfg(replan=1)
     w = synthetic_w(4 * PIECE + N, seed=3)
     calls = []
-    original = run.simulate_mpc
-    monkeypatch.setattr(run, "simulate_mpc", lambda *a, **k: calls.append(a) or original(*a, **k))
+    original = column.simulate_mpc
+    monkeypatch.setattr(column, "simulate_mpc",
+                        lambda *a, **k: calls.append(a) or original(*a, **k))
     col = mpc_table_column(cfg, w, 60.0, n_ticks=PIECE)
     assert len(calls) == 1 and col["error_bar"] == 0.0 and col["error_pieces"] == 0
     assert col["replans"] == PIECE

@@ -15,8 +15,9 @@ from agcctl.data.ace import load_ace
 from agcctl.errors import AgcctlError
 from agcctl.metrics import MAX_FALLBACK_SHARE, fallback_validity, invalid_reason
 from agcctl.model.loop import Plant, PlantState
+from agcctl.mpc.column import mpc_table_column
 from agcctl.mpc.oracle import solve_oracle
-from agcctl.mpc.run import mpc_table_column, objective, reference_warning, regret, simulate_mpc
+from agcctl.mpc.run import objective, reference_warning, regret, simulate_mpc
 from agcctl.sim.simulate import simulate
 from agcctl.timebase import day_ticks
 

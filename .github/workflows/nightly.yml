@@ -1,7 +1,9 @@
 # Nightly regression of the full performance table (docs/regression.md).
 # Recomputes paper Table I on the default data (30 training + 15 test days, every window
-# start, w_e tuned per size) and compares it with data/baseline/table-full.json, then the
-# same on the 2016 era (pre-2017 law, 2016 surrogate) against table-full-2016.json.
+# start, w_e tuned per size) with the MPC reference column over the whole test split, and
+# compares it with data/baseline/table-full.json (the MPC column within its error bar),
+# then the table on the 2016 era (pre-2017 law, 2016 surrogate) against
+# table-full-2016.json.
 name: nightly-regression
 
 on:
@@ -20,8 +22,10 @@ jobs:
           python-version: "3.11"
       - name: Install
         run: python3 -m venv .venv && .venv/bin/pip install --quiet -c constraints.txt -e '.[dev]'
-      - name: Full table regression
-        run: .venv/bin/agcctl regress --profile full --no-progress --out out/regress-full.json
+      - name: Full table regression, with the MPC column over the 15 test days
+        run: >-
+          .venv/bin/agcctl regress --profile full --with-mpc --mpc-days 15 --no-progress
+          --out out/regress-full.json
       - name: Full table regression, era 2016
         if: always()
         run: >-

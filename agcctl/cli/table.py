@@ -501,7 +501,7 @@ def _mpc_columns(args: argparse.Namespace, configs: list[Config]
                     f"--with-mpc: {cfg.name} replays {ticks:,} ticks, but {data.test.split} "
                     f"has {size:,} contiguous ticks; lower --mpc-days")
 
-    column = MpcColumn(args.mpc_days, not args.no_progress)
+    column = MpcColumn(args.mpc_days)
     return {"mpc": column}, check
 
 

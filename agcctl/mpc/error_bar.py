@@ -12,7 +12,8 @@ each ``mpc.error_days`` long (at most the column's span) and whole: a piece is o
 consecutive blocks of that length from the start of the split whose horizon still fits in
 the data. The error bar is the larger relative difference |J_m − J_1| / J_1 of the two
 (docs/mpc.md, 'The error bar of the table's column'), measured by
-:func:`agcctl.mpc.run.column_error_bar`.
+:func:`agcctl.mpc.column.join_column` from the pieces of
+:func:`agcctl.mpc.column.column_plan`.
 """
 
 from __future__ import annotations

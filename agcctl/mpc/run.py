@@ -13,17 +13,14 @@ from agcctl.config import Config
 from agcctl.controllers import Observation, build_controller
 from agcctl.controllers.registry import LAWS
 from agcctl.errors import AgcctlError
-from agcctl.metrics import ace2_mean, e2_mean, fallback_validity
+from agcctl.metrics import ace2_mean, e2_mean
 from agcctl.model.loop import Plant, PlantState
 from agcctl.mpc.controller import MpcController, MpcStats
-from agcctl.mpc.error_bar import ErrorBar, error_pieces, with_replan
 from agcctl.mpc.forecast import Forecast, HindsightForecast
 from agcctl.sim.simulate import SimResult, simulate, simulate_reference
-from agcctl.timebase import check_day_ticks
 
-__all__ = ["BASELINES", "REGRET_UNDEFINED", "MpcRun", "column_error_bar", "reference_warning",
-           "mpc_table_column", "objective", "regret", "regrets", "replay_ticks", "rival_regrets",
-           "held_past_end", "simulate_mpc"]
+__all__ = ["BASELINES", "REGRET_UNDEFINED", "MpcRun", "objective", "reference_warning",
+           "regret", "regrets", "replay_ticks", "rival_regrets", "rivals_on", "simulate_mpc"]
 
 BASELINES = tuple(LAWS)
 """The causal controllers an MPC run is compared with."""
@@ -179,16 +176,36 @@ def rival_regrets(w: np.ndarray, run: MpcRun,
     Returns:
         By name, as :func:`regrets`; J with the MPC run's w_e.
     """
-    n = len(run.result)
-    j_mpc = run.objective
+    return rivals_on(w, len(run.result), run.state, run.soc_weight, run.energy_mwh,
+                     run.objective, rivals)
+
+
+def rivals_on(w: np.ndarray, n_ticks: int, state: PlantState, soc_weight: float,
+              energy_mwh: float, mpc_objective_mw2: float,
+              rivals: Mapping[str, tuple[Config, str, np.ndarray | None]]
+              ) -> dict[str, dict[str, float]]:
+    """:func:`rival_regrets` against an MPC J of ``n_ticks`` ticks from ``state``.
+
+    Args:
+        w: Uncorrected ACE (only its first ``n_ticks`` ticks are used).
+        n_ticks: Ticks of the MPC's run.
+        state: Its initial loop state.
+        soc_weight: w_e of J.
+        energy_mwh: BES energy E (for e = S − E/2).
+        mpc_objective_mw2: The MPC's J (MW²).
+        rivals: As :func:`rival_regrets`.
+
+    Returns:
+        As :func:`rival_regrets`.
+    """
     out = {}
     for label, (cfg, name, table) in rivals.items():
         controller = build_controller(cfg, name, table)
-        result = simulate(controller, np.asarray(w)[:n], Plant.from_config(cfg), run.state)
-        j = objective(result, run.soc_weight, run.energy_mwh)
+        result = simulate(controller, np.asarray(w)[:n_ticks], Plant.from_config(cfg), state)
+        j = objective(result, soc_weight, energy_mwh)
         out[label] = {"ace2_mean": ace2_mean(result["p_ace"]),
-                      "e2_mean": e2_mean(result["soc"], run.energy_mwh), "objective": j,
-                      "regret": regret(j, j_mpc)}
+                      "e2_mean": e2_mean(result["soc"], energy_mwh), "objective": j,
+                      "regret": regret(j, mpc_objective_mw2)}
     return out
 
 
@@ -202,121 +219,6 @@ def regret(objective_mw2: float, mpc_objective_mw2: float) -> float:
     if mpc_objective_mw2 == 0:
         return 0.0 if objective_mw2 == 0 else math.inf
     return (objective_mw2 - mpc_objective_mw2) / mpc_objective_mw2
-
-
-def mpc_table_column(cfg: Config, w_test: np.ndarray, w_e: float, *,
-                     table: np.ndarray | None = None, n_ticks: int | None = None,
-                     progress: bool = False,
-                     rivals: Mapping[str, tuple[Config, str, np.ndarray | None]] | None = None
-                     ) -> dict[str, float]:
-    """The MPC column of the performance table for one storage size, with the regrets.
-
-    Replays the MPC with w_e on ``w_test`` from the config's initial state for ``n_ticks``
-    ticks (reading N ticks further ahead), replanning every ``mpc.table_replan_ticks``
-    ticks, then runs the causal controllers (by default PJM, LQR and the lookup controller
-    with ``table``) on the same ticks from the same state, and measures the column's error
-    bar against the every-tick re-solve (:func:`column_error_bar`).
-
-    Cost: one OSQP solve per replan, a few ms each (``docs/mpc.md`` has the measured
-    figures), so minutes per simulated day; the error bar adds the every-tick re-solve of
-    two pieces (one piece is the column's own span when that is the piece length).
-
-    Args:
-        cfg: Configuration of the storage size.
-        w_test: Uncorrected ACE of the test period (MW).
-        w_e: SoC weight of the objective (≥ 0).
-        table: The lookup controller's f_SoC table; None means its configured source.
-        n_ticks: Ticks to replay, at most ``len(w_test)``; None means ``len(w_test) − N``.
-            Past ``len(w_test) − N`` the last plans see the last ACE value held
-            (:func:`held_past_end`).
-        progress: Show a progress bar on stderr.
-        rivals: The causal controllers instead, by the name to report them under, as in
-            :func:`rival_regrets` (a table row's columns, designed ones included).
-
-    Returns:
-        ``ace2_mean`` (MW²), ``e2_mean`` (MWh²), ``objective`` J (MW²), ``ticks``,
-        :meth:`ErrorBar.metrics <agcctl.mpc.error_bar.ErrorBar.metrics>` (``replan_ticks``,
-        ``error_bar``, …), the controller's counters (``solves``, ``solve_failures``,
-        ``time_limit``, ``fallback_plan_moves``, ``fallback_pjm_moves``, ...),
-        :func:`~agcctl.metrics.fallback_validity`'s ``fallback_share`` and ``valid``
-        (1.0 or 0.0), and for each causal
-        controller c ``objective_<c>`` and ``regret_<c>`` = (J_c − J_mpc) / J_mpc.
-
-    Raises:
-        AgcctlError: If ``w_test`` cannot cover ``n_ticks`` plus the horizon, or on the
-            bad input :func:`simulate_mpc` rejects.
-    """
-    run = simulate_mpc(with_replan(cfg, cfg.mpc.table_replan_ticks),
-                       held_past_end(w_test, n_ticks, cfg.mpc.horizon_ticks), n_ticks,
-                       soc_weight=w_e, progress=progress)
-    out = {"ace2_mean": ace2_mean(run.result["p_ace"]),
-           "e2_mean": e2_mean(run.result["soc"], run.energy_mwh), "objective": run.objective,
-           "ticks": float(len(run.result))}
-    out.update(column_error_bar(cfg, w_test, w_e, len(run.result), run.objective,
-                                progress=progress).metrics())
-    out.update({k: float(v) for k, v in sorted(run.stats.counts.items())})
-    out.update(fallback_validity(run.stats.counts, len(run.result)))
-    compared = (rival_regrets(w_test, run, rivals) if rivals is not None
-                else regrets(cfg, w_test, run, table=table))
-    for name, row in compared.items():
-        out[f"objective_{name}"] = row["objective"]
-        out[f"regret_{name}"] = row["regret"]
-    return out
-
-
-def held_past_end(w: np.ndarray, n_ticks: int | None, horizon_ticks: int) -> np.ndarray:
-    """``w``, its last value held for the plans of a replay that runs to its end.
-
-    A replay of ``n_ticks`` ticks reads N = ``horizon_ticks`` ticks ahead; where that
-    passes the end of the data (the MPC column over the whole test split) the plans made in
-    the last N ticks see the last ACE value held, as a persistence forecast would.
-
-    Returns:
-        ``w`` itself where it covers ``n_ticks`` + N ticks (or ``n_ticks`` is None), else
-        ``w`` followed by its last value up to that length.
-    """
-    missing = 0 if n_ticks is None else n_ticks + horizon_ticks - len(w)
-    if missing <= 0 or n_ticks > len(w):  # too short even without the horizon: refused later
-        return w
-    return np.concatenate([w, np.full(missing, w[-1])])
-
-
-def column_error_bar(cfg: Config, w_test: np.ndarray, soc_weight: float, column_ticks: int,
-                     column_objective: float, *, progress: bool = False) -> ErrorBar:
-    """Replay the pieces with the column's replan interval and with the every-tick re-solve.
-
-    Args:
-        cfg: Configuration of the size (``mpc.table_replan_ticks``, ``mpc.error_days``).
-        w_test: Uncorrected ACE of the test split (MW).
-        soc_weight: w_e of J.
-        column_ticks: Ticks the column replayed from the start of the split.
-        column_objective: The column's J; reused as the first piece's where the piece is
-            the column's span (same ticks, state and setting).
-        progress: Show a progress bar per replay on stderr.
-
-    Returns:
-        The error bar. With m = 1 the column is the every-tick re-solve: no piece is
-        replayed and the error bar is 0.
-
-    Raises:
-        ConfigError: If ``mpc.error_days`` is less than one tick.
-    """
-    m = cfg.mpc.table_replan_ticks
-    piece = min(column_ticks, check_day_ticks(f"{cfg.name}: mpc.error_days =",
-                                              cfg.mpc.error_days, cfg.simulation.dt_s))
-    if m == 1:
-        return ErrorBar(1, piece, (), (), ())
-    starts = tuple(error_pieces(w_test, piece, cfg.mpc.horizon_ticks))
-    span = piece + cfg.mpc.horizon_ticks
-
-    def piece_objective(start: int, replan: int) -> float:
-        if replan == m and start == 0 and piece == column_ticks:
-            return column_objective
-        return simulate_mpc(with_replan(cfg, replan), w_test[start:start + span], piece,
-                            soc_weight=soc_weight, progress=progress).objective
-
-    return ErrorBar(m, piece, starts, tuple(piece_objective(s, m) for s in starts),
-                    tuple(piece_objective(s, 1) for s in starts))
 
 
 def reference_warning(cfg: Config, objective_mw2: float, rivals: dict[str, float],

@@ -30,7 +30,7 @@ from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -81,9 +81,9 @@ from agcctl.training.train import (
 )
 from agcctl.training.tuning import TuningResult, check_grid, loop_indices, tune_soc_weight
 
-__all__ = ["BUILTIN_COLUMNS", "ColumnFn", "Rival", "SizeResult", "TableCache", "TableRun",
-           "default_cache_dir", "designed_configs", "rivals", "run_column", "run_size",
-           "run_table", "test_metrics"]
+__all__ = ["BUILTIN_COLUMNS", "ColumnFn", "PiecedColumn", "Rival", "SizeResult", "TableCache",
+           "TableRun", "default_cache_dir", "designed_configs", "rivals", "run_column",
+           "run_size", "run_table", "test_metrics"]
 
 ColumnFn = Callable[[Config, np.ndarray, float, np.ndarray, Mapping[str, Rival]],
                     Mapping[str, float]]
@@ -94,6 +94,29 @@ contiguous piece) from the config's initial state; ``soc_weight`` is the size's 
 (:func:`rivals`), for a column that compares them. The sizes run in parallel processes, so
 with more than one size and worker ``fn`` must pickle (a module-level function or an
 instance of a module-level class)."""
+
+
+
+@runtime_checkable
+class PiecedColumn(Protocol):
+    """An extra column whose work for a size is independent pieces (the MPC column).
+
+    :func:`run_column` runs the pieces of every size side by side on the executor and joins
+    each size's results in the parent, so that the column is the same wherever the pieces
+    ran. Instances must pickle (see :data:`ColumnFn`).
+    """
+
+    def pieces(self, cfg: Config, w_test: np.ndarray, soc_weight: float
+               ) -> tuple[Any, list[tuple[tuple, int]]]:
+        """``(plan, [(arguments of run_piece, weight on the progress bar), …])`` of a size."""
+
+    def run_piece(self, *args: Any) -> Any:
+        """One piece's result (in a worker)."""
+
+    def join(self, cfg: Config, w_test: np.ndarray, soc_weight: float, plan: Any,
+             results: list[Any], size_rivals: Mapping[str, Rival]) -> Mapping[str, float]:
+        """The size's metrics from its plan and its pieces' results, in order."""
+
 
 BUILTIN_COLUMNS = {"proposed": "lookup", "lqr": "lqr", "pjm": "pjm"}
 """Table columns of the built-in controllers: column name -> controller name."""
@@ -395,7 +418,7 @@ def run_size(cfg: Config, data: SplitData, profile: Profile, cache: TableCache,
 def run_table(configs: Sequence[Config], data: SplitData, profile: Profile, *,
               cache_dir: str | Path | None = None, executor: Executor | None = None,
               tune: bool = True, grid: Sequence[float] | None = None,
-              extra_columns: Mapping[str, ColumnFn] | None = None,
+              extra_columns: Mapping[str, ColumnFn | PiecedColumn] | None = None,
               progress: bool = False, design: bool = False,
               controllers: Sequence[ColumnSpec] = ()) -> TableRun:
     """Run :func:`run_size` for every configuration, then the extra columns of all sizes.
@@ -409,7 +432,8 @@ def run_table(configs: Sequence[Config], data: SplitData, profile: Profile, *,
             processes) on all cores. On a Dask cluster the sizes run side by side.
         tune: Tune w_e per size.
         grid: w_e grid for every size; None means each config's.
-        extra_columns: Further columns by name (see :data:`ColumnFn`).
+        extra_columns: Further columns by name (see :data:`ColumnFn` and
+            :class:`PiecedColumn`).
         progress: Show progress bars.
         design: Add the designed columns (``lqr_designed``, ``proposed_designed``).
         controllers: Further controllers as columns, ``(law name, config)`` pairs
@@ -444,25 +468,52 @@ def run_table(configs: Sequence[Config], data: SplitData, profile: Profile, *,
     return run
 
 
-def run_column(fn: ColumnFn, sizes: Sequence[SizeResult], w_test: np.ndarray,
+def run_column(fn: ColumnFn | PiecedColumn, sizes: Sequence[SizeResult], w_test: np.ndarray,
                executor: Executor, progress: bool = False, desc: str = "column"
                ) -> list[dict[str, float]]:
-    """An extra column's metrics for every trained size, the sizes side by side.
+    """An extra column's metrics for every trained size, the sizes (or pieces) side by side.
 
     Args:
-        fn: The column.
+        fn: The column; a :class:`PiecedColumn` runs as its pieces, all sizes' at once.
         sizes: The trained sizes (their config, w_e and table).
         w_test: The test ACE the column runs on (MW).
         executor: Where the sizes run: local worker processes, or the cluster's workers.
-        progress: Show a bar that counts the sizes as they finish.
+        progress: Show a bar that counts the sizes (the pieces' weights) as they finish.
         desc: Label of the bar.
 
     Returns:
         Per size, in order, the column's metrics as floats.
     """
+    if isinstance(fn, PiecedColumn):
+        return _run_pieces(fn, sizes, w_test, executor, progress, desc)
     chunks = [(s.cfg, w_test, s.soc_weight, s.table.f_soc, rivals(s)) for s in sizes]
     return executor.map(_column_metrics, (fn,), chunks, [1] * len(chunks), desc=desc,
                         progress=progress, processes=True, unit="size")
+
+
+def _run_pieces(fn: PiecedColumn, sizes: Sequence[SizeResult], w_test: np.ndarray,
+                executor: Executor, progress: bool, desc: str) -> list[dict[str, float]]:
+    """:func:`run_column` of a :class:`PiecedColumn`: every size's pieces, then the joins."""
+    plans, chunks, weights, owners = [], [], [], []
+    for i, size in enumerate(sizes):
+        plan, pieces = fn.pieces(size.cfg, w_test, size.soc_weight)
+        plans.append(plan)
+        for args, weight in pieces:
+            chunks.append(args)
+            weights.append(weight)
+            owners.append(i)
+    results = executor.map(_piece, (fn,), chunks, weights, desc=desc, progress=progress,
+                           processes=True, unit="tick")
+    return [{k: float(v) for k, v in fn.join(
+                size.cfg, w_test, size.soc_weight, plan,
+                [r for r, owner in zip(results, owners, strict=True) if owner == i],
+                rivals(size)).items()}
+            for i, (size, plan) in enumerate(zip(sizes, plans, strict=True))]
+
+
+def _piece(fn: PiecedColumn, *args: Any) -> Any:
+    """One piece of a :class:`PiecedColumn` (one chunk of :func:`run_column`)."""
+    return fn.run_piece(*args)
 
 
 def _column_metrics(fn: ColumnFn, cfg: Config, w_test: np.ndarray, soc_weight: float,
