@@ -1,5 +1,6 @@
 """Training on a Dask cluster gives the local result bit for bit; a dead scheduler fails fast."""
 
+import dataclasses
 import socket
 import time
 
@@ -65,8 +66,13 @@ def test_a_table_with_its_mpc_column_on_a_cluster_is_the_local_table_bit_for_bit
                   "ace_mw": synthetic_w(n, seed=12)}).to_csv(path, index=False)
     profile = PROFILES["quick"]
     data = profile.split(path, 1.0)
-    configs = [load_config("size-200mw-15min"), load_config("size-300mw-15min")]
-    columns = {"mpc": MpcColumn(days=0.002)}  # 86 ticks
+
+    def pieced(cfg):  # pieces of 30 ticks, each later one after a warm-up of 10
+        return dataclasses.replace(cfg, mpc=dataclasses.replace(
+            cfg.mpc, piece_days=30 * 2 / 86400, warmup_ticks=10))
+
+    configs = [pieced(load_config("size-200mw-15min")), pieced(load_config("size-300mw-15min"))]
+    columns = {"mpc": MpcColumn(days=0.002)}  # 86 ticks: pieces of 30, 30 and 26 ticks
     runs = {"one thread": run_table(configs, data, profile, executor=LocalExecutor(1),
                                     tune=False, extra_columns=columns),
             "two processes": run_table(configs, data, profile, executor=LocalExecutor(2),
@@ -81,7 +87,8 @@ def test_a_table_with_its_mpc_column_on_a_cluster_is_the_local_table_bit_for_bit
             executor.close()
     reference = runs.pop("one thread")
     assert [s.metrics["mpc"]["ticks"] for s in reference.sizes] == [86.0, 86.0]
-    assert all(s.metrics["mpc"]["solves"] >= 86 for s in reference.sizes)
+    assert all(s.metrics["mpc"]["pieces"] == 3 and s.metrics["mpc"]["warmup_ticks"] == 10
+               and s.metrics["mpc"]["error_pieces"] == 2 for s in reference.sizes)
     for name, run in runs.items():
         assert [s.cfg.name for s in run.sizes] == [c.name for c in configs], name
         for mine, theirs in zip(run.sizes, reference.sizes, strict=True):
