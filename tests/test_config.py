@@ -101,6 +101,11 @@ def test_inconsistent_soc_bounds():
     ({"cost_scale": 1e-300}, "mpc.cost_scale = 1e-300: expected a number from 1 up to 1e12"),
     ({"horizon_ticks": 1, "replan_ticks": 1}, "mpc.horizon_ticks = 1: expected"),
     ({"table_days": 1e-9}, "mpc.table_days = 1e-09: expected at least one tick of 2 s"),
+    ({"error_days": 1e-9}, "mpc.error_days = 1e-09: expected at least one tick of 2 s"),
+    ({"piece_days": 1e-9}, "mpc.piece_days = 1e-09: expected at least one tick of 2 s"),
+    ({"piece_days": -1.0}, "mpc.piece_days = -1.0: expected 0 (one chained replay) or"),
+    ({"horizon_ticks": 2, "replan_ticks": 2},
+     "mpc.table_replan_ticks = 3: expected at most mpc.horizon_ticks = 2"),
 ])
 def test_mpc_settings_that_cannot_work_are_refused(mpc, message):
     data = {"bes": {"power_mw": 1.0, "duration_min": 1.0}, "mpc": mpc}
@@ -112,7 +117,9 @@ def test_mpc_settings_at_their_limits_load():
     data = {"bes": {"power_mw": 1.0, "duration_min": 1.0},
             "mpc": {"max_iter": 100, "check_termination": 100, "eps_abs": 1e-9,
                     "eps_rel": 1e-9, "time_budget_s": 0.1, "cost_scale": 1.0,
-                    "horizon_ticks": 2, "replan_ticks": 2, "table_days": 2 / 86400}}
+                    "horizon_ticks": 2, "replan_ticks": 2, "table_replan_ticks": 2,
+                    "table_days": 2 / 86400, "error_days": 2 / 86400, "piece_days": 2 / 86400,
+                    "warmup_ticks": 0}}
     assert config_from_dict(data).mpc.horizon_ticks == 2
     data["mpc"]["time_budget_s"] = 0.0  # no budget
     assert config_from_dict(data).mpc.time_budget_s == 0.0
