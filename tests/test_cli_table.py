@@ -14,7 +14,7 @@ from agcctl.config import load_config
 from agcctl.controllers.lookup import load_table
 from agcctl.fsoc_file import read_table_file
 from agcctl.lqr_design import controller_gain
-from agcctl.perftable.regress import BASELINE_DIR, load_baseline
+from agcctl.perftable.regress import BASELINE_DIR, compare, load_baseline, without_mpc
 from agcctl.perftable.run import designed_configs
 from agcctl.training.gains import GainTuning
 
@@ -295,22 +295,28 @@ def test_regress_with_mpc_compares_the_column_within_its_error_bar(ace_file, tmp
     bar = column["error_bar"]
     assert 1e-9 < bar < 0.05 and column["replan_ticks"] == 3 and column["error_pieces"] == 2
 
-    def drifted(**changes):
+    def drifts(**changes):
         edited = json.loads(json.dumps(document))
         edited["rows"][0]["metrics"]["mpc"].update(changes)
-        baseline.write_text(json.dumps(edited))
-        code = main(["regress", *args, *mpc])
-        return code, capsys.readouterr().out
+        return [str(d) for d in compare(document, edited)]
 
     j, r = column["objective"], column["regret_pjm"]
-    assert drifted(objective=j * (1 + bar / 2), solves=1.0)[0] == 0  # within; not compared
-    assert drifted(regret_pjm=r + bar * (1 + abs(r)) / 2)[0] == 0
-    code, printed = drifted(objective=j * (1 + 3 * bar), regret_pjm=r + 3 * bar * (1 + abs(r)),
-                            ticks=column["ticks"] + 1)
-    assert code == 1 and "3 difference(s)" in printed
-    assert "metrics.mpc.objective" in printed and "metrics.mpc.ticks" in printed
-    assert "metrics.mpc.regret_pjm" in printed and "beyond the error bar" in printed
-    assert "--with-mpc --update-baseline" in printed
+    assert drifts(objective=j * (1 + bar / 2), solves=1.0) == []  # within; not compared
+    assert drifts(regret_pjm=r + bar * (1 + abs(r)) / 2) == []
+    found = drifts(objective=j * (1 + 3 * bar), regret_pjm=r + 3 * bar * (1 + abs(r)),
+                   ticks=column["ticks"] + 1)
+    assert len(found) == 3
+    assert [f.split(":")[0] for f in found] == [
+        f"rows[size-200mw-15min].metrics.mpc.{key}" for key in ("objective", "ticks",
+                                                                 "regret_pjm")]
+    assert "beyond the error bar" in found[2]
+    assert compare(document, without_mpc(document)) != []  # a missing column is drift
+    # the hint that rewrites the baseline keeps --with-mpc
+    edited = json.loads(json.dumps(document))
+    edited["rows"][0]["metrics"]["mpc"]["ticks"] += 1
+    baseline.write_text(json.dumps(edited))
+    assert main(["regress", *args, *mpc]) == 1
+    assert "--mpc-days 0.002 --with-mpc --update-baseline" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("name, text, message", BAD_BASELINES, ids=[b[0] for b in BAD_BASELINES])
