@@ -29,8 +29,9 @@ Rounding: a number on the page must be the computed one rounded to the digits th
 shows (within half a unit of its last digit, and 0.01 % of that unit for a value on a
 rounding boundary); a page that shows fewer digits is checked at those.
 
-Every table in docs/ with the header of a performance table (``| BES | w_e``) or of a loop
-table (``| BES | controller | gains | ρ``) must carry one of the markers, or
+Every table in docs/ with the header of a performance table (``| BES | w_e``), of a loop
+table (``| BES | controller | gains | ρ``) or of an MPC column (``| BES | ticks | J mpc``)
+must carry one of the markers, or
 ``<!-- doc-numbers: not-shipped — REASON -->`` (a table of a study that does not ship,
 measured once and labelled so on its page).
 """
@@ -59,6 +60,7 @@ _MARKER = re.compile(r"^<!--\s*doc-numbers:\s*(?P<kind>[a-z-]+)\s*(?P<arg>.*?)\s
 _REPORT = re.compile(r"^<!--\s*doc-numbers:\s*report\s*`agcctl (?P<args>[^`]+)`\s*-->\s*$")
 _NUMBER = r"([−+-]?\d[\d,]*(?:\.\d+)?)"
 _TABLE_HEADERS = (re.compile(r"^\|\s*BES\s*\|\s*w_e"),
+                  re.compile(r"^\|\s*BES\s*\|\s*ticks\s*\|\s*J mpc"),
                   re.compile(r"^\|\s*BES\s*\|\s*controller\s*\|\s*gains\s*\|\s*ρ"))
 COLUMN_KEYS = {"PJM": "pjm", "LQR": "lqr", "LQR designed": "lqr_designed",
                "proposed": "proposed", "proposed designed": "proposed_designed"}

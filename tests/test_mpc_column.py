@@ -54,3 +54,40 @@ def test_the_pieced_column_is_its_pieces_kept_ticks_and_the_first_is_the_chained
     whole = mpc_table_column(cfg_of(), w, 60.0, n_ticks=100)
     assert whole["pieces"] == 1 and whole["objective"] != col["objective"]
     assert whole["objective_pjm"] == col["objective_pjm"]  # the causal ones run chained
+
+
+@pytest.mark.slow
+def test_an_hour_of_warm_up_puts_day_pieces_within_the_error_bar_of_the_chained_column():
+    # the shipped default (m, warm-up) on the first two test days of the default data, the
+    # size at its shipped w_e (300); the bound is m = 3's error bar measured on the first
+    # test day at that w_e (docs/mpc.md, 'The error bar of the table's column': −6.5e-5)
+    import json
+    from pathlib import Path
+
+    from agcctl.config import load_config
+    from agcctl.data.ace import load_ace
+    from agcctl.timebase import day_ticks
+
+    size = "size-200mw-15min"
+    root = Path(__file__).resolve().parents[1]
+    row = next(r for r in json.loads((root / "data" / "baseline" / "table-full.json")
+                                     .read_text(encoding="utf-8"))["rows"] if r["size"] == size)
+    cfg = load_config(size)
+    cfg = dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, piece_days=1.0))
+    w = load_ace(None, "test").values
+    day = day_ticks(1.0, cfg.simulation.dt_s)
+    pieces = column_plan(cfg, w, 2 * day).column
+    assert [(p.start, p.warmup) for p in pieces] == [(0, 0), (day, cfg.mpc.warmup_ticks)]
+    chained = MpcPiece(0, 2 * day, 0, cfg.mpc.table_replan_ticks)
+    whole = replay_piece(cfg, piece_ace(cfg, w, chained), row["soc_weight"], chained)
+    later = replay_piece(cfg, piece_ace(cfg, w, pieces[1]), row["soc_weight"], pieces[1])
+
+    def j(p_ace, soc):
+        return np.mean(p_ace ** 2) + row["soc_weight"] * np.mean(
+            (soc - cfg.bes.energy_mwh / 2) ** 2)
+
+    j_chained = j(whole.p_ace, whole.soc)
+    j_pieced = j(np.concatenate([whole.p_ace[:day], later.p_ace]),
+                 np.concatenate([whole.soc[:day], later.soc]))
+    assert row["soc_weight"] == 300.0
+    assert abs(j_pieced - j_chained) / j_chained < 6.5e-5

@@ -1,9 +1,9 @@
 # Nightly regression of the full performance table (docs/regression.md).
 # Recomputes paper Table I on the default data (30 training + 15 test days, every window
-# start, w_e tuned per size) with the MPC reference column over the whole test split, and
-# compares it with data/baseline/table-full.json (the MPC column within its error bar),
-# then the table on the 2016 era (pre-2017 law, 2016 surrogate) against
-# table-full-2016.json.
+# start, w_e tuned per size) and compares it with data/baseline/table-full.json, then the
+# same on the 2016 era (pre-2017 law, 2016 surrogate) against table-full-2016.json, then
+# the table with the MPC reference over the whole test split and its error bar (kept as
+# an artifact; the shipped baseline has no MPC column yet, docs/regression.md).
 name: nightly-regression
 
 on:
@@ -14,7 +14,7 @@ on:
 jobs:
   regress-full:
     runs-on: ubuntu-latest
-    timeout-minutes: 150
+    timeout-minutes: 330
     steps:
       - uses: actions/checkout@v4
       - uses: actions/setup-python@v5
@@ -22,19 +22,24 @@ jobs:
           python-version: "3.11"
       - name: Install
         run: python3 -m venv .venv && .venv/bin/pip install --quiet -c constraints.txt -e '.[dev]'
-      - name: Full table regression, with the MPC column over the 15 test days
-        run: >-
-          .venv/bin/agcctl regress --profile full --with-mpc --mpc-days 15 --no-progress
-          --out out/regress-full.json
+      - name: Full table regression
+        run: .venv/bin/agcctl regress --profile full --no-progress --out out/regress-full.json
       - name: Full table regression, era 2016
         if: always()
         run: >-
           .venv/bin/agcctl regress --profile full --era 2016 --no-progress
           --out out/regress-full-2016.json
-      - name: Keep the recomputed table
+      - name: The MPC reference over the 15 test days, with its error bar
+        if: always()
+        run: >-
+          .venv/bin/agcctl table --profile full --with-mpc --mpc-days 15 --no-cache
+          --no-progress --out out/table-full-mpc
+      - name: Keep the recomputed tables
         if: always()
         uses: actions/upload-artifact@v4
         with:
           name: regress-full
-          path: out/regress-full*.json
+          path: |
+            out/regress-full*.json
+            out/table-full-mpc/
           if-no-files-found: ignore
