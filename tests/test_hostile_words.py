@@ -60,8 +60,8 @@ def test_the_regress_hint_repeats_every_option_of_the_run():
     assert shlex.split(cli_table._regress_again(args)) == [
         "agcctl", "regress", "--profile", "quick", "--sizes", f"{SIZE},size-300mw-15min",
         "--era", "2016", "--data", "my data.csv", "--train-days", "1", "--soc-weights",
-        "10,100", "--baseline", "b.json", "--mpc-days", "0.5", "--controller",
-        "pgain=gentle.toml", "--with-mpc", "--update-baseline"]
+        "10,100", "--baseline", "b.json", "--mpc-days", "0.5", "--with-mpc", "--controller",
+        "pgain=gentle.toml", "--update-baseline"]
 
 
 def test_control_bytes_of_a_file_are_escaped_in_the_error_line(capsys):
