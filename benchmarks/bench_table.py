@@ -225,7 +225,9 @@ def main() -> None:
         print(f"agcctl table --profile full --with-mpc --mpc-days {args.mpc_days}: {mpc15:.0f} s")
     else:
         # per size: 2 pieces re-solved every tick (tick s each) and, at the column's interval,
-        # the column and the second piece; from the short run: t_m = (size s - 2 L t_1) / 2 L
+        # the column and the second piece; from the short run: t_m = (size s - 2 L t_1) / 2 L,
+        # which also holds each replay's process start and model compilation (seconds each):
+        # an upper bound, loose for short replays
         rounds = math.ceil(len(sizes) / at_once)
         per_size = column_wall / rounds
         tick_m = max((per_size - 2 * mpc_ticks * tick) / (2 * mpc_ticks), 0.0)
@@ -235,7 +237,8 @@ def main() -> None:
               f"table + {column15:,.0f} s MPC column ({rounds} rounds of {at_once} sizes side by "
               f"side x {day:,} ticks x ({TABLE_DAYS} + 1 days x {tick_m * 1e3:.2f} ms at m = "
               f"{replan} + 2 days x {tick * 1e3:.2f} ms at m = 1)) = {mpc15:,.0f} s "
-              "EXTRAPOLATED (target 3,600 s)")
+              "EXTRAPOLATED, an upper bound: the tick at m includes each short replay's "
+              "process start and compilation (target 3,600 s)")
     print(f"table: full_s={wall:.1f} mpc15_s={mpc15:.0f} mpc_tps={tps:.0f} "
           f"windows_per_s={rate:.0f} evals_per_window={per_window:.1f} "
           f"max_rel_gap={max(gaps):.3e} mpc_error={error:.3e}")
