@@ -28,16 +28,16 @@ from agcctl.mpc.column import (
     piece_ace,
     replay_piece,
 )
+from agcctl.mpc.run import series_objective
 from agcctl.perftable.regress import baseline_path
 from agcctl.timebase import day_ticks
 
 
 def objective(cfg, soc_weight: float, results: list[PieceResult]) -> float:
     """J over the pieces' kept ticks, as one series."""
-    p_ace = np.concatenate([r.p_ace for r in results])
-    soc = np.concatenate([r.soc for r in results])
-    e = soc - cfg.bes.energy_mwh / 2
-    return float(np.mean(p_ace ** 2) + soc_weight * np.mean(e ** 2))
+    return series_objective(np.concatenate([r.p_ace for r in results]),
+                            np.concatenate([r.soc for r in results]), soc_weight,
+                            cfg.bes.energy_mwh)
 
 
 def measure(size: str, soc_weight: float, days: int, warmups: list[int]) -> dict:

@@ -18,6 +18,7 @@ initial state (docs/mpc.md, 'The table's MPC column').
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -27,12 +28,12 @@ from agcctl.config import Config
 from agcctl.errors import AgcctlError
 from agcctl.metrics import ace2_mean, e2_mean, fallback_validity
 from agcctl.model.loop import PlantState
-from agcctl.mpc.error_bar import ErrorBar, error_pieces, with_replan
-from agcctl.mpc.run import BASELINES, replay_ticks, rivals_on, simulate_mpc
+from agcctl.mpc.error_bar import ErrorBar, error_pieces
+from agcctl.mpc.run import BASELINES, replay_ticks, rivals_on, series_objective, simulate_mpc
 from agcctl.timebase import check_day_ticks
 
 __all__ = ["ColumnPlan", "MpcPiece", "PieceResult", "column_plan", "held_past_end",
-           "join_column", "mpc_table_column", "piece_ace", "replay_piece"]
+           "join_column", "mpc_table_column", "piece_ace", "replay_piece", "with_replan"]
 
 
 @dataclass(frozen=True)
@@ -149,6 +150,11 @@ def piece_ace(cfg: Config, w_test: np.ndarray, piece: MpcPiece) -> np.ndarray:
     return held_past_end(w, replayed, cfg.mpc.horizon_ticks)
 
 
+def with_replan(cfg: Config, replan_ticks: int) -> Config:
+    """``cfg`` with ``mpc.replan_ticks`` set to ``replan_ticks``."""
+    return dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, replan_ticks=replan_ticks))
+
+
 def replay_piece(cfg: Config, w: np.ndarray, soc_weight: float, piece: MpcPiece,
                  progress: bool = False) -> PieceResult:
     """Replay one piece from the configuration's initial state and keep its ticks.
@@ -168,10 +174,6 @@ def replay_piece(cfg: Config, w: np.ndarray, soc_weight: float, piece: MpcPiece,
     return PieceResult(np.asarray(run.result["p_ace"][piece.warmup:]),
                        np.asarray(run.result["soc"][piece.warmup:]),
                        {k: float(v) for k, v in run.stats.counts.items()})
-
-
-def _objective(cfg: Config, soc_weight: float, p_ace: np.ndarray, soc: np.ndarray) -> float:
-    return ace2_mean(p_ace) + soc_weight * e2_mean(soc, cfg.bes.energy_mwh)
 
 
 def join_column(cfg: Config, w_test: np.ndarray, soc_weight: float, plan: ColumnPlan,
@@ -197,14 +199,16 @@ def join_column(cfg: Config, w_test: np.ndarray, soc_weight: float, plan: Column
     kept = [by_piece[p] for p in plan.column]
     p_ace = np.concatenate([r.p_ace for r in kept])
     soc = np.concatenate([r.soc for r in kept])
-    j = _objective(cfg, soc_weight, p_ace, soc)
+    j = series_objective(p_ace, soc, soc_weight, cfg.bes.energy_mwh)
     out = {"ace2_mean": ace2_mean(p_ace), "e2_mean": e2_mean(soc, cfg.bes.energy_mwh),
            "objective": j, "ticks": float(plan.ticks), "pieces": float(len(plan.column)),
            "warmup_ticks": float(max(p.warmup for p in plan.column))}
     pairs = [(by_piece[at_m], by_piece[at_1]) for at_m, at_1 in plan.error]
     bar = ErrorBar(plan.replan, plan.error_ticks, tuple(at_m.start for at_m, _ in plan.error),
-                   tuple(_objective(cfg, soc_weight, r.p_ace, r.soc) for r, _ in pairs),
-                   tuple(_objective(cfg, soc_weight, r.p_ace, r.soc) for _, r in pairs))
+                   tuple(series_objective(r.p_ace, r.soc, soc_weight, cfg.bes.energy_mwh)
+                         for r, _ in pairs),
+                   tuple(series_objective(r.p_ace, r.soc, soc_weight, cfg.bes.energy_mwh)
+                         for _, r in pairs))
     out.update(bar.metrics())
     counts: dict[str, float] = {}
     for result in kept:

@@ -18,20 +18,13 @@ the data. The error bar is the larger relative difference |J_m − J_1| / J_1 of
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
-from agcctl.config import Config
 from agcctl.metrics import ace2_mean
 
-__all__ = ["ErrorBar", "error_pieces", "with_replan"]
-
-
-def with_replan(cfg: Config, replan_ticks: int) -> Config:
-    """``cfg`` with ``mpc.replan_ticks`` set to ``replan_ticks``."""
-    return dataclasses.replace(cfg, mpc=dataclasses.replace(cfg.mpc, replan_ticks=replan_ticks))
+__all__ = ["ErrorBar", "error_pieces"]
 
 
 def error_pieces(w_test: np.ndarray, piece_ticks: int, horizon_ticks: int) -> list[int]:

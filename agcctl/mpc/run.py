@@ -20,7 +20,8 @@ from agcctl.mpc.forecast import Forecast, HindsightForecast
 from agcctl.sim.simulate import SimResult, simulate, simulate_reference
 
 __all__ = ["BASELINES", "REGRET_UNDEFINED", "MpcRun", "objective", "reference_warning",
-           "regret", "regrets", "replay_ticks", "rival_regrets", "rivals_on", "simulate_mpc"]
+           "regret", "regrets", "replay_ticks", "rival_regrets", "rivals_on", "series_objective",
+           "simulate_mpc"]
 
 BASELINES = tuple(LAWS)
 """The causal controllers an MPC run is compared with."""
@@ -52,7 +53,13 @@ class MpcRun:
 
 def objective(result: SimResult, soc_weight: float, energy_mwh: float) -> float:
     """J = mean P_ace² + w_e · mean e² of a run (MW²), e = S − E/2."""
-    return ace2_mean(result["p_ace"]) + soc_weight * e2_mean(result["soc"], energy_mwh)
+    return series_objective(result["p_ace"], result["soc"], soc_weight, energy_mwh)
+
+
+def series_objective(p_ace: np.ndarray, soc: np.ndarray, soc_weight: float,
+                     energy_mwh: float) -> float:
+    """J = mean P_ace² + w_e · mean e² of tick series (MW²), e = S − E/2."""
+    return ace2_mean(p_ace) + soc_weight * e2_mean(soc, energy_mwh)
 
 
 class _Progress:
